@@ -1,0 +1,141 @@
+"""Left / Middle / Right region statistics: the paper's trimmed mean, scaled to 0-10."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vision.config import RegionsConfig
+from vision.types import FlowField, RegionFlow, RegionStats
+
+FUZZY_UNIVERSE_MAX = 10.0
+
+
+def trimmed_mean(values: np.ndarray, k: int) -> float:
+    """Mean of ``values`` without its k largest and k smallest; NaN when fewer than 2k+1."""
+    n = values.shape[0]
+    if n <= 2 * k:
+        return float("nan")
+    if k == 0:
+        return float(values.sum()) / n
+    part = np.partition(values, (k, n - k - 1))
+    return float(part[k : n - k].sum()) / (n - 2 * k)
+
+
+def scale_to_universe(magnitude_px_s: float, gain_per_px_s: float) -> float:
+    """``magnitude * gain`` saturated to [0, 10]; NaN (no estimate) maps to 0."""
+    if not np.isfinite(magnitude_px_s):
+        return 0.0
+    return float(min(FUZZY_UNIVERSE_MAX, max(0.0, magnitude_px_s * gain_per_px_s)))
+
+
+def column_bounds(width_px: int, split_fractions: tuple[float, ...]) -> np.ndarray:
+    """Pixel x boundaries [0, b1, b2, W] of the three regions."""
+    edges = np.concatenate([[0.0], np.cumsum(split_fractions)]) * width_px
+    edges[-1] = width_px
+    return edges
+
+
+def _stats(
+    magnitude: float,
+    flow_x_sum: float,
+    n_valid: int,
+    n_samples: int,
+    texture: float,
+    cfg: RegionsConfig,
+) -> RegionStats:
+    valid_fraction = n_valid / n_samples if n_samples else 0.0
+    texture_conf = min(1.0, texture / cfg.texture_full_scale)
+    tracked_conf = valid_fraction if valid_fraction >= cfg.min_valid_fraction else 0.0
+    finite = magnitude == magnitude
+    return RegionStats(
+        magnitude_px_s=magnitude if finite else 0.0,
+        scaled=scale_to_universe(magnitude, cfg.gain_per_px_s),
+        flow_x_px_s=flow_x_sum / n_valid if n_valid else 0.0,
+        valid_fraction=valid_fraction,
+        texture=texture,
+        confidence=tracked_conf * texture_conf if finite else 0.0,
+        n_used=max(0, n_valid - 2 * cfg.trim_count),
+    )
+
+
+class RegionSplitter:
+    """Assigns flow samples to Left / Middle / Right and computes :class:`RegionFlow`.
+
+    Flow methods sample a fixed grid, so the assignment is cached for the last points array
+    (by identity) and image size; otherwise pure. All three regions are reduced together:
+    one sort by (region, magnitude), then the trimmed sums are differences of a cumulative
+    sum, which is what keeps this cheap on the per-frame path.
+    """
+
+    def __init__(self, config: RegionsConfig) -> None:
+        self.config = config
+        self._points: np.ndarray | None = None
+        self._size_hw: tuple[int, int] = (0, 0)
+        self._region_of = np.empty(0, np.intp)
+        self._n_samples = np.zeros(3, np.intp)
+        self._column_edges = np.zeros(4, np.intp)
+
+    def _assign(self, points_xy_px: np.ndarray, size_hw: tuple[int, int]) -> None:
+        cfg = self.config
+        h, w = size_hw
+        x, y = points_xy_px[:, 0], points_xy_px[:, 1]
+        in_band = (y >= cfg.rows[0] * h) & (y < cfg.rows[1] * h)
+        edges = column_bounds(w, cfg.split_fractions)
+        region_of = np.searchsorted(edges[1:-1], x, side="right")
+        region_of[~in_band] = 3  # outside the band: never used
+        self._region_of = region_of
+        self._n_samples = np.bincount(region_of, minlength=4)[:3]
+        self._column_edges = np.rint(edges).astype(np.intp)
+        self._points, self._size_hw = points_xy_px, size_hw
+
+    def __call__(
+        self, field: FlowField, texture_profile: np.ndarray, *, derotated: bool
+    ) -> RegionFlow:
+        """Per-region statistics of ``field``; ``texture_profile`` (W,) as made by
+        :func:`vision.preprocess.texture_profile` over the same row band."""
+        if field.points_xy_px is not self._points or field.image_size_hw != self._size_hw:
+            self._assign(field.points_xy_px, field.image_size_hw)
+        cfg = self.config
+        k = cfg.trim_count
+        flow = field.flow_px_s
+        mags = np.sqrt(np.einsum("ij,ij->i", flow, flow))
+        region = np.where(field.valid, self._region_of, 3)
+        n_valid = np.bincount(region, minlength=4)
+        starts = np.concatenate(([0], np.cumsum(n_valid)))
+        # sort by (region, magnitude) at once: offset each region beyond the largest magnitude
+        offset = float(mags.max()) + 1.0 if mags.size else 1.0
+        key = np.sort(region * offset + mags)
+        csum = np.concatenate(([0.0], np.cumsum(key)))
+        fx_sum = np.bincount(region, weights=flow[:, 0], minlength=4)
+        h = field.image_size_hw[0]
+        band_rows = max(1, int(cfg.rows[1] * h) - int(cfg.rows[0] * h))
+        e = self._column_edges
+        tex_sum = np.add.reduceat(texture_profile, e[:3]) if e[-1] > e[2] else np.zeros(3)
+        stats = []
+        for r in range(3):
+            n = int(n_valid[r])
+            if n > 2 * k:
+                lo, hi = starts[r] + k, starts[r] + n - k
+                magnitude = (float(csum[hi] - csum[lo]) - (n - 2 * k) * r * offset) / (n - 2 * k)
+            else:
+                magnitude = float("nan")
+            cols = max(1, int(e[r + 1] - e[r]))
+            texture = float(tex_sum[r]) / (band_rows * cols)
+            stats.append(
+                _stats(magnitude, float(fx_sum[r]), n, int(self._n_samples[r]), texture, cfg)
+            )
+        return RegionFlow(
+            left=stats[0],
+            middle=stats[1],
+            right=stats[2],
+            timestamp_s=field.timestamp_s,
+            dt_s=field.dt_s,
+            derotated=derotated,
+        )
+
+
+def region_flow(
+    field: FlowField, texture_profile: np.ndarray, cfg: RegionsConfig, *, derotated: bool
+) -> RegionFlow:
+    """Per-region statistics of ``field`` (uncached form of :class:`RegionSplitter`)."""
+    return RegionSplitter(cfg)(field, texture_profile, derotated=derotated)
