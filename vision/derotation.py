@@ -34,13 +34,19 @@ def check_rates(rates: BodyRates) -> None:
 
 def camera_rotation(rates: BodyRates, dt_s: float) -> np.ndarray:
     """3x3 rotation of the camera over ``dt_s`` at constant ``rates`` (Rodrigues' formula)."""
-    w = np.array([rates.pitch_rad_s, rates.yaw_rad_s, rates.roll_rad_s], dtype=np.float64) * dt_s
-    theta = float(np.linalg.norm(w))
+    wx, wy, wz = rates.pitch_rad_s * dt_s, rates.yaw_rad_s * dt_s, rates.roll_rad_s * dt_s
+    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
     if theta < 1e-12:
         return np.eye(3)
-    k = w / theta
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(theta) * kx + (1.0 - math.cos(theta)) * (kx @ kx)
+    kx, ky, kz = wx / theta, wy / theta, wz / theta
+    s, c = math.sin(theta), 1.0 - math.cos(theta)
+    return np.array(
+        [
+            [1.0 - c * (ky * ky + kz * kz), c * kx * ky - s * kz, c * kx * kz + s * ky],
+            [c * kx * ky + s * kz, 1.0 - c * (kx * kx + kz * kz), c * ky * kz - s * kx],
+            [c * kx * kz - s * ky, c * ky * kz + s * kx, 1.0 - c * (kx * kx + ky * ky)],
+        ]
+    )
 
 
 def _camera_matrices(intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
@@ -50,27 +56,45 @@ def _camera_matrices(intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarr
     return k, k_inv
 
 
+class Derotator:
+    """Rotational flow for one camera; holds K and K^-1 so the per-frame cost is one 3x3
+    product and one pass over the points."""
+
+    def __init__(self, intrinsics: CameraIntrinsics) -> None:
+        self.intrinsics = intrinsics
+        self._k, self._k_inv = _camera_matrices(intrinsics)
+
+    def rotational_flow_px_s(
+        self, points_xy_px: np.ndarray, rates: BodyRates, dt_s: float
+    ) -> np.ndarray:
+        """(N, 2) float32 mean image velocity (px/s) over ``dt_s`` that rotation at ``rates``
+        causes at ``points_xy_px`` (positions in the earlier frame)."""
+        check_rates(rates)
+        h = (self._k @ camera_rotation(rates, dt_s).T @ self._k_inv).astype(np.float32)
+        p = points_xy_px
+        q = p @ h[:2, :2].T
+        q += h[:2, 2]
+        s = p @ h[2, :2]
+        s += h[2, 2]
+        q /= s[:, None]
+        q -= p
+        q *= np.float32(1.0 / dt_s)
+        return q
+
+    def __call__(self, field: FlowField, rates: BodyRates) -> FlowField:
+        """``field`` with the rotational flow of ``rates`` removed (intrinsics at the field's
+        resolution)."""
+        rot = self.rotational_flow_px_s(field.points_xy_px, rates, field.dt_s)
+        return replace(field, flow_px_s=field.flow_px_s - rot)
+
+
 def rotational_flow_px_s(
     points_xy_px: np.ndarray, intrinsics: CameraIntrinsics, rates: BodyRates, dt_s: float
 ) -> np.ndarray:
-    """(N, 2) float32 mean image velocity (px/s) over ``dt_s`` that rotation at ``rates``
-    causes at ``points_xy_px`` (positions in the earlier frame)."""
-    check_rates(rates)
-    k, k_inv = _camera_matrices(intrinsics)
-    h = (k @ camera_rotation(rates, dt_s).T @ k_inv).astype(np.float32)
-    p = points_xy_px
-    q = p @ h[:2, :2].T
-    q += h[:2, 2]
-    s = p @ h[2, :2]
-    s += h[2, 2]
-    q /= s[:, None]
-    q -= p
-    q *= np.float32(1.0 / dt_s)
-    return q
+    """One-off form of :meth:`Derotator.rotational_flow_px_s`."""
+    return Derotator(intrinsics).rotational_flow_px_s(points_xy_px, rates, dt_s)
 
 
 def derotate(field: FlowField, intrinsics: CameraIntrinsics, rates: BodyRates) -> FlowField:
-    """``field`` with the rotational flow of ``rates`` removed; ``intrinsics`` at the field's
-    resolution."""
-    rot = rotational_flow_px_s(field.points_xy_px, intrinsics, rates, field.dt_s)
-    return replace(field, flow_px_s=field.flow_px_s - rot)
+    """One-off form of :meth:`Derotator.__call__`."""
+    return Derotator(intrinsics)(field, rates)

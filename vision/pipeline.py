@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from vision.config import VisionConfig
-from vision.derotation import check_rates, derotate
+from vision.derotation import Derotator, check_rates
 from vision.errors import FrameError
 from vision.flow import FlowMethod, make_flow_method
 from vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
@@ -67,7 +67,7 @@ class VisionPipeline:
         self.estimator = FlowEstimator(make_flow_method(config.flow))
         self.splitter = RegionSplitter(config.regions)
         self._input_shape: tuple[int, int] | None = None
-        self._working_intrinsics: CameraIntrinsics | None = None
+        self._derotator: Derotator | None = None
         self.last_preprocessed: Preprocessed | None = None
         self.last_field: FlowField | None = None
 
@@ -94,11 +94,12 @@ class VisionPipeline:
             )
         return shape
 
-    def _intrinsics(self, working_hw: tuple[int, int]) -> CameraIntrinsics:
-        k = self._working_intrinsics
-        if k is None or (k.height_px, k.width_px) != working_hw:
-            k = self._working_intrinsics = self.camera.scaled_to(working_hw[1], working_hw[0])
-        return k
+    def _derotator_for(self, working_hw: tuple[int, int]) -> Derotator:
+        d = self._derotator
+        if d is None or (d.intrinsics.height_px, d.intrinsics.width_px) != working_hw:
+            k = self.camera.scaled_to(working_hw[1], working_hw[0])
+            d = self._derotator = Derotator(k)
+        return d
 
     def process(self, frame: Frame, rates: BodyRates | None = None) -> RegionFlow | None:
         """Region flow between the previous frame and ``frame``; ``None`` for the first frame.
@@ -117,7 +118,7 @@ class VisionPipeline:
             return None
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
-            field = derotate(field, self._intrinsics(field.image_size_hw), rates)
+            field = self._derotator_for(field.image_size_hw)(field, rates)
         self.last_field = field
         profile = texture_profile(pre.gray, self.config.regions.rows)
         return self.splitter(field, profile, derotated=derotated)
