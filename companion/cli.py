@@ -18,6 +18,14 @@ def _bench_vision(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_control(args: argparse.Namespace) -> int:
+    from companion.config import load_config
+    from sitl import bench_control
+
+    bench_control.run(load_config(args.config).control, samples=args.samples)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beesight",
@@ -34,6 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods", nargs="+", choices=["lucas_kanade", "horn_schunck", "farneback", "dis"]
     )
     bv.set_defaults(func=_bench_vision)
+    bc = bench_sub.add_parser("control", help="exact vs compiled fuzzy evaluation")
+    bc.add_argument("--config", help="TOML file overriding config/default.toml")
+    bc.add_argument("--samples", type=int, default=1000, help="random inputs per model")
+    bc.set_defaults(func=_bench_control)
     return parser
 
 

@@ -6,13 +6,12 @@ subset of keys. Errors name the file, the dotted key and what is allowed.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from control.config import ControlConfig
 from vision.config import CameraConfig, VisionConfig
-from vision.errors import ConfigError
-from vision.schema import CONFIG_DIR, Section, from_table, setting
+from vision.schema import CONFIG_DIR, Section, from_table, read_toml, setting
 
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.toml"
 
@@ -21,17 +20,7 @@ DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.toml"
 class BeesightConfig(Section):
     camera: CameraConfig = setting(CameraConfig())
     vision: VisionConfig = setting(VisionConfig())
-
-
-def read_toml(path: Path) -> dict:
-    """Parsed TOML of ``path``; a missing or malformed file is a ConfigError naming it."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("file not found", source=str(path)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML: {exc}", source=str(path)) from None
+    control: ControlConfig = setting(ControlConfig())
 
 
 def load_config(path: str | Path | None = None) -> BeesightConfig:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 import types
 import typing
 from collections.abc import Mapping
@@ -26,6 +27,19 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 """The repository's ``config/`` folder (defaults, fuzzy models, worlds)."""
 
 S = TypeVar("S", bound="Section")
+
+
+def read_toml(path: Path) -> dict:
+    """Parsed TOML of ``path``; a missing or malformed file is a ConfigError naming it."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("file not found", source=str(path)) from None
+    except IsADirectoryError:
+        raise ConfigError("is a directory, not a TOML file", source=str(path)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", source=str(path)) from None
 
 
 def setting(

@@ -1,0 +1,72 @@
+"""Configuration of the control stage (``[control]`` in config/default.toml)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from vision.errors import ConfigError
+from vision.schema import Section, setting
+
+
+@dataclass(frozen=True)
+class SetpointConfig(Section):
+    """De-normalisation (the paper's weight factors) and shaping of the velocity command."""
+
+    lateral_weight_m_s: float = setting(
+        1.5, gt=0.0, le=20.0, help="angle (-1..1) times this = right velocity"
+    )
+    forward_weight_m_s: float = setting(
+        1.5, gt=0.0, le=20.0, help="speed (0..1) times this = forward velocity"
+    )
+    max_forward_m_s: float = setting(1.5, ge=0.0, le=20.0)
+    max_lateral_m_s: float = setting(1.0, ge=0.0, le=20.0)
+    max_forward_accel_m_s2: float = setting(1.5, gt=0.0, le=50.0, help="slew limit")
+    max_lateral_accel_m_s2: float = setting(3.0, gt=0.0, le=50.0, help="slew limit")
+    lowpass_time_constant_s: float = setting(0.0, ge=0.0, le=10.0, help="0 = off")
+
+
+@dataclass(frozen=True)
+class AltitudeConfig(Section):
+    """Hold a height above ground with the down velocity (when the height is known)."""
+
+    enabled: bool = setting(True)
+    target_height_m: float = setting(1.5, gt=0.0, le=100.0)
+    gain_per_s: float = setting(1.0, gt=0.0, le=20.0, help="down m/s per metre of error")
+    max_vertical_m_s: float = setting(0.5, gt=0.0, le=5.0)
+
+
+@dataclass(frozen=True)
+class LowConfidenceConfig(Section):
+    """What to do when vision cannot see (no texture, dark): never read it as "far away".
+
+    One region blind: crawl forward, and never sidestep towards a blind side.
+    Both sides blind: ``both_sides_action``. The whole frame blind: hold.
+    """
+
+    threshold: float = setting(0.3, ge=0.0, le=1.0, help="region confidence below = blind")
+    crawl_m_s: float = setting(0.2, ge=0.0, le=2.0)
+    both_sides_action: Literal["hold", "crawl"] = setting("hold")
+
+
+@dataclass(frozen=True)
+class ControlConfig(Section):
+    model: str = setting(
+        "center_flying_speed", help="config/models/NAME.toml, or a path to a model file"
+    )
+    evaluation: Literal["compiled", "exact"] = setting("compiled")
+    compile_max_nodes: int = setting(50_000, ge=100, le=2_000_000)
+    cruise_speed: float = setting(
+        0.6,
+        ge=0.0,
+        le=1.0,
+        help="normalised speed where a model has no speed output, "
+        "or no speed rule fires and the model sets no default",
+    )
+    setpoint: SetpointConfig = setting(SetpointConfig())
+    altitude: AltitudeConfig = setting(AltitudeConfig())
+    low_confidence: LowConfidenceConfig = setting(LowConfidenceConfig())
+
+    def validate(self) -> None:
+        if not self.model.strip():
+            raise ConfigError("must name a model", key="model")

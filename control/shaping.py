@@ -1,0 +1,81 @@
+"""Pure shaping steps from fuzzy outputs to a bounded body-frame velocity."""
+
+from __future__ import annotations
+
+import math
+
+from control.config import AltitudeConfig, LowConfidenceConfig, SetpointConfig
+from control.types import Guard
+from vision.types import RegionFlow
+
+
+def clamp(value: float, limit: float) -> float:
+    return -limit if value < -limit else limit if value > limit else value
+
+
+def guard_for(rf: RegionFlow | None, cfg: LowConfidenceConfig) -> Guard:
+    """Which low-confidence rule applies to this frame's flow."""
+    if rf is None:
+        return Guard.NO_FLOW_YET
+    thr = cfg.threshold
+    left, mid, right = (
+        rf.left.confidence < thr,
+        rf.middle.confidence < thr,
+        rf.right.confidence < thr,
+    )
+    if left and mid and right:
+        return Guard.BLIND_FRAME
+    if left and right:
+        return Guard.BLIND_SIDES
+    if left:
+        return Guard.BLIND_LEFT
+    if right:
+        return Guard.BLIND_RIGHT
+    if mid:
+        return Guard.BLIND_AHEAD
+    return Guard.NORMAL
+
+
+def apply_guard(
+    forward_m_s: float, right_m_s: float, guard: Guard, cfg: LowConfidenceConfig
+) -> tuple[float, float]:
+    """Velocity after the low-confidence policy."""
+    if guard is Guard.NORMAL:
+        return forward_m_s, right_m_s
+    if guard in (Guard.NO_FLOW_YET, Guard.BLIND_FRAME):
+        return 0.0, 0.0
+    if guard is Guard.BLIND_SIDES:
+        crawl = cfg.crawl_m_s if cfg.both_sides_action == "crawl" else 0.0
+        return min(forward_m_s, crawl), 0.0
+    forward = min(forward_m_s, cfg.crawl_m_s)
+    if guard is Guard.BLIND_LEFT:
+        return forward, max(0.0, right_m_s)
+    if guard is Guard.BLIND_RIGHT:
+        return forward, min(0.0, right_m_s)
+    return forward, right_m_s
+
+
+def denormalise(angle: float, speed: float, cfg: SetpointConfig) -> tuple[float, float]:
+    """The paper's weight factors: (forward m/s, right m/s), bounded."""
+    forward = min(cfg.max_forward_m_s, max(0.0, speed * cfg.forward_weight_m_s))
+    right = clamp(angle * cfg.lateral_weight_m_s, cfg.max_lateral_m_s)
+    return forward, right
+
+
+def slew(previous: float, target: float, max_rate: float, dt_s: float) -> float:
+    step = max_rate * dt_s
+    return previous + clamp(target - previous, step)
+
+
+def lowpass(previous: float, target: float, time_constant_s: float, dt_s: float) -> float:
+    if time_constant_s <= 0.0:
+        return target
+    a = 1.0 - math.exp(-dt_s / time_constant_s)
+    return previous + a * (target - previous)
+
+
+def altitude_down_m_s(height_m: float | None, cfg: AltitudeConfig) -> float:
+    """Down velocity holding ``target_height_m``; 0 when off or the height is unknown."""
+    if not cfg.enabled or height_m is None or not math.isfinite(height_m):
+        return 0.0
+    return clamp(cfg.gain_per_s * (height_m - cfg.target_height_m), cfg.max_vertical_m_s)

@@ -1,0 +1,56 @@
+"""Values the control stage produces."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class VelocitySetpoint:
+    """Body-frame velocity command (FRD: forward, right, down) with a yaw rate.
+
+    The vehicle sidesteps instead of turning (the paper's omni-directional assumption), so
+    ``yaw_rate_rad_s`` is 0 from the avoidance controller.
+    """
+
+    forward_m_s: float
+    right_m_s: float
+    down_m_s: float
+    yaw_rate_rad_s: float
+    timestamp_s: float
+
+    @classmethod
+    def stop(cls, timestamp_s: float) -> VelocitySetpoint:
+        return cls(0.0, 0.0, 0.0, 0.0, timestamp_s)
+
+
+@dataclass(frozen=True)
+class FuzzyOutput:
+    """Crisp outputs of a fuzzy model, normalised: ``angle`` in [-1, 1] (positive = move
+    right), ``speed`` in [0, 1]. ``*_fired`` is False where no rule fired and the output took
+    its configured default."""
+
+    angle: float
+    speed: float
+    angle_fired: bool
+    speed_fired: bool
+
+
+class Guard(enum.Enum):
+    """Why the setpoint is what it is, beyond the fuzzy rules."""
+
+    NORMAL = "normal"
+    NO_FLOW_YET = "no_flow_yet"
+    BLIND_LEFT = "blind_left"  # no texture on the left: crawl, never sidestep left
+    BLIND_RIGHT = "blind_right"
+    BLIND_AHEAD = "blind_ahead"
+    BLIND_SIDES = "blind_sides"  # both sides: the both-blind action
+    BLIND_FRAME = "blind_frame"  # the whole frame: hold
+
+
+@dataclass(frozen=True)
+class ControlDecision:
+    setpoint: VelocitySetpoint
+    fuzzy: FuzzyOutput | None
+    guard: Guard

@@ -1,0 +1,161 @@
+"""From RegionFlow to a bounded, shaped body-frame velocity setpoint."""
+
+from dataclasses import replace
+
+import pytest
+
+from control.config import ControlConfig, LowConfidenceConfig, SetpointConfig
+from control.controller import AvoidanceController, build_evaluator
+from control.shaping import altitude_down_m_s, slew
+from control.types import Guard
+from vision.types import RegionFlow, RegionStats
+
+MODELS = ("center_flying", "center_flying_speed", "turn_at_threshold")
+
+
+def region(scaled, confidence=1.0):
+    return RegionStats(scaled * 20, scaled, 0.0, 1.0, 10.0, confidence, 40)
+
+
+def flow(left, right, middle=1.0, t=1.0, conf=(1.0, 1.0, 1.0)):
+    return RegionFlow(
+        region(left, conf[0]), region(middle, conf[1]), region(right, conf[2]), t, 0.1, True
+    )
+
+
+@pytest.fixture(scope="module", params=MODELS)
+def make(request):
+    cfg = ControlConfig(model=request.param)
+    evaluator = build_evaluator(cfg)
+
+    def factory(**changes):
+        c = replace(cfg, **changes) if changes else cfg
+        return AvoidanceController(c, evaluator)
+
+    factory.model = request.param
+    return factory
+
+
+def settle(ctrl, rf, steps=30, height_m=None):
+    """Feed the same flow at 10 Hz until slew limits have caught up."""
+    d = None
+    for i in range(steps):
+        d = ctrl.step(replace(rf, timestamp_s=0.1 * i), 0.1 * i, height_m)
+    return d
+
+
+def test_more_flow_on_the_left_sidesteps_right_and_mirror(make):
+    right = settle(make(), flow(9.0, 1.0)).setpoint
+    left = settle(make(), flow(1.0, 9.0)).setpoint
+    assert right.right_m_s > 0.2 and left.right_m_s < -0.2
+    assert right.right_m_s == pytest.approx(-left.right_m_s, abs=1e-6)
+    assert right.yaw_rate_rad_s == 0.0 and left.yaw_rate_rad_s == 0.0
+
+
+def test_symmetric_flow_gives_no_sidestep(make):
+    for level in (1.0, 5.0, 9.0):
+        assert settle(make(), flow(level, level)).setpoint.right_m_s == pytest.approx(0, abs=1e-6)
+
+
+@pytest.mark.parametrize("model", ["center_flying_speed", "turn_at_threshold"])
+def test_both_sides_high_is_slower_than_both_low(model):
+    cfg = ControlConfig(model=model)
+    evaluator = build_evaluator(cfg)
+    slow = settle(AvoidanceController(cfg, evaluator), flow(9.0, 9.0)).setpoint.forward_m_s
+    fast = settle(AvoidanceController(cfg, evaluator), flow(0.5, 0.5)).setpoint.forward_m_s
+    assert slow < 0.5 * fast and fast > 0.8
+
+
+def test_center_flying_cruises_at_the_configured_speed():
+    cfg = ControlConfig(model="center_flying")
+    d = settle(AvoidanceController(cfg, build_evaluator(cfg)), flow(9.0, 9.0))
+    assert d.setpoint.forward_m_s == pytest.approx(cfg.cruise_speed * 1.5)
+
+
+def test_velocities_are_bounded_whatever_the_weights(make):
+    cfg = ControlConfig(
+        setpoint=SetpointConfig(
+            lateral_weight_m_s=20.0,
+            forward_weight_m_s=20.0,
+            max_forward_m_s=0.7,
+            max_lateral_m_s=0.4,
+        )
+    )
+    ctrl = AvoidanceController(cfg, make().evaluator)
+    d = settle(ctrl, flow(10.0, 0.0))
+    assert 0 <= d.setpoint.forward_m_s <= 0.7 and abs(d.setpoint.right_m_s) <= 0.4
+    assert d.setpoint.right_m_s == pytest.approx(0.4)
+
+
+def test_slew_limits_the_change_per_step(make):
+    ctrl = make()
+    sp = ControlConfig().setpoint
+    prev = ctrl.step(flow(1.0, 1.0, t=0.0), 0.0).setpoint
+    d = ctrl.step(flow(10.0, 0.0, t=0.1), 0.1).setpoint
+    assert abs(d.right_m_s - prev.right_m_s) <= sp.max_lateral_accel_m_s2 * 0.1 + 1e-9
+    assert abs(d.forward_m_s - prev.forward_m_s) <= sp.max_forward_accel_m_s2 * 0.1 + 1e-9
+
+
+def test_low_pass_smooths_a_step(make):
+    base = make()
+    smooth = make(setpoint=replace(ControlConfig().setpoint, lowpass_time_constant_s=1.0))
+    for c in (base, smooth):
+        c.step(flow(1.0, 1.0, t=0.0), 0.0)
+    assert abs(smooth.step(flow(10, 0, t=0.1), 0.1).setpoint.right_m_s) < abs(
+        base.step(flow(10, 0, t=0.1), 0.1).setpoint.right_m_s
+    )
+
+
+def test_uniform_wall_is_not_far_away(make):
+    """No flow and no texture anywhere: the fuzzy rules alone would say 'all clear, fast';
+    the low-confidence policy holds instead."""
+    blind = flow(0.0, 0.0, middle=0.0, conf=(0.0, 0.0, 0.0))
+    d = settle(make(), blind)
+    assert d.guard is Guard.BLIND_FRAME
+    assert d.setpoint.forward_m_s == 0.0 and d.setpoint.right_m_s == 0.0
+
+
+def test_one_blind_side_crawls_and_never_moves_towards_it(make):
+    # left is blind (reads 0 flow), right has flow: the rules would sidestep left
+    d = settle(make(), flow(0.0, 9.0, conf=(0.0, 1.0, 1.0)))
+    assert d.guard is Guard.BLIND_LEFT
+    assert d.setpoint.right_m_s >= 0.0
+    assert d.setpoint.forward_m_s <= LowConfidenceConfig().crawl_m_s + 1e-9
+    d = settle(make(), flow(9.0, 0.0, conf=(1.0, 1.0, 0.0)))
+    assert d.guard is Guard.BLIND_RIGHT and d.setpoint.right_m_s <= 0.0
+
+
+def test_both_sides_blind_holds_or_crawls_as_configured(make):
+    blind_sides = flow(0.0, 0.0, conf=(0.0, 1.0, 0.0))
+    d = settle(make(), blind_sides)
+    assert d.guard is Guard.BLIND_SIDES and d.setpoint.forward_m_s == 0.0
+    crawl = make(low_confidence=LowConfidenceConfig(both_sides_action="crawl"))
+    d = settle(crawl, blind_sides)
+    assert d.setpoint.forward_m_s == pytest.approx(LowConfidenceConfig().crawl_m_s)
+    assert d.setpoint.right_m_s == 0.0
+
+
+def test_blind_ahead_crawls(make):
+    d = settle(make(), flow(2.0, 2.0, conf=(1.0, 0.0, 1.0)))
+    assert d.guard is Guard.BLIND_AHEAD
+    assert d.setpoint.forward_m_s <= LowConfidenceConfig().crawl_m_s + 1e-9
+
+
+def test_no_flow_yet_is_a_stop(make):
+    d = make().step(None, 0.0)
+    assert d.guard is Guard.NO_FLOW_YET and d.setpoint.forward_m_s == 0.0 and d.fuzzy is None
+
+
+def test_altitude_hold_climbs_when_low_and_is_bounded():
+    cfg = ControlConfig().altitude
+    assert altitude_down_m_s(1.0, cfg) == pytest.approx(-0.5)  # 0.5 m low: climb (down < 0)
+    assert altitude_down_m_s(1.6, cfg) == pytest.approx(0.1)
+    assert altitude_down_m_s(50.0, cfg) == pytest.approx(cfg.max_vertical_m_s)
+    assert altitude_down_m_s(None, cfg) == 0.0
+    assert altitude_down_m_s(1.0, replace(cfg, enabled=False)) == 0.0
+
+
+def test_slew_helper():
+    assert slew(0.0, 1.0, 2.0, 0.1) == pytest.approx(0.2)
+    assert slew(0.0, -1.0, 2.0, 0.1) == pytest.approx(-0.2)
+    assert slew(0.0, 0.1, 2.0, 0.1) == pytest.approx(0.1)
