@@ -26,6 +26,33 @@ def _bench_control(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_render(args: argparse.Namespace) -> int:
+    from sitl import bench_render
+    from sitl.config import load_sim_config
+
+    bench_render.run(load_sim_config(args.config), frames=args.frames)
+    return 0
+
+
+def _world_preview(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sitl.config import load_sim_config
+    from sitl.preview import preview
+
+    view, top = preview(args.name, load_sim_config(args.config), Path(args.out), args.time)
+    print(f"start view: {view}\nmap:        {top}")
+    return 0
+
+
+def _world_list(args: argparse.Namespace) -> int:
+    from sitl.world_file import builtin_world_names, load_world
+
+    for name in builtin_world_names():
+        print(f"{name:<24} {load_world(name).description}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beesight",
@@ -46,6 +73,21 @@ def build_parser() -> argparse.ArgumentParser:
     bc.add_argument("--config", help="TOML file overriding config/default.toml")
     bc.add_argument("--samples", type=int, default=1000, help="random inputs per model")
     bc.set_defaults(func=_bench_control)
+    br = bench_sub.add_parser("render", help="virtual camera rendering per built-in world")
+    br.add_argument("--config", help="TOML file overriding config/default.toml")
+    br.add_argument("--frames", type=int, default=200)
+    br.set_defaults(func=_bench_render)
+
+    world = sub.add_parser("world", help="SITL worlds")
+    world_sub = world.add_subparsers(dest="world", required=True)
+    wl = world_sub.add_parser("list", help="the built-in worlds")
+    wl.set_defaults(func=_world_list)
+    wp = world_sub.add_parser("preview", help="start view and top-down map as PNG files")
+    wp.add_argument("name", help="built-in world name or path to a world file")
+    wp.add_argument("--out", default="previews", help="output folder (default: previews/)")
+    wp.add_argument("--time", type=float, default=0.0, help="time for moving obstacles (s)")
+    wp.add_argument("--config", help="TOML file overriding config/default.toml")
+    wp.set_defaults(func=_world_preview)
     return parser
 
 

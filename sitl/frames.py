@@ -24,11 +24,13 @@ def rotation_world_from_body(roll_rad: float, pitch_rad: float, yaw_rad: float) 
     cr, sr = math.cos(roll_rad), math.sin(roll_rad)
     cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
     cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def euler_from_rotation(r: np.ndarray) -> tuple[float, float, float]:
@@ -63,8 +65,9 @@ def view_matrix_gl(position_ned_m: np.ndarray, r_world_from_body: np.ndarray) ->
     return m
 
 
-def projection_matrix_gl(fx: float, fy: float, cx: float, cy: float, width: int, height: int,
-                         near_m: float, far_m: float) -> np.ndarray:
+def projection_matrix_gl(
+    fx: float, fy: float, cx: float, cy: float, width: int, height: int, near_m: float, far_m: float
+) -> np.ndarray:
     """4x4 OpenGL projection reproducing the pinhole (fx, fy, cx, cy) with OpenCV pixel
     centres, for an image read back top row first."""
     m = np.zeros((4, 4))

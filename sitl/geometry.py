@@ -28,8 +28,9 @@ class WorldGeometry:
         boxes = world.boxes
         self._box_labels = [b.label for b in boxes]
         self._box_c = np.array([b.center_ne_m for b in boxes], float).reshape(-1, 2)
-        self._box_half = np.array([(b.size_m[0] / 2, b.size_m[1] / 2, b.size_m[2] / 2)
-                                   for b in boxes], float).reshape(-1, 3)
+        self._box_half = np.array(
+            [(b.size_m[0] / 2, b.size_m[1] / 2, b.size_m[2] / 2) for b in boxes], float
+        ).reshape(-1, 3)
         self._box_zc = np.array([b.base_m + b.size_m[2] / 2 for b in boxes], float)
         yaw = np.radians([b.yaw_deg for b in boxes])
         self._box_cos, self._box_sin = np.cos(yaw), np.sin(yaw)
@@ -60,9 +61,14 @@ class WorldGeometry:
         up = -d
         box_c, cyl_c = self._centres(t_s)
         dn, de = n - box_c[:, 0], e - box_c[:, 1]
-        local = np.stack([self._box_cos * dn + self._box_sin * de,
-                          -self._box_sin * dn + self._box_cos * de,
-                          up - self._box_zc], axis=1)
+        local = np.stack(
+            [
+                self._box_cos * dn + self._box_sin * de,
+                -self._box_sin * dn + self._box_cos * de,
+                up - self._box_zc,
+            ],
+            axis=1,
+        )
         q = np.abs(local) - self._box_half
         box = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
         radial = np.hypot(n - cyl_c[:, 0], e - cyl_c[:, 1]) - self._cyl_r

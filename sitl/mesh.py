@@ -15,7 +15,7 @@ import numpy as np
 from sitl.world import Box, Cylinder, World
 
 FLOATS_PER_VERTEX = 8  # x y z, nx ny nz, u v
-CYLINDER_SEGMENTS = 32
+CYLINDER_SEGMENTS = 10  # triangles cost ~2.5 us each on llvmpipe
 GROUND_MARGIN_M = 60.0
 
 
@@ -45,19 +45,43 @@ def box_triangles(box: Box, scale_m: float) -> np.ndarray:
     faces = []
     # four sides: (axis sign, normal, horizontal extent)
     for i_sign, j_from, j_to, normal, extent in (
-        (1, -1, 1, ax, width), (-1, 1, -1, -ax, width),
+        (1, -1, 1, ax, width),
+        (-1, 1, -1, -ax, width),
     ):
         p0, p1 = corner(i_sign, j_from, d0), corner(i_sign, j_to, d0)
         p2, p3 = corner(i_sign, j_to, d1), corner(i_sign, j_from, d1)
-        faces.append(_quad(p0, p1, p2, p3, normal, (0, 0), (extent * k, 0),
-                           (extent * k, height * k), (0, height * k)))
+        faces.append(
+            _quad(
+                p0,
+                p1,
+                p2,
+                p3,
+                normal,
+                (0, 0),
+                (extent * k, 0),
+                (extent * k, height * k),
+                (0, height * k),
+            )
+        )
     for j_sign, i_from, i_to, normal, extent in (
-        (1, 1, -1, ay, length), (-1, -1, 1, -ay, length),
+        (1, 1, -1, ay, length),
+        (-1, -1, 1, -ay, length),
     ):
         p0, p1 = corner(i_from, j_sign, d0), corner(i_to, j_sign, d0)
         p2, p3 = corner(i_to, j_sign, d1), corner(i_from, j_sign, d1)
-        faces.append(_quad(p0, p1, p2, p3, normal, (0, 0), (extent * k, 0),
-                           (extent * k, height * k), (0, height * k)))
+        faces.append(
+            _quad(
+                p0,
+                p1,
+                p2,
+                p3,
+                normal,
+                (0, 0),
+                (extent * k, 0),
+                (extent * k, height * k),
+                (0, height * k),
+            )
+        )
     for down, normal in ((d1, (0.0, 0.0, -1.0)), (d0, (0.0, 0.0, 1.0))):
         p = [corner(-1, -1, down), corner(1, -1, down), corner(1, 1, down), corner(-1, 1, down)]
         uv = [((q[0]) * k, (q[1]) * k) for q in p]
@@ -79,11 +103,27 @@ def cylinder_triangles(cyl: Cylinder, scale_m: float) -> np.ndarray:
         am = (a0 + a1) / 2
         normal = (math.cos(am), math.sin(am), 0.0)
         u0, u1 = circumference * i / n * k, circumference * (i + 1) / n * k
-        faces.append(_quad((*q0, d0), (*q1, d0), (*q1, d1), (*q0, d1), normal,
-                           (u0, 0), (u1, 0), (u1, cyl.height_m * k), (u0, cyl.height_m * k)))
-        top = np.array([[cn, ce, d1, 0, 0, -1, cn * k, ce * k],
-                        [*q0, d1, 0, 0, -1, q0[0] * k, q0[1] * k],
-                        [*q1, d1, 0, 0, -1, q1[0] * k, q1[1] * k]], np.float32)
+        faces.append(
+            _quad(
+                (*q0, d0),
+                (*q1, d0),
+                (*q1, d1),
+                (*q0, d1),
+                normal,
+                (u0, 0),
+                (u1, 0),
+                (u1, cyl.height_m * k),
+                (u0, cyl.height_m * k),
+            )
+        )
+        top = np.array(
+            [
+                [cn, ce, d1, 0, 0, -1, cn * k, ce * k],
+                [*q0, d1, 0, 0, -1, q0[0] * k, q0[1] * k],
+                [*q1, d1, 0, 0, -1, q1[0] * k, q1[1] * k],
+            ],
+            np.float32,
+        )
         faces.append(top)
     return np.vstack(faces)
 
@@ -91,8 +131,12 @@ def cylinder_triangles(cyl: Cylinder, scale_m: float) -> np.ndarray:
 def plane_triangles(world: World, down_m: float, normal_down: float, scale_m: float) -> np.ndarray:
     """A horizontal plane over the world's extent plus a margin (ground or ceiling)."""
     (n0, n1), (e0, e1) = world.extent_ne_m
-    n0, n1, e0, e1 = n0 - GROUND_MARGIN_M, n1 + GROUND_MARGIN_M, e0 - GROUND_MARGIN_M, \
-        e1 + GROUND_MARGIN_M
+    n0, n1, e0, e1 = (
+        n0 - GROUND_MARGIN_M,
+        n1 + GROUND_MARGIN_M,
+        e0 - GROUND_MARGIN_M,
+        e1 + GROUND_MARGIN_M,
+    )
     k = 1.0 / scale_m
     p = [(n0, e0, down_m), (n1, e0, down_m), (n1, e1, down_m), (n0, e1, down_m)]
     return _quad(*p, (0.0, 0.0, normal_down), *[(q[0] * k, q[1] * k) for q in p])
@@ -126,15 +170,20 @@ def build_mesh(world: World) -> WorldMesh:
 
     for obstacle in (*world.boxes, *world.cylinders):
         s = scale(obstacle.material)
-        tris = (box_triangles(obstacle, s) if isinstance(obstacle, Box)
-                else cylinder_triangles(obstacle, s))
+        tris = (
+            box_triangles(obstacle, s)
+            if isinstance(obstacle, Box)
+            else cylinder_triangles(obstacle, s)
+        )
         if obstacle.motion is None:
             static.setdefault(obstacle.material, []).append(tris)
         else:
             moving.append(MovingMesh(obstacle, obstacle.material, tris))
     static.setdefault(world.ground_material, []).append(
-        plane_triangles(world, 0.0, -1.0, scale(world.ground_material)))
+        plane_triangles(world, 0.0, -1.0, scale(world.ground_material))
+    )
     if world.ceiling_height_m is not None and world.ceiling_material is not None:
         static.setdefault(world.ceiling_material, []).append(
-            plane_triangles(world, -world.ceiling_height_m, 1.0, scale(world.ceiling_material)))
+            plane_triangles(world, -world.ceiling_height_m, 1.0, scale(world.ceiling_material))
+        )
     return WorldMesh({m: np.vstack(v) for m, v in static.items()}, tuple(moving))

@@ -99,8 +99,9 @@ def shared_context():
                 backend="egl", libegl="libEGL.so.1", libgl="libGL.so.1"
             )
         except Exception as exc:  # glcontext raises bare Exceptions with loader messages
-            raise RendererError(f"cannot create an OpenGL context ({exc}); {INSTALL_HINT}") \
-                from None
+            raise RendererError(
+                f"cannot create an OpenGL context ({exc}); {INSTALL_HINT}"
+            ) from None
     return _CONTEXT
 
 
@@ -116,8 +117,14 @@ class Rendered:
 class Renderer:
     """Renders one world through one camera. ``near_m``/``far_m`` clip the view."""
 
-    def __init__(self, world: World, intrinsics: CameraIntrinsics, near_m: float = 0.05,
-                 far_m: float = 300.0, anisotropy: float = 1.0) -> None:
+    def __init__(
+        self,
+        world: World,
+        intrinsics: CameraIntrinsics,
+        near_m: float = 0.05,
+        far_m: float = 300.0,
+        anisotropy: float = 1.0,
+    ) -> None:
         import moderngl
 
         self.world = world
@@ -129,8 +136,7 @@ class Renderer:
         self._sky_prog = ctx.program(vertex_shader=_SKY_VERTEX, fragment_shader=_SKY_FRAGMENT)
         self._sky_vao = ctx.vertex_array(
             self._sky_prog,
-            [(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], np.float32).tobytes()), "2f",
-              "in_xy")],
+            [(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], np.float32).tobytes()), "2f", "in_xy")],
         )
         self._color = ctx.texture((w, h), 3, dtype="f1")
         self._depth_tex = ctx.texture((w, h), 1, dtype="f4")
@@ -138,12 +144,20 @@ class Renderer:
         self._fbo = ctx.framebuffer([self._color, self._depth_tex], self._zbuf)
         # rendered upside down, so that OpenGL's bottom-up read-back is top row first
         self._proj = np.diag([1.0, -1.0, 1.0, 1.0]) @ projection_matrix_gl(
-            intrinsics.fx_px, intrinsics.fy_px, intrinsics.cx_px, intrinsics.cy_px, w, h,
-            near_m, far_m)
+            intrinsics.fx_px,
+            intrinsics.fy_px,
+            intrinsics.cx_px,
+            intrinsics.cy_px,
+            w,
+            h,
+            near_m,
+            far_m,
+        )
         self._textures = {}
         for name, mat in world.materials.items():
-            img = make_texture(mat.texture, mat.color_rgb, mat.seed,
-                               Path(mat.file) if mat.file else None)
+            img = make_texture(
+                mat.texture, mat.color_rgb, mat.seed, Path(mat.file) if mat.file else None
+            )
             tex = ctx.texture((img.shape[1], img.shape[0]), 3, np.ascontiguousarray(img).tobytes())
             tex.build_mipmaps()
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
@@ -166,11 +180,13 @@ class Renderer:
     def _vao(self, vertices: np.ndarray):
         assert vertices.shape[1] == FLOATS_PER_VERTEX
         buf = self.ctx.buffer(np.ascontiguousarray(vertices, np.float32).tobytes())
-        return self.ctx.vertex_array(self._prog, [(buf, "3f 3f 2f", "in_pos", "in_normal",
-                                                   "in_uv")])
+        return self.ctx.vertex_array(
+            self._prog, [(buf, "3f 3f 2f", "in_pos", "in_normal", "in_uv")]
+        )
 
-    def render(self, position_ned_m, r_world_from_body: np.ndarray, t_s: float = 0.0,
-               depth: bool = False) -> Rendered:
+    def render(
+        self, position_ned_m, r_world_from_body: np.ndarray, t_s: float = 0.0, depth: bool = False
+    ) -> Rendered:
         """The camera's view from the body pose at time ``t_s``."""
         import moderngl
 
@@ -189,8 +205,11 @@ class Renderer:
             vao.render(moderngl.TRIANGLES)
         for obstacle, name, vao in self._moving:
             n, e = obstacle.center_at(t_s)
-            self._prog["u_offset"].value = (n - obstacle.center_ne_m[0],
-                                            e - obstacle.center_ne_m[1], 0.0)
+            self._prog["u_offset"].value = (
+                n - obstacle.center_ne_m[0],
+                e - obstacle.center_ne_m[1],
+                0.0,
+            )
             self._textures[name].use(0)
             vao.render(moderngl.TRIANGLES)
         self._fbo.read_into(self._bgr, components=3, attachment=0)
@@ -208,6 +227,13 @@ class Renderer:
             vao.release()
         for tex in self._textures.values():
             tex.release()
-        for obj in (self._fbo, self._color, self._depth_tex, self._zbuf, self._sky_vao,
-                    self._prog, self._sky_prog):
+        for obj in (
+            self._fbo,
+            self._color,
+            self._depth_tex,
+            self._zbuf,
+            self._sky_vao,
+            self._prog,
+            self._sky_prog,
+        ):
             obj.release()

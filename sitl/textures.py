@@ -47,8 +47,9 @@ def checker(size: int = PROCEDURAL_SIZE_PX, squares: int = 8) -> np.ndarray:
     return 0.15 + 0.85 * board
 
 
-def bricks(rng: np.random.Generator, size: int = PROCEDURAL_SIZE_PX, rows: int = 8,
-           per_row: int = 4) -> np.ndarray:
+def bricks(
+    rng: np.random.Generator, size: int = PROCEDURAL_SIZE_PX, rows: int = 8, per_row: int = 4
+) -> np.ndarray:
     """Running-bond bricks with mortar, each brick its own shade, plus fine grain."""
     h = size // rows
     w = size // per_row
@@ -83,8 +84,9 @@ def from_file(path: Path) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def make_texture(kind: str, color_rgb: tuple[int, int, int], seed: int,
-                 file: Path | None = None) -> np.ndarray:
+def make_texture(
+    kind: str, color_rgb: tuple[int, int, int], seed: int, file: Path | None = None
+) -> np.ndarray:
     """(N, N, 3) uint8 RGB for a material; gray patterns are tinted by ``color_rgb``."""
     rng = np.random.default_rng(seed)
     if kind == "file":

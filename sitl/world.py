@@ -14,9 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-TextureKind = Literal[
-    "noise", "checker", "bricks", "plain", "brick", "grass", "gravel", "file"
-]
+TextureKind = Literal["noise", "checker", "bricks", "plain", "brick", "grass", "gravel", "file"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +65,8 @@ class Motion:
         if total <= 0.0:
             return 0.0, 0.0
         speed = (
-            float(np.linalg.norm(self.velocity_ne_m_s)) if self.kind == "velocity"
+            float(np.linalg.norm(self.velocity_ne_m_s))
+            if self.kind == "velocity"
             else self.speed_m_s
         )
         s = max(0.0, t_s - self.start_delay_s) * speed
@@ -124,9 +123,16 @@ class Cylinder:
         return self.center_ne_m[0] + dn, self.center_ne_m[1] + de
 
 
-def wall_box(from_ne_m: tuple[float, float], to_ne_m: tuple[float, float], thickness_m: float,
-             height_m: float, material: str, motion: Motion | None = None,
-             base_m: float = 0.0, label: str = "") -> Box:
+def wall_box(
+    from_ne_m: tuple[float, float],
+    to_ne_m: tuple[float, float],
+    thickness_m: float,
+    height_m: float,
+    material: str,
+    motion: Motion | None = None,
+    base_m: float = 0.0,
+    label: str = "",
+) -> Box:
     """A wall along the segment from -> to, as an oriented box."""
     dn, de = to_ne_m[0] - from_ne_m[0], to_ne_m[1] - from_ne_m[1]
     length = math.hypot(dn, de)

@@ -40,8 +40,17 @@ from vision.schema import CONFIG_DIR, read_toml
 WORLDS_DIR = CONFIG_DIR / "worlds"
 TEXTURE_KINDS = ("noise", "checker", "bricks", "plain", "brick", "grass", "gravel", "file")
 SHAPES = ("walls", "boxes", "cylinders")
-_TOP_KEYS = {"name", "description", "start", "goal", "lighting", "ground", "ceiling",
-             "materials", *SHAPES}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "start",
+    "goal",
+    "lighting",
+    "ground",
+    "ceiling",
+    "materials",
+    *SHAPES,
+}
 
 
 class _Reader:
@@ -52,8 +61,11 @@ class _Reader:
             raise ConfigError(f"must be a table; got {table!r}", key=key, source=source)
         for k in table:
             if k not in allowed:
-                raise ConfigError(f"unknown key; allowed here: {', '.join(sorted(allowed))}",
-                                  key=self._join(key, k), source=source)
+                raise ConfigError(
+                    f"unknown key; allowed here: {', '.join(sorted(allowed))}",
+                    key=self._join(key, k),
+                    source=source,
+                )
         self.table, self.key, self.source = table, key, source
 
     @staticmethod
@@ -73,17 +85,33 @@ class _Reader:
             return default
         return self.table[k]
 
-    def number(self, k: str, default: Any = ..., *, ge: float | None = None,
-               gt: float | None = None, le: float | None = None) -> float:
+    def number(
+        self,
+        k: str,
+        default: Any = ...,
+        *,
+        ge: float | None = None,
+        gt: float | None = None,
+        le: float | None = None,
+    ) -> float:
         v = self.raw(k, default)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise self.error(k, f"must be a finite number; got {v!r}")
-        bad = (ge is not None and v < ge) or (gt is not None and v <= gt) or (
-            le is not None and v > le)
+        bad = (
+            (ge is not None and v < ge)
+            or (gt is not None and v <= gt)
+            or (le is not None and v > le)
+        )
         if bad:
-            rng = " and ".join(s for s in (f">= {ge}" if ge is not None else "",
-                                           f"> {gt}" if gt is not None else "",
-                                           f"<= {le}" if le is not None else "") if s)
+            rng = " and ".join(
+                s
+                for s in (
+                    f">= {ge}" if ge is not None else "",
+                    f"> {gt}" if gt is not None else "",
+                    f"<= {le}" if le is not None else "",
+                )
+                if s
+            )
             raise self.error(k, f"must be {rng}; got {v!r}")
         return float(v)
 
@@ -101,19 +129,30 @@ class _Reader:
             raise self.error(k, f"must be one of {', '.join(choices)}; got {v!r}")
         return v
 
-    def vector(self, k: str, n: int, default: Any = ..., *, ge: float | None = None,
-               gt: float | None = None) -> tuple[float, ...]:
+    def vector(
+        self,
+        k: str,
+        n: int,
+        default: Any = ...,
+        *,
+        ge: float | None = None,
+        gt: float | None = None,
+    ) -> tuple[float, ...]:
         v = self.raw(k, default)
-        ok = isinstance(v, list | tuple) and len(v) == n and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in v)
+        ok = (
+            isinstance(v, list | tuple)
+            and len(v) == n
+            and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in v
+            )
+        )
         if not ok:
             raise self.error(k, f"must be a list of {n} finite numbers; got {v!r}")
         if ge is not None and any(x < ge for x in v):
             raise self.error(k, f"every item must be >= {ge}; got {v!r}")
         if gt is not None and any(x <= gt for x in v):
-            raise self.error(k, f"every item must be > {gt} (no negative or zero sizes); "
-                                f"got {v!r}")
+            raise self.error(k, f"every item must be > {gt} (no negative or zero sizes); got {v!r}")
         return tuple(float(x) for x in v)
 
     def sub(self, k: str, allowed: set[str]) -> _Reader:
@@ -121,8 +160,18 @@ class _Reader:
 
 
 def _motion(r: _Reader) -> Motion:
-    r = r.sub("motion", {"kind", "waypoints_ne_m", "speed_m_s", "velocity_ne_m_s",
-                         "duration_s", "loop", "start_delay_s"})
+    r = r.sub(
+        "motion",
+        {
+            "kind",
+            "waypoints_ne_m",
+            "speed_m_s",
+            "velocity_ne_m_s",
+            "duration_s",
+            "loop",
+            "start_delay_s",
+        },
+    )
     kind = r.string("kind", choices=("waypoints", "velocity"))
     loop = r.string("loop", "cycle", choices=("cycle", "pingpong", "none"))
     delay = r.number("start_delay_s", 0.0, ge=0.0)
@@ -132,15 +181,28 @@ def _motion(r: _Reader) -> Motion:
             raise r.error("waypoints_ne_m", "must be a non-empty list of [north, east] offsets")
         waypoints = []
         for i, p in enumerate(pts):
-            ok = isinstance(p, list) and len(p) == 2 and all(
-                isinstance(x, int | float) and not isinstance(x, bool) for x in p)
+            ok = (
+                isinstance(p, list)
+                and len(p) == 2
+                and all(isinstance(x, int | float) and not isinstance(x, bool) for x in p)
+            )
             if not ok:
                 raise r.error(f"waypoints_ne_m[{i}]", f"must be [north, east]; got {p!r}")
             waypoints.append((float(p[0]), float(p[1])))
-        return Motion("waypoints", tuple(waypoints), r.number("speed_m_s", 1.0, gt=0.0),
-                      loop=loop, start_delay_s=delay)
-    return Motion("velocity", velocity_ne_m_s=r.vector("velocity_ne_m_s", 2),
-                  duration_s=r.number("duration_s", gt=0.0), loop=loop, start_delay_s=delay)
+        return Motion(
+            "waypoints",
+            tuple(waypoints),
+            r.number("speed_m_s", 1.0, gt=0.0),
+            loop=loop,
+            start_delay_s=delay,
+        )
+    return Motion(
+        "velocity",
+        velocity_ne_m_s=r.vector("velocity_ne_m_s", 2),
+        duration_s=r.number("duration_s", gt=0.0),
+        loop=loop,
+        start_delay_s=delay,
+    )
 
 
 def _material(name: str, r: _Reader, world_dir: Path) -> Material:
@@ -153,12 +215,18 @@ def _material(name: str, r: _Reader, world_dir: Path) -> Material:
             raise r.error("file", f"texture file not found: {path}")
         file = str(path)
     elif r.has("file"):
-        raise r.error("file", "only used with texture = \"file\"")
+        raise r.error("file", 'only used with texture = "file"')
     color = r.vector("color_rgb", 3, (200, 200, 200), ge=0.0)
     if any(c > 255 for c in color):
         raise r.error("color_rgb", f"every item must be <= 255; got {list(color)}")
-    return Material(name, texture, tuple(int(c) for c in color),
-                    r.number("texture_scale_m", 2.0, gt=0.0), r.integer("seed", 0), file)
+    return Material(
+        name,
+        texture,
+        tuple(int(c) for c in color),
+        r.number("texture_scale_m", 2.0, gt=0.0),
+        r.integer("seed", 0),
+        file,
+    )
 
 
 def parse_world(table: dict, source: str, world_dir: Path | None = None) -> World:
@@ -174,8 +242,9 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
     def material_of(r: _Reader, default: str = "default") -> str:
         m = r.string("material", default)
         if m not in materials:
-            raise r.error("material", f"unknown material {m!r}; defined: "
-                                      f"{', '.join(sorted(materials))}")
+            raise r.error(
+                "material", f"unknown material {m!r}; defined: {', '.join(sorted(materials))}"
+            )
         return m
 
     boxes: list[Box] = []
@@ -188,8 +257,9 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         for i, item in enumerate(items):
             key = f"{shape}[{i}]"
             if shape == "walls":
-                r = _Reader(item, key, source, common | {"from_ne_m", "to_ne_m", "thickness_m",
-                                                         "height_m"})
+                r = _Reader(
+                    item, key, source, common | {"from_ne_m", "to_ne_m", "thickness_m", "height_m"}
+                )
             elif shape == "boxes":
                 r = _Reader(item, key, source, common | {"center_ne_m", "size_m", "yaw_deg"})
             else:
@@ -201,17 +271,42 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
                 a, b = r.vector("from_ne_m", 2), r.vector("to_ne_m", 2)
                 if a == b:
                     raise r.error("to_ne_m", "a wall needs two different end points")
-                boxes.append(wall_box(a, b, r.number("thickness_m", 0.2, gt=0.0),
-                                      r.number("height_m", gt=0.0), material_of(r), motion,
-                                      base, label))
+                boxes.append(
+                    wall_box(
+                        a,
+                        b,
+                        r.number("thickness_m", 0.2, gt=0.0),
+                        r.number("height_m", gt=0.0),
+                        material_of(r),
+                        motion,
+                        base,
+                        label,
+                    )
+                )
             elif shape == "boxes":
-                boxes.append(Box(r.vector("center_ne_m", 2), r.vector("size_m", 3, gt=0.0),
-                                 r.number("yaw_deg", 0.0), base, material_of(r), motion, label))
+                boxes.append(
+                    Box(
+                        r.vector("center_ne_m", 2),
+                        r.vector("size_m", 3, gt=0.0),
+                        r.number("yaw_deg", 0.0),
+                        base,
+                        material_of(r),
+                        motion,
+                        label,
+                    )
+                )
             else:
-                cylinders.append(Cylinder(r.vector("center_ne_m", 2),
-                                          r.number("radius_m", gt=0.0),
-                                          r.number("height_m", gt=0.0), base, material_of(r),
-                                          motion, label))
+                cylinders.append(
+                    Cylinder(
+                        r.vector("center_ne_m", 2),
+                        r.number("radius_m", gt=0.0),
+                        r.number("height_m", gt=0.0),
+                        base,
+                        material_of(r),
+                        motion,
+                        label,
+                    )
+                )
 
     ground_material = "default"
     if top.has("ground"):
@@ -227,49 +322,62 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         direction = lr.vector("direction_ned", 3, lighting.direction_ned)
         if math.hypot(*direction) == 0:
             raise lr.error("direction_ned", "must not be the zero vector")
-        lighting = Lighting(lr.number("ambient", lighting.ambient, ge=0.0, le=2.0),
-                            lr.number("directional", lighting.directional, ge=0.0, le=2.0),
-                            direction,
-                            tuple(int(c) for c in lr.vector("sky_rgb", 3, lighting.sky_rgb,
-                                                            ge=0.0)))
+        lighting = Lighting(
+            lr.number("ambient", lighting.ambient, ge=0.0, le=2.0),
+            lr.number("directional", lighting.directional, ge=0.0, le=2.0),
+            direction,
+            tuple(int(c) for c in lr.vector("sky_rgb", 3, lighting.sky_rgb, ge=0.0)),
+        )
     start = Start()
     if top.has("start"):
         sr = top.sub("start", {"position_ned_m", "yaw_deg"})
-        start = Start(sr.vector("position_ned_m", 3, start.position_ned_m),
-                      sr.number("yaw_deg", 0.0))
+        start = Start(
+            sr.vector("position_ned_m", 3, start.position_ned_m), sr.number("yaw_deg", 0.0)
+        )
     goal = None
     if top.has("goal"):
         gr = top.sub("goal", {"center_ne_m", "radius_m"})
         goal = Goal(gr.vector("center_ne_m", 2), gr.number("radius_m", 1.5, gt=0.0))
 
     name = top.string("name")
-    return World(name=name, description=top.string("description", ""), materials=materials,
-                 boxes=tuple(boxes), cylinders=tuple(cylinders), ground_material=ground_material,
-                 ceiling_height_m=ceiling_h, ceiling_material=ceiling_mat, lighting=lighting,
-                 start=start, goal=goal, source=source,
-                 extent_ne_m=_extent(boxes, cylinders, start, goal))
+    return World(
+        name=name,
+        description=top.string("description", ""),
+        materials=materials,
+        boxes=tuple(boxes),
+        cylinders=tuple(cylinders),
+        ground_material=ground_material,
+        ceiling_height_m=ceiling_h,
+        ceiling_material=ceiling_mat,
+        lighting=lighting,
+        start=start,
+        goal=goal,
+        source=source,
+        extent_ne_m=_extent(boxes, cylinders, start, goal),
+    )
 
 
 def _extent(boxes, cylinders, start: Start, goal: Goal | None):
+    """(north range, east range) covering everything, moving obstacles' paths included."""
     ns, es = [start.position_ned_m[0]], [start.position_ned_m[1]]
     if goal is not None:
         ns.append(goal.center_ne_m[0])
         es.append(goal.center_ne_m[1])
-    for b in boxes:
-        reach = 0.5 * math.hypot(b.size_m[0], b.size_m[1])
-        pts = [b.center_ne_m]
-        if b.motion is not None:
-            pts += [b.center_at(t) for t in range(0, 120, 2)]
-        for n, e in pts:
-            ns += [n - reach, n + reach]
-            es += [e - reach, e + reach]
-    for c in cylinders:
-        pts = [c.center_ne_m]
-        if c.motion is not None:
-            pts += [c.center_at(t) for t in range(0, 120, 2)]
-        for n, e in pts:
-            ns += [n - c.radius_m, n + c.radius_m]
-            es += [e - c.radius_m, e + c.radius_m]
+    for o in (*boxes, *cylinders):
+        centres = [o.center_ne_m]
+        if o.motion is not None:
+            centres += [o.center_at(0.5 * t) for t in range(240)]
+        if isinstance(o, Box):
+            c, s = math.cos(math.radians(o.yaw_deg)), math.sin(math.radians(o.yaw_deg))
+            hl, hw = o.size_m[0] / 2, o.size_m[1] / 2
+            corners = [
+                (i * hl * c - j * hw * s, i * hl * s + j * hw * c) for i in (-1, 1) for j in (-1, 1)
+            ]
+        else:
+            corners = [(-o.radius_m, -o.radius_m), (o.radius_m, o.radius_m)]
+        for cn, ce in centres:
+            ns += [cn + dn for dn, _ in corners]
+            es += [ce + de for _, de in corners]
     margin = 3.0
     return ((min(ns) - margin, max(ns) + margin), (min(es) - margin, max(es) + margin))
 
@@ -288,6 +396,8 @@ def load_world(name_or_path: str) -> World:
     """A built-in world by name (config/worlds/NAME.toml) or a world file by path."""
     path = world_path(name_or_path)
     if not path.is_file() and "/" not in name_or_path and not name_or_path.endswith(".toml"):
-        raise ConfigError(f"no built-in world {name_or_path!r}; built-in: "
-                          f"{', '.join(builtin_world_names())}", source=str(path))
+        raise ConfigError(
+            f"no built-in world {name_or_path!r}; built-in: {', '.join(builtin_world_names())}",
+            source=str(path),
+        )
     return parse_world(read_toml(path), str(path), path.parent)

@@ -38,3 +38,52 @@ def test_config_error_is_a_clean_message(tmp_path):
     )
     assert res.returncode == 2
     assert "camera.hfov_deg" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_world_preview_writes_view_and_map(tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "companion.cli",
+            "world",
+            "preview",
+            "turn_corridor",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
+    import cv2
+
+    view = cv2.imread(str(tmp_path / "turn_corridor_view.png"))
+    top = cv2.imread(str(tmp_path / "turn_corridor_map.png"))
+    assert view.shape == (400, 640, 3) and view.std() > 5
+    assert top is not None and top.shape[0] > 200
+    assert "turn_corridor_map.png" in out
+
+
+def test_world_list_names_every_builtin_world():
+    out = subprocess.run(
+        [sys.executable, "-m", "companion.cli", "world", "list"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
+    for name in ("maze", "pillars", "dynamic", "dark_room", "zigzag"):
+        assert name in out
+
+
+def test_bench_render_prints_every_world():
+    out = subprocess.run(
+        [sys.executable, "-m", "companion.cli", "bench", "render", "--frames", "4"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
+    assert "straight_corridor" in out and "ms/frame" in out

@@ -160,18 +160,20 @@ def from_table(
     source: str,
     prefix: str = "",
     base: S | None = None,
+    ignore: tuple[str, ...] = (),
 ) -> S:
     """Build section ``cls`` from a parsed TOML ``table``.
 
     Keys absent from ``table`` take their value from ``base`` (or the field default). Errors
-    name ``source`` and the full dotted key under ``prefix``.
+    name ``source`` and the full dotted key under ``prefix``. Top-level keys in ``ignore``
+    belong to another schema sharing the file and are skipped.
     """
     if not isinstance(table, Mapping):
         raise ConfigError(f"must be a table; got {table!r}", key=prefix, source=source)
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in table:
-        if key not in fields:
+        if key not in fields and key not in ignore:
             allowed = ", ".join(sorted(fields))
             where = f"{prefix}.{key}" if prefix else key
             raise ConfigError(f"unknown key; allowed here: {allowed}", key=where, source=source)
