@@ -9,22 +9,17 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import skimage.data
 
-from vision.errors import BeesightError
+from sitl.textures import PHOTO_TEXTURES, TextureError, photo
 from vision.types import BodyRates, CameraIntrinsics
-
-PHOTO_TEXTURES = ("brick", "grass", "gravel")
 
 
 def photo_texture(name: str, size_wh: tuple[int, int] = (320, 200)) -> np.ndarray:
     """(H, W) uint8 gray texture ``name`` from scikit-image, resampled to ``size_wh``."""
     if name not in PHOTO_TEXTURES:
-        raise BeesightError(f"unknown photo texture {name!r}; choose from {PHOTO_TEXTURES}")
-    tex = getattr(skimage.data, name)()
-    if tex.ndim == 3:
-        tex = cv2.cvtColor(tex, cv2.COLOR_RGB2GRAY)
-    return cv2.resize(tex, size_wh, interpolation=cv2.INTER_AREA)
+        raise TextureError(f"unknown photo texture {name!r}; choose from {PHOTO_TEXTURES}")
+    gray = np.round(photo(name) * 255.0).astype(np.uint8)
+    return cv2.resize(gray, size_wh, interpolation=cv2.INTER_AREA)
 
 
 def _warp(image: np.ndarray, matrix: np.ndarray) -> np.ndarray:
