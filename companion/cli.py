@@ -53,6 +53,54 @@ def _world_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sitl(args: argparse.Namespace) -> int:
+    import signal
+    import time
+    from pathlib import Path
+
+    from sitl.config import load_sim_config
+    from sitl.runner import SitlRunner
+    from sitl.world_file import load_world
+
+    cfg = load_sim_config(args.config)
+    world = load_world(args.world or cfg.sitl.world)
+    out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
+    urls = [
+        u
+        for u in (
+            args.udp if args.udp is not None else cfg.sitl.mavlink_udp,
+            args.tcp if args.tcp is not None else cfg.sitl.mavlink_tcp,
+        )
+        if u
+    ]
+    urls += args.udpout or []
+    runner = SitlRunner(world, cfg, out / "sitl.tlog", urls)
+    stop = {"flag": False}
+
+    def on_signal(signum, _frame):
+        stop["flag"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    mode = "lockstep" if args.lockstep else f"real time x{args.speedup:g}"
+    print(
+        f"beesight sitl: world {world.name}, {mode}; MAVLink on {', '.join(urls)}; "
+        f"tlog {out / 'sitl.tlog'}",
+        flush=True,
+    )
+    try:
+        why = runner.run(args.duration, args.speedup, args.lockstep, lambda: stop["flag"])
+    finally:
+        runner.close()
+    c = runner.server.counters
+    print(
+        f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "
+        f"malformed {c['bad_data'] + c['decode_error']}",
+        flush=True,
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beesight",
@@ -77,6 +125,22 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--config", help="TOML file overriding config/default.toml")
     br.add_argument("--frames", type=int, default=200)
     br.set_defaults(func=_bench_render)
+
+    st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
+    st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")
+    st.add_argument("--config", help="TOML file overriding config/default.toml")
+    st.add_argument("--udp", help="UDP endpoint, e.g. udpin:127.0.0.1:14550 ('' disables)")
+    st.add_argument("--tcp", help="TCP endpoint, e.g. tcpin:127.0.0.1:5760 ('' disables)")
+    st.add_argument(
+        "--udpout",
+        action="append",
+        help="also push to a listening GCS, e.g. udpout:127.0.0.1:14551",
+    )
+    st.add_argument("--speedup", type=float, default=1.0, help="real-time factor")
+    st.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows")
+    st.add_argument("--duration", type=float, help="simulated seconds, then exit")
+    st.add_argument("--out", help="folder for sitl.tlog (default runs/sitl-TIMESTAMP)")
+    st.set_defaults(func=_sitl)
 
     world = sub.add_parser("world", help="SITL worlds")
     world_sub = world.add_subparsers(dest="world", required=True)

@@ -26,10 +26,33 @@ class SimCameraConfig(Section):
 
 
 @dataclass(frozen=True)
+class WindConfig(Section):
+    mean_ned_m_s: tuple[float, ...] = setting((0.0, 0.0, 0.0), ge=-30.0, le=30.0, length=3)
+    gust_std_m_s: float = setting(0.0, ge=0.0, le=15.0, help="seeded gusts, per axis")
+    gust_time_constant_s: float = setting(2.0, gt=0.0, le=60.0)
+
+
+@dataclass(frozen=True)
 class SitlConfig(Section):
     world: str = setting("straight_corridor", help="config/worlds/NAME.toml or a path")
     seed: int = setting(0, ge=0, le=2**63 - 1)
+    physics_hz: float = setting(400.0, ge=400.0, le=4000.0)
+    control_hz: float = setting(200.0, ge=50.0, le=4000.0, help="flight controller rate")
+    autopilot_hz: float = setting(100.0, ge=10.0, le=1000.0, help="mode logic, telemetry")
+    ready_after_s: float = setting(
+        2.0, ge=0.0, le=120.0, help="time to a position estimate (arming allowed)"
+    )
+    mavlink_udp: str = setting("udpin:127.0.0.1:14550", help="'' to disable")
+    mavlink_tcp: str = setting("tcpin:127.0.0.1:5760", help="'' to disable")
     camera: SimCameraConfig = setting(SimCameraConfig())
+    wind: WindConfig = setting(WindConfig())
+
+    def validate(self) -> None:
+        ratio = self.physics_hz / self.control_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"physics_hz ({self.physics_hz}) must be a multiple of it", key="control_hz"
+            )
 
 
 @dataclass(frozen=True)

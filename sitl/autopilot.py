@@ -1,0 +1,518 @@
+"""A simulated ArduCopter for the subset of MAVLink a companion computer uses.
+
+No sockets here (see :mod:`sitl.mavlink_server`): ``handle(msg)`` takes decoded pymavlink
+messages, ``tick()`` runs the flight logic at the simulation time, and both leave messages to
+send in ``outbox``. Behaviour follows ArduCopter: custom modes, arming checks, GUIDED takeoff,
+SET_POSITION_TARGET_LOCAL_NED frames and type masks, the 3 s GUID_TIMEOUT on velocity targets,
+auto-disarm 10 s after arming without a takeoff, COMMAND_ACK results.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from companion.mavlink import mavlink
+from sitl.flight_controller import FlightTarget
+from sitl.frames import body_to_world_yaw_only
+from sitl.vehicle import IDLE, SimVehicle
+
+COPTER_MODES = {
+    "STABILIZE": 0,
+    "ACRO": 1,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "CIRCLE": 7,
+    "LAND": 9,
+    "DRIFT": 11,
+    "SPORT": 13,
+    "FLIP": 14,
+    "AUTOTUNE": 15,
+    "POSHOLD": 16,
+    "BRAKE": 17,
+}
+MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
+SUPPORTED_MODES = {0, 2, 4, 5, 6, 9, 16, 17}
+ARMABLE_MODES = {0, 2, 4, 5, 16}
+HOLD_MODES = {0, 2, 5, 16, 17}  # without RC input these hold position
+
+GUID_TIMEOUT_S = 3.0
+DISARM_DELAY_S = 10.0
+LAND_SPEED_M_S = 0.5
+FORCE_MAGIC = 21196
+MAX_SETPOINT_SPEED_M_S = 30.0
+MAX_SETPOINT_OFFSET_M = 10_000.0
+
+MASK_POS_IGNORE = 0x007
+MASK_VEL_IGNORE = 0x038
+MASK_ACC_IGNORE = 0x1C0
+MASK_YAW_IGNORE = 0x400
+MASK_YAW_RATE_IGNORE = 0x800
+GUIDED_FRAMES = (
+    mavlink.MAV_FRAME_LOCAL_NED,
+    mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+    mavlink.MAV_FRAME_BODY_NED,
+    mavlink.MAV_FRAME_BODY_OFFSET_NED,
+)
+
+DEFAULT_INTERVALS_S = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.25,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.25,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.25,
+}
+STREAMS = {  # REQUEST_DATA_STREAM ids -> messages
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS,),
+    mavlink.MAV_DATA_STREAM_POSITION: (
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    ),
+    mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),
+}
+
+
+@dataclass
+class GuidedTarget:
+    target: FlightTarget
+    received_s: float
+    is_velocity: bool
+
+
+class SimAutopilot:
+    def __init__(
+        self,
+        vehicle: SimVehicle,
+        system_id: int = 1,
+        component_id: int = 1,
+        ready_after_s: float = 2.0,
+    ) -> None:
+        self.vehicle = vehicle
+        self.system_id = system_id
+        self.component_id = component_id
+        self.ready_after_s = ready_after_s
+        self.mav = mavlink.MAVLink(None, system_id, component_id)
+        self.mode = COPTER_MODES["STABILIZE"]
+        self.armed = False
+        self.armed_at_s = 0.0
+        self.flying = False
+        self.takeoff_alt_m: float | None = None
+        self.guided: GuidedTarget | None = None
+        self.hold_ned_m: tuple[float, float, float] | None = None
+        self.hold_yaw_rad = vehicle.state.yaw_rad
+        self.home_ned_m = vehicle.state.position_ned_m
+        self.landed_since_s: float | None = None
+        self.intervals_s = dict(DEFAULT_INTERVALS_S)
+        self._next_send_s: dict[int, float] = {}
+        self.outbox: list = []
+        self.counters: Counter[str] = Counter()
+
+    # ----------------------------------------------------------------- helpers
+    @property
+    def now_s(self) -> float:
+        return self.vehicle.time_s
+
+    @property
+    def ready(self) -> bool:
+        return self.now_s >= self.ready_after_s
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        self.outbox.append(self.mav.statustext_encode(severity, text[:50].encode()))
+
+    def _ack(self, command: int, result: int) -> None:
+        self.outbox.append(self.mav.command_ack_encode(command, result))
+        self.counters[f"ack_{result}"] += 1
+
+    def _for_me(self, msg) -> bool:
+        target = getattr(msg, "target_system", 0)
+        return target in (0, self.system_id)
+
+    def _hold_here(self) -> None:
+        s = self.vehicle.state
+        self.hold_ned_m = s.position_ned_m
+        self.hold_yaw_rad = s.yaw_rad
+        self.guided = None
+
+    # ----------------------------------------------------------------- modes, arming
+    def set_mode(self, custom_mode: int) -> int:
+        if custom_mode not in SUPPORTED_MODES:
+            self.statustext(
+                f"Mode change to {MODE_NAMES.get(custom_mode, custom_mode)} failed",
+                mavlink.MAV_SEVERITY_WARNING,
+            )
+            return mavlink.MAV_RESULT_FAILED
+        if custom_mode != self.mode:
+            self.mode = custom_mode
+            self._hold_here()
+            if custom_mode == COPTER_MODES["LAND"]:
+                self.takeoff_alt_m = None
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def arm(self, force: bool) -> int:
+        if self.armed:
+            return mavlink.MAV_RESULT_ACCEPTED
+        if not force:
+            if not self.ready:
+                self.statustext("PreArm: Need Position Estimate", mavlink.MAV_SEVERITY_CRITICAL)
+                return mavlink.MAV_RESULT_FAILED
+            if self.mode not in ARMABLE_MODES:
+                self.statustext(
+                    f"Arm: Mode not armable ({MODE_NAMES[self.mode]})",
+                    mavlink.MAV_SEVERITY_CRITICAL,
+                )
+                return mavlink.MAV_RESULT_FAILED
+        self.armed = True
+        self.armed_at_s = self.now_s
+        self.flying = False
+        self.statustext("Arming motors")
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def disarm(self, force: bool, reason: str = "") -> int:
+        if not self.armed:
+            return mavlink.MAV_RESULT_ACCEPTED
+        if self.flying and not force:
+            self.statustext("Disarm refused: flying", mavlink.MAV_SEVERITY_WARNING)
+            return mavlink.MAV_RESULT_DENIED
+        self.armed = False
+        self.flying = False
+        self.takeoff_alt_m = None
+        self.guided = None
+        self.statustext(f"Disarming motors{': ' + reason if reason else ''}")
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def takeoff(self, alt_m: float) -> int:
+        if self.mode != COPTER_MODES["GUIDED"] or not self.armed or self.flying:
+            return mavlink.MAV_RESULT_FAILED
+        if not (math.isfinite(alt_m) and 0.2 <= alt_m <= 100.0):
+            return mavlink.MAV_RESULT_DENIED
+        s = self.vehicle.state
+        self.takeoff_alt_m = alt_m
+        self.flying = True
+        self.guided = None
+        self.hold_ned_m = (s.position_ned_m[0], s.position_ned_m[1], self.home_ned_m[2] - alt_m)
+        self.hold_yaw_rad = s.yaw_rad
+        self.statustext(f"Takeoff to {alt_m:.1f} m")
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    # ----------------------------------------------------------------- messages in
+    def handle(self, msg) -> None:
+        kind = msg.get_type()
+        self.counters[f"rx_{kind}"] += 1
+        if kind == "HEARTBEAT":
+            return
+        if not self._for_me(msg):
+            self.counters["not_for_me"] += 1
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(msg)
+        elif kind == "SET_MODE":
+            if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                result = mavlink.MAV_RESULT_UNSUPPORTED
+            else:
+                result = self.set_mode(int(msg.custom_mode))
+            self._ack(mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._position_target(msg)
+        elif kind == "REQUEST_DATA_STREAM":
+            rate = msg.req_message_rate if msg.start_stop else 0
+            ids = (
+                STREAMS.get(msg.req_stream_id, ())
+                if msg.req_stream_id
+                else tuple(i for v in STREAMS.values() for i in v)
+            )
+            for i in ids:
+                self._set_interval(i, 1.0 / rate if rate > 0 else None)
+        else:
+            self.counters["ignored"] += 1
+
+    def _set_interval(self, msg_id: int, interval_s: float | None) -> None:
+        if interval_s is None:
+            self.intervals_s.pop(msg_id, None)
+        else:
+            self.intervals_s[msg_id] = interval_s
+            self._next_send_s[msg_id] = self.now_s
+
+    def _command(self, msg) -> None:
+        cmd = int(msg.command)
+        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        p7 = msg.param7 if msg.get_type() == "COMMAND_LONG" else float(msg.z)
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = abs(p[1] - FORCE_MAGIC) < 0.5
+            if p[0] == 1.0:
+                result = self.arm(force)
+            elif p[0] == 0.0:
+                result = self.disarm(force)
+            else:
+                result = mavlink.MAV_RESULT_DENIED
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                result = mavlink.MAV_RESULT_UNSUPPORTED
+            else:
+                result = self.set_mode(int(p[1]))
+        elif cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            result = self.takeoff(float(p7))
+        elif cmd == mavlink.MAV_CMD_NAV_LAND:
+            result = self.set_mode(COPTER_MODES["LAND"])
+        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval_us = int(p[0]), p[1]
+            if msg_id not in DEFAULT_INTERVALS_S:
+                result = mavlink.MAV_RESULT_FAILED
+            else:
+                if interval_us < 0:
+                    self._set_interval(msg_id, None)
+                elif interval_us == 0:
+                    self._set_interval(msg_id, DEFAULT_INTERVALS_S[msg_id])
+                else:
+                    self._set_interval(msg_id, max(interval_us * 1e-6, 0.002))
+                result = mavlink.MAV_RESULT_ACCEPTED
+        elif cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0])
+            interval = self.intervals_s.get(msg_id)
+            self.outbox.append(
+                self.mav.message_interval_encode(msg_id, int(interval * 1e6) if interval else -1)
+            )
+            result = mavlink.MAV_RESULT_ACCEPTED
+        elif cmd in (
+            mavlink.MAV_CMD_REQUEST_MESSAGE,
+            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        ):
+            msg_id = (
+                int(p[0])
+                if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE
+                else mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            )
+            out = self._message(msg_id)
+            if out is None:
+                result = mavlink.MAV_RESULT_FAILED
+            else:
+                self.outbox.append(out)
+                result = mavlink.MAV_RESULT_ACCEPTED
+        else:
+            result = mavlink.MAV_RESULT_UNSUPPORTED
+        self._ack(cmd, result)
+
+    def _stop(self, why: str) -> None:
+        """As ArduCopter does with a setpoint it cannot use: stop and hold."""
+        self.counters[f"setpoint_{why}"] += 1
+        if self.flying:
+            self._hold_here()
+
+    def _position_target(self, msg) -> None:
+        if self.mode != COPTER_MODES["GUIDED"]:
+            self.counters["setpoint_not_guided"] += 1
+            return
+        if not self.armed or not self.flying or self.takeoff_alt_m is not None:
+            self.counters["setpoint_not_flying"] += 1
+            return
+        frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
+        if frame not in GUIDED_FRAMES:
+            return self._stop("bad_frame")
+        use_pos = (mask & MASK_POS_IGNORE) != MASK_POS_IGNORE
+        use_vel = (mask & MASK_VEL_IGNORE) != MASK_VEL_IGNORE
+        use_acc = (mask & MASK_ACC_IGNORE) != MASK_ACC_IGNORE
+        use_yaw = not mask & MASK_YAW_IGNORE
+        use_yaw_rate = not mask & MASK_YAW_RATE_IGNORE
+        if use_acc or not (use_pos or use_vel):
+            return self._stop("unsupported_mask")
+        values = []
+        if use_pos:
+            values += [msg.x, msg.y, msg.z]
+        if use_vel:
+            values += [msg.vx, msg.vy, msg.vz]
+        if use_yaw:
+            values.append(msg.yaw)
+        if use_yaw_rate:
+            values.append(msg.yaw_rate)
+        if not all(math.isfinite(v) for v in values):
+            return self._stop("nan")
+        if use_vel and math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) > MAX_SETPOINT_SPEED_M_S:
+            return self._stop("absurd")
+        if use_pos and max(abs(msg.x), abs(msg.y), abs(msg.z)) > MAX_SETPOINT_OFFSET_M:
+            return self._stop("absurd")
+        s = self.vehicle.state
+        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+        yaw = s.yaw_rad
+        yaw_kw: dict = {"yaw_mode": "travel"}
+        if use_yaw:
+            yaw_kw = {"yaw_mode": "hold", "yaw_rad": msg.yaw}
+        elif use_yaw_rate:
+            yaw_kw = (
+                {"yaw_mode": "hold", "yaw_rad": yaw}
+                if msg.yaw_rate == 0.0
+                else {"yaw_mode": "rate", "yaw_rate_rad_s": msg.yaw_rate}
+            )
+        if use_pos:
+            if frame == mavlink.MAV_FRAME_LOCAL_NED:
+                h = self.home_ned_m
+                pos = (h[0] + msg.x, h[1] + msg.y, h[2] + msg.z)
+            else:
+                dn, de = body_to_world_yaw_only(msg.x, msg.y, yaw) if body else (msg.x, msg.y)
+                pn, pe, pd = s.position_ned_m
+                pos = (pn + dn, pe + de, pd + msg.z)
+            target = FlightTarget("position", position_ned_m=pos, **yaw_kw)
+            self.guided = GuidedTarget(target, self.now_s, is_velocity=False)
+        else:
+            vn, ve = body_to_world_yaw_only(msg.vx, msg.vy, yaw) if body else (msg.vx, msg.vy)
+            target = FlightTarget("velocity", velocity_ned_m_s=(vn, ve, msg.vz), **yaw_kw)
+            self.guided = GuidedTarget(target, self.now_s, is_velocity=True)
+        self.hold_ned_m = None
+        self.counters["setpoint_accepted"] += 1
+
+    # ----------------------------------------------------------------- flight logic
+    def tick(self) -> None:
+        """Run the flight logic at the vehicle's current time and queue due telemetry."""
+        s = self.vehicle.state
+        now = self.now_s
+        if self.armed and not self.flying and now - self.armed_at_s > DISARM_DELAY_S:
+            self.disarm(force=True, reason="auto disarm (no takeoff)")
+        if self.flying and self.takeoff_alt_m is not None:
+            if s.height_m >= (self.home_ned_m[2] * -1) + self.takeoff_alt_m - 0.1:
+                self.takeoff_alt_m = None
+                self.statustext("Takeoff complete")
+        if self.flying and self.mode == COPTER_MODES["LAND"] and s.on_ground:
+            if self.landed_since_s is None:
+                self.landed_since_s = now
+            elif now - self.landed_since_s > 1.0:
+                self.disarm(force=True, reason="landed")
+        else:
+            self.landed_since_s = None
+        if (
+            self.guided is not None
+            and self.guided.is_velocity
+            and now - self.guided.received_s > GUID_TIMEOUT_S
+        ):
+            self.counters["guided_timeout"] += 1
+            self._hold_here()
+        self.vehicle.target = self._flight_target(s)
+        self._telemetry(now)
+
+    def _flight_target(self, s) -> FlightTarget:
+        if not self.armed or not self.flying:
+            return IDLE
+        pn, pe, pd = s.position_ned_m
+        if self.mode == COPTER_MODES["LAND"]:
+            hold = self.hold_ned_m or s.position_ned_m
+            vn = 1.0 * (hold[0] - pn)
+            ve = 1.0 * (hold[1] - pe)
+            return FlightTarget(
+                "velocity",
+                velocity_ned_m_s=(vn, ve, LAND_SPEED_M_S),
+                yaw_mode="hold",
+                yaw_rad=self.hold_yaw_rad,
+            )
+        if self.mode == COPTER_MODES["RTL"]:
+            h = self.home_ned_m
+            if math.hypot(h[0] - pn, h[1] - pe) < 0.5:
+                self.set_mode(COPTER_MODES["LAND"])
+            return FlightTarget(
+                "position", position_ned_m=(h[0], h[1], pd), yaw_mode="hold", yaw_rad=s.yaw_rad
+            )
+        if self.mode == COPTER_MODES["GUIDED"] and self.guided is not None:
+            return self.guided.target
+        if self.hold_ned_m is None:
+            self._hold_here()
+        return FlightTarget(
+            "position", position_ned_m=self.hold_ned_m, yaw_mode="hold", yaw_rad=self.hold_yaw_rad
+        )
+
+    # ----------------------------------------------------------------- messages out
+    def _telemetry(self, now: float) -> None:
+        for msg_id, interval in self.intervals_s.items():
+            due = self._next_send_s.get(msg_id, now)
+            if now + 1e-9 >= due:
+                out = self._message(msg_id)
+                if out is not None:
+                    self.outbox.append(out)
+                self._next_send_s[msg_id] = max(due + interval, now)
+
+    def heartbeat(self):
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode in (4, 5, 6, 16, 17):
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        status = mavlink.MAV_STATE_ACTIVE if self.flying else mavlink.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
+        )
+
+    def _message(self, msg_id: int):
+        s = self.vehicle.state
+        t_ms = int(self.now_s * 1000) & 0xFFFFFFFF
+        h = self.home_ned_m
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            p, q, r = s.rates_body_rad_s
+            return self.mav.attitude_encode(t_ms, s.roll_rad, s.pitch_rad, s.yaw_rad, p, q, r)
+        if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            if not self.ready:
+                return None  # no position estimate yet
+            (n, e, d), (vn, ve, vd) = s.position_ned_m, s.velocity_ned_m_s
+            return self.mav.local_position_ned_encode(
+                t_ms, n - h[0], e - h[1], d - h[2], vn, ve, vd
+            )
+        if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            if not self.ready:
+                return None
+            vn, ve, vd = s.velocity_ned_m_s
+            hdg = int(math.degrees(s.yaw_rad) % 360 * 100)
+            return self.mav.global_position_int_encode(
+                t_ms,
+                int(s.lat_deg * 1e7),
+                int(s.lon_deg * 1e7),
+                int((584.0 + s.height_m) * 1000),
+                int(s.height_m * 1000),
+                int(vn * 100),
+                int(ve * 100),
+                int(vd * 100),
+                hdg,
+            )
+        if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = (
+                mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+                | mavlink.MAV_SYS_STATUS_AHRS
+            )
+            health = sensors if self.ready else sensors & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+            return self.mav.sys_status_encode(
+                sensors,
+                sensors,
+                health,
+                250,
+                12600,
+                1000,
+                90,
+                0,
+                self.counters["bad_data"] & 0xFFFF,
+                0,
+                0,
+                0,
+                0,
+            )
+        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (
+                mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            )
+            return self.mav.autopilot_version_encode(
+                caps,
+                (4 << 24) | (7 << 16) | (0 << 8) | 255,
+                0,
+                0,
+                0,
+                [0] * 8,
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
+                self.system_id,
+                [0] * 18,
+            )
+        return None

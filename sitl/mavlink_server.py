@@ -1,0 +1,108 @@
+"""The simulated autopilot's MAVLink endpoints: real UDP and TCP sockets via pymavlink, a
+.tlog of all traffic, and counting of everything malformed or hostile.
+
+Connection strings as pymavlink's: ``udpin:127.0.0.1:14550`` (clients send first, replies
+go to the last sender), ``tcpin:127.0.0.1:5760`` (one client at a time), ``udpout:HOST:PORT``
+(push to a listening GCS). Loopback by default.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from collections import Counter
+from pathlib import Path
+
+from companion.mavlink import mavutil
+from sitl.autopilot import SimAutopilot
+
+log = logging.getLogger("beesight.sitl.mavlink")
+
+TLOG_EPOCH_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: sim time 0 in the .tlog
+
+
+class TlogWriter:
+    """pymavlink's .tlog format: per message an 8-byte big-endian microsecond timestamp and
+    the raw packet. Timestamps come from the simulation clock, so a run's log repeats."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self.path = path
+
+    def write(self, t_s: float, packet: bytes) -> None:
+        self._fh.write(struct.pack(">Q", TLOG_EPOCH_US + int(t_s * 1e6)) + packet)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+class MavlinkServer:
+    def __init__(
+        self, autopilot: SimAutopilot, urls: list[str], tlog_path: Path | None = None
+    ) -> None:
+        self.autopilot = autopilot
+        self.counters: Counter[str] = Counter()
+        self.links = []
+        for url in urls:
+            conn = mavutil.mavlink_connection(
+                url,
+                source_system=autopilot.system_id,
+                source_component=autopilot.component_id,
+                input=url.startswith(("udpin", "tcpin")),
+            )
+            conn.mav.robust_parsing = True
+            self.links.append(conn)
+        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+
+    def poll(self) -> int:
+        """Read everything waiting on every socket into the autopilot; returns messages."""
+        n = 0
+        ap = self.autopilot
+        for conn in self.links:
+            for _ in range(1000):  # bounded: a flood cannot starve the simulation
+                try:
+                    msg = conn.recv_msg()
+                except Exception as exc:  # pymavlink raises on some malformed frames
+                    self.counters["decode_error"] += 1
+                    ap.counters["bad_data"] += 1
+                    log.debug("malformed input on %s: %s", conn.address, exc)
+                    continue
+                if msg is None:
+                    break
+                if msg.get_type() == "BAD_DATA":
+                    self.counters["bad_data"] += 1
+                    ap.counters["bad_data"] += 1
+                    continue
+                n += 1
+                if self.tlog is not None:
+                    self.tlog.write(ap.now_s, msg.get_msgbuf())
+                try:
+                    ap.handle(msg)
+                except Exception:  # a message we mishandle must never stop the vehicle
+                    self.counters["handler_error"] += 1
+                    log.exception("error handling %s", msg.get_type())
+        return n
+
+    def flush(self) -> None:
+        """Send the autopilot's outbox to every connected client."""
+        ap = self.autopilot
+        out, ap.outbox = ap.outbox, []
+        for msg in out:
+            packet = b""
+            for conn in self.links:
+                packet = msg.pack(conn.mav)
+                try:
+                    conn.write(packet)
+                except OSError as exc:
+                    self.counters["send_error"] += 1
+                    log.debug("send failed on %s: %s", conn.address, exc)
+            if self.tlog is not None and packet:
+                self.tlog.write(ap.now_s, packet)
+            self.counters["sent"] += 1
+
+    def close(self) -> None:
+        for conn in self.links:
+            conn.close()
+        if self.tlog is not None:
+            self.tlog.close()
