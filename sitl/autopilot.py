@@ -369,10 +369,13 @@ class SimAutopilot:
         now = self.now_s
         if self.armed and not self.flying and now - self.armed_at_s > DISARM_DELAY_S:
             self.disarm(force=True, reason="auto disarm (no takeoff)")
-        if self.flying and self.takeoff_alt_m is not None:
-            if s.height_m >= (self.home_ned_m[2] * -1) + self.takeoff_alt_m - 0.1:
-                self.takeoff_alt_m = None
-                self.statustext("Takeoff complete")
+        takeoff_done = (
+            self.takeoff_alt_m is not None
+            and s.height_m >= -self.home_ned_m[2] + self.takeoff_alt_m - 0.1
+        )
+        if self.flying and takeoff_done:
+            self.takeoff_alt_m = None
+            self.statustext("Takeoff complete")
         if self.flying and self.mode == COPTER_MODES["LAND"] and s.on_ground:
             if self.landed_since_s is None:
                 self.landed_since_s = now

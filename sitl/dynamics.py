@@ -43,6 +43,9 @@ class QuadParams:
     yaw_torque_per_thrust_m: float = 0.016  # rotor drag torque / thrust
 
 
+DEFAULT_PARAMS = QuadParams()
+
+
 @dataclass(frozen=True)
 class RigidBodyState:
     """Truth state. NED world, FRD body; ``accel_body_m_s2`` is specific force (an IMU's
@@ -81,7 +84,7 @@ class QuadDynamics:
 
     def __init__(
         self,
-        params: QuadParams = QuadParams(),
+        params: QuadParams = DEFAULT_PARAMS,
         rate_hz: float = 400.0,
         start_ned_m=(0.0, 0.0, 0.0),
         start_yaw_rad: float = 0.0,

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from sitl.dynamics import QuadDynamics, QuadParams, RigidBodyState
+from sitl.dynamics import DEFAULT_PARAMS, QuadDynamics, QuadParams, RigidBodyState
 from sitl.flight_controller import FlightController, FlightTarget
 from vision.errors import ConfigError
 
@@ -49,7 +49,7 @@ class SimVehicle:
         start_yaw_rad: float = 0.0,
         physics_hz: float = 400.0,
         control_hz: float = 200.0,
-        params: QuadParams = QuadParams(),
+        params: QuadParams = DEFAULT_PARAMS,
         wind: Wind | None = None,
     ) -> None:
         ratio = physics_hz / control_hz
