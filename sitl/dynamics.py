@@ -157,7 +157,7 @@ class QuadDynamics:
             self._thrust_n[i] = t
             fdm[self._props[i]] = t * N_TO_LBF
             torque += MOTOR_LAYOUT[i][2] * p.yaw_torque_per_thrust_m * t
-        fdm["external_reactions/rotor_torque/magnitude"] = torque * NM_TO_LBFFT
+        fdm["external_reactions/rotor_torque/magnitude-lbsft"] = torque * NM_TO_LBFFT
         fdm.run()
         self._time_s += self.dt_s
 

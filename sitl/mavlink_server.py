@@ -1,19 +1,22 @@
-"""The simulated autopilot's MAVLink endpoints: real UDP and TCP sockets via pymavlink, a
-.tlog of all traffic, and counting of everything malformed or hostile.
+"""The simulated autopilot's MAVLink endpoints: real UDP and TCP sockets, a .tlog of all
+traffic, and counting of everything malformed or hostile.
 
-Connection strings as pymavlink's: ``udpin:127.0.0.1:14550`` (clients send first, replies
-go to the last sender), ``tcpin:127.0.0.1:5760`` (one client at a time), ``udpout:HOST:PORT``
-(push to a listening GCS). Loopback by default.
+Connection strings as pymavlink's: ``udpin:127.0.0.1:14550`` (a UDP server: every peer that
+has sent a valid MAVLink packet in the last 10 s gets the telemetry; garbage never makes a
+peer, and a dead peer never blocks the others), ``tcpin:127.0.0.1:5760`` (one client at a
+time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS). Loopback by default.
 """
 
 from __future__ import annotations
 
 import logging
+import socket
 import struct
+import time
 from collections import Counter
 from pathlib import Path
 
-from companion.mavlink import mavutil
+from companion.mavlink import mavlink, mavutil
 from sitl.autopilot import SimAutopilot
 
 log = logging.getLogger("beesight.sitl.mavlink")
@@ -37,6 +40,76 @@ class TlogWriter:
         self._fh.close()
 
 
+PEER_TIMEOUT_S = 10.0
+
+
+class UdpServerLink:
+    """A UDP server endpoint with one MAVLink parser per peer."""
+
+    def __init__(self, host: str, port: int, system_id: int, component_id: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.address = f"udpin:{host}:{port}"
+        self.mav = mavlink.MAVLink(None, system_id, component_id)
+        self._parsers: dict[tuple, mavlink.MAVLink] = {}
+        self._alive: dict[tuple, float] = {}
+        self._pending: list = []
+
+    def recv_msg(self):
+        if self._pending:
+            return self._pending.pop(0)
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except ConnectionRefusedError:  # ICMP from a peer that went away
+                continue
+            parser = self._parsers.get(addr)
+            if parser is None:
+                parser = mavlink.MAVLink(None, 0, 0)
+                parser.robust_parsing = True
+            msgs = parser.parse_buffer(data) or []
+            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+            if good:
+                self._parsers[addr] = parser
+                self._alive[addr] = time.monotonic()
+            if msgs:
+                self._pending.extend(msgs)
+                return self._pending.pop(0)
+            if addr not in self._parsers:
+                self._pending.append(mavlink.MAVLink_bad_data(data, "not MAVLink"))
+                return self._pending.pop(0)
+
+    def write(self, packet: bytes) -> None:
+        now = time.monotonic()
+        for addr, seen in list(self._alive.items()):
+            if now - seen > PEER_TIMEOUT_S and len(self._alive) > 1:
+                del self._alive[addr]
+                self._parsers.pop(addr, None)
+                continue
+            try:
+                self.sock.sendto(packet, addr)
+            except OSError:
+                pass  # a dead peer must not block the live ones
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def open_link(url: str, system_id: int, component_id: int):
+    if url.startswith("udpin:"):
+        host, port = url[len("udpin:"):].rsplit(":", 1)
+        return UdpServerLink(host, int(port), system_id, component_id)
+    conn = mavutil.mavlink_connection(url, source_system=system_id,
+                                      source_component=component_id,
+                                      input=url.startswith("tcpin"))
+    conn.mav.robust_parsing = True
+    return conn
+
+
 class MavlinkServer:
     def __init__(
         self, autopilot: SimAutopilot, urls: list[str], tlog_path: Path | None = None
@@ -45,14 +118,7 @@ class MavlinkServer:
         self.counters: Counter[str] = Counter()
         self.links = []
         for url in urls:
-            conn = mavutil.mavlink_connection(
-                url,
-                source_system=autopilot.system_id,
-                source_component=autopilot.component_id,
-                input=url.startswith(("udpin", "tcpin")),
-            )
-            conn.mav.robust_parsing = True
-            self.links.append(conn)
+            self.links.append(open_link(url, autopilot.system_id, autopilot.component_id))
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
 
     def poll(self) -> int:
