@@ -34,6 +34,14 @@ def _bench_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_sitl(args: argparse.Namespace) -> int:
+    from sitl import bench_sitl
+    from sitl.config import load_sim_config
+
+    bench_sitl.run(load_sim_config(args.config), seconds=args.seconds)
+    return 0
+
+
 def _world_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -53,6 +61,36 @@ def _world_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sitl_json(world, port: int) -> int:
+    import math
+    import signal
+
+    from sitl.ardupilot_json import JsonPhysicsServer
+    from sitl.dynamics import QuadDynamics
+
+    n, e, _ = world.start.position_ned_m
+    yaw = math.radians(world.start.yaw_deg)
+    server = JsonPhysicsServer(
+        lambda rate: QuadDynamics(rate_hz=rate, start_ned_m=(n, e, 0.0), start_yaw_rad=yaw),
+        port=port,
+    )
+    stop = {"flag": False}
+    signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
+    print(
+        f"beesight sitl: JSON physics for ArduPilot SITL on udp 127.0.0.1:{server.port}, "
+        f"world {world.name}. Start ArduCopter with: arducopter --model JSON:127.0.0.1 "
+        f"-I0 --home -35.363261,149.165230,584,{world.start.yaw_deg:g}",
+        flush=True,
+    )
+    try:
+        server.serve(lambda: stop["flag"])
+    finally:
+        server.close()
+    print(f"beesight sitl: ended after {server.frames} physics frames", flush=True)
+    return 0
+
+
 def _sitl(args: argparse.Namespace) -> int:
     import signal
     import time
@@ -64,6 +102,8 @@ def _sitl(args: argparse.Namespace) -> int:
 
     cfg = load_sim_config(args.config)
     world = load_world(args.world or cfg.sitl.world)
+    if args.backend == "ardupilot-json":
+        return _sitl_json(world, args.json_port)
     out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
     urls = [
         u
@@ -125,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--config", help="TOML file overriding config/default.toml")
     br.add_argument("--frames", type=int, default=200)
     br.set_defaults(func=_bench_render)
+    bs = bench_sub.add_parser("sitl", help="simulated seconds per wall second")
+    bs.add_argument("--config", help="TOML file overriding config/default.toml")
+    bs.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per case")
+    bs.set_defaults(func=_bench_sitl)
 
     st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
     st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")
@@ -140,6 +184,14 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows")
     st.add_argument("--duration", type=float, help="simulated seconds, then exit")
     st.add_argument("--out", help="folder for sitl.tlog (default runs/sitl-TIMESTAMP)")
+    st.add_argument(
+        "--backend",
+        choices=["autopilot", "ardupilot-json"],
+        default="autopilot",
+        help="'autopilot': the simulated ArduCopter (default); 'ardupilot-json':"
+        " physics for a real ArduCopter SITL over its JSON interface",
+    )
+    st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
     st.set_defaults(func=_sitl)
 
     world = sub.add_parser("world", help="SITL worlds")

@@ -9,6 +9,7 @@ time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS). Loopback b
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import socket
 import struct
@@ -90,10 +91,8 @@ class UdpServerLink:
                 del self._alive[addr]
                 self._parsers.pop(addr, None)
                 continue
-            try:
+            with contextlib.suppress(OSError):  # a dead peer must not block the live ones
                 self.sock.sendto(packet, addr)
-            except OSError:
-                pass  # a dead peer must not block the live ones
 
     def close(self) -> None:
         self.sock.close()
@@ -101,11 +100,11 @@ class UdpServerLink:
 
 def open_link(url: str, system_id: int, component_id: int):
     if url.startswith("udpin:"):
-        host, port = url[len("udpin:"):].rsplit(":", 1)
+        host, port = url[len("udpin:") :].rsplit(":", 1)
         return UdpServerLink(host, int(port), system_id, component_id)
-    conn = mavutil.mavlink_connection(url, source_system=system_id,
-                                      source_component=component_id,
-                                      input=url.startswith("tcpin"))
+    conn = mavutil.mavlink_connection(
+        url, source_system=system_id, source_component=component_id, input=url.startswith("tcpin")
+    )
     conn.mav.robust_parsing = True
     return conn
 

@@ -42,8 +42,11 @@ class InProcessSitl:
     def set_mode(self, name):
         from sitl.autopilot import COPTER_MODES
 
-        return self.command(mavlink.MAV_CMD_DO_SET_MODE,
-                            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES[name])
+        return self.command(
+            mavlink.MAV_CMD_DO_SET_MODE,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            COPTER_MODES[name],
+        )
 
     def takeoff_to(self, alt_m: float):
         self.run(max(0.0, self.ap.ready_after_s - self.vehicle.time_s) + 0.1)
@@ -57,11 +60,35 @@ class InProcessSitl:
         assert self.ap.flying and self.ap.takeoff_alt_m is None
         self.run(2.0)
 
-    def velocity(self, forward, right, down=0.0, frame=mavlink.MAV_FRAME_BODY_OFFSET_NED,
-                 mask=VEL_YAWRATE, yaw_rate=0.0):
-        return self.ap.handle(GCS.set_position_target_local_ned_encode(
-            int(self.vehicle.time_s * 1000), 1, 1, frame, mask, 0, 0, 0, forward, right, down,
-            0, 0, 0, 0, yaw_rate))
+    def velocity(
+        self,
+        forward,
+        right,
+        down=0.0,
+        frame=mavlink.MAV_FRAME_BODY_OFFSET_NED,
+        mask=VEL_YAWRATE,
+        yaw_rate=0.0,
+    ):
+        return self.ap.handle(
+            GCS.set_position_target_local_ned_encode(
+                int(self.vehicle.time_s * 1000),
+                1,
+                1,
+                frame,
+                mask,
+                0,
+                0,
+                0,
+                forward,
+                right,
+                down,
+                0,
+                0,
+                0,
+                0,
+                yaw_rate,
+            )
+        )
 
     def stream(self, forward, right, seconds, **kw):
         """Send the setpoint at 10 Hz for ``seconds``."""

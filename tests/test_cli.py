@@ -87,3 +87,51 @@ def test_bench_render_prints_every_world():
         check=True,
     ).stdout
     assert "straight_corridor" in out and "ms/frame" in out
+
+
+def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "companion.cli",
+            "sitl",
+            "--world",
+            "pillars",
+            "--lockstep",
+            "--duration",
+            "5",
+            "--udp",
+            f"udpin:127.0.0.1:{port}",
+            "--tcp",
+            "",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    assert "ended (duration) at t=5.0 s" in res.stdout
+    from companion.mavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tmp_path / "sitl.tlog"))
+    first = log.recv_match(type="HEARTBEAT")
+    assert first is not None and first.autopilot == 3
+
+
+def test_bench_sitl_prints_real_time_factors():
+    out = subprocess.run(
+        [sys.executable, "-m", "companion.cli", "bench", "sitl", "--seconds", "1"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=True,
+    ).stdout
+    assert "hover, physics only" in out and "x" in out.splitlines()[-1]

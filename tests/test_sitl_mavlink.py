@@ -21,12 +21,16 @@ def free_port(kind=socket.SOCK_DGRAM):
 @pytest.fixture
 def sitl(tmp_path):
     udp, tcp = free_port(), free_port(socket.SOCK_STREAM)
-    runner = SitlRunner(load_world("straight_corridor"), load_sim_config(),
-                        tmp_path / "sitl.tlog",
-                        [f"udpin:127.0.0.1:{udp}", f"tcpin:127.0.0.1:{tcp}"])
+    runner = SitlRunner(
+        load_world("straight_corridor"),
+        load_sim_config(),
+        tmp_path / "sitl.tlog",
+        [f"udpin:127.0.0.1:{udp}", f"tcpin:127.0.0.1:{tcp}"],
+    )
     stop = threading.Event()
-    thread = threading.Thread(target=runner.run, kwargs={"speedup": 4.0,
-                                                         "should_stop": stop.is_set})
+    thread = threading.Thread(
+        target=runner.run, kwargs={"speedup": 4.0, "should_stop": stop.is_set}
+    )
     thread.start()
     yield runner, udp, tcp
     stop.set()
@@ -72,8 +76,9 @@ class Client:
         return ack.result
 
     def set_mode(self, number):
-        return self.command(mavlink.MAV_CMD_DO_SET_MODE,
-                            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+        return self.command(
+            mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number
+        )
 
     def latest(self, kind, wait_s=0.3):
         deadline = time.monotonic() + wait_s
@@ -112,8 +117,23 @@ def test_fly_a_sidestep_over_udp(sitl):
     yaw0 = client.latest("ATTITUDE").yaw
     for _ in range(12):  # 1 m/s right at 10 Hz (wall) = 4 Hz simulated... plenty
         client.c.mav.set_position_target_local_ned_send(
-            0, 1, 1, mavlink.MAV_FRAME_BODY_OFFSET_NED, 0x05C7, 0, 0, 0, 0.0, 1.0, 0.0,
-            0, 0, 0, 0, 0)
+            0,
+            1,
+            1,
+            mavlink.MAV_FRAME_BODY_OFFSET_NED,
+            0x05C7,
+            0,
+            0,
+            0,
+            0.0,
+            1.0,
+            0.0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
         time.sleep(0.1)
     pos = client.latest("LOCAL_POSITION_NED")
     assert pos.vy == pytest.approx(1.0, abs=0.15) and abs(pos.vx) < 0.15
@@ -122,8 +142,7 @@ def test_fly_a_sidestep_over_udp(sitl):
     time.sleep(1.5)
     assert abs(client.latest("LOCAL_POSITION_NED").vy) < 0.15
     assert runner.autopilot.counters["guided_timeout"] >= 1
-    assert client.command(mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 1) == \
-        mavlink.MAV_RESULT_UNSUPPORTED
+    assert client.command(mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 1) == mavlink.MAV_RESULT_UNSUPPORTED
     assert client.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_DENIED
     assert client.command(mavlink.MAV_CMD_NAV_LAND) == 0
 
@@ -132,8 +151,12 @@ def test_message_interval_and_autopilot_version_over_tcp(sitl):
     _, _, tcp = sitl
     client = Client(f"tcp:127.0.0.1:{tcp}")
     client.wait("HEARTBEAT")
-    assert client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                          mavlink.MAVLINK_MSG_ID_ATTITUDE, 50_000) == 0
+    assert (
+        client.command(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 50_000
+        )
+        == 0
+    )
     client.latest("ATTITUDE")
     start = len(client.history)
     t0 = time.monotonic()
@@ -141,8 +164,10 @@ def test_message_interval_and_autopilot_version_over_tcp(sitl):
         client._pump(0.2)
     n = sum(m.get_type() == "ATTITUDE" for m in client.history[start:])
     assert n > 40, "20 Hz simulated at 4x speed is ~80 per wall second"
-    assert client.command(mavlink.MAV_CMD_REQUEST_MESSAGE,
-                          mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
+    assert (
+        client.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        == 0
+    )
     ver = client.wait("AUTOPILOT_VERSION")
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     client.c.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 2, 1)
@@ -158,8 +183,14 @@ def test_garbage_and_malformed_input_do_not_stop_it(sitl):
     valid = good.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0).pack(good)
     broken = bytearray(valid)
     broken[-1] ^= 0xFF  # bad CRC
-    for payload in (b"\x00" * 64, bytes(range(256)), b"\xfd" * 40, bytes(broken),
-                    valid[:7], b"\xfe\x09" + b"\xff" * 20):
+    for payload in (
+        b"\x00" * 64,
+        bytes(range(256)),
+        b"\xfd" * 40,
+        bytes(broken),
+        valid[:7],
+        b"\xfe\x09" + b"\xff" * 20,
+    ):
         raw.sendto(payload, ("127.0.0.1", udp))
     unknown = good.param_request_list_encode(1, 1).pack(good)  # a message it does not serve
     raw.sendto(unknown, ("127.0.0.1", udp))

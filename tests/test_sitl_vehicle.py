@@ -79,8 +79,11 @@ def test_velocity_target_times_out_after_3_s_and_the_vehicle_holds(sim):
 
 def test_position_target_in_local_ned(sim):
     home = sim.ap.home_ned_m
-    sim.ap.handle(GCS.set_position_target_local_ned_encode(
-        0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, POS_ONLY, 3.0, -2.0, -2.5, 0, 0, 0, 0, 0, 0, 0, 0))
+    sim.ap.handle(
+        GCS.set_position_target_local_ned_encode(
+            0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, POS_ONLY, 3.0, -2.0, -2.5, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+    )
     sim.run(8.0)
     n, e, d = sim.state.position_ned_m
     assert (n - home[0], e - home[1], d - home[2]) == pytest.approx((3.0, -2.0, -2.5), abs=0.15)
@@ -115,8 +118,9 @@ def test_arming_rules_and_auto_disarm():
     assert sim.set_mode("LAND") == 0
     assert sim.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_FAILED
     assert sim.set_mode("GUIDED") == 0
-    assert sim.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2) == \
-        mavlink.MAV_RESULT_FAILED, "takeoff needs arming"
+    assert (
+        sim.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2) == mavlink.MAV_RESULT_FAILED
+    ), "takeoff needs arming"
     assert sim.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
     sim.run(9.0)
     assert sim.ap.armed
@@ -132,8 +136,10 @@ def test_in_flight_disarm_is_denied_unless_forced(sim):
 def test_unknown_command_and_mode_results(sim):
     assert sim.command(mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 1) == mavlink.MAV_RESULT_UNSUPPORTED
     assert sim.set_mode("AUTO") == mavlink.MAV_RESULT_FAILED
-    assert sim.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                       mavlink.MAVLINK_MSG_ID_ATTITUDE, 20_000) == 0
+    assert (
+        sim.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 20_000)
+        == 0
+    )
     assert sim.ap.intervals_s[mavlink.MAVLINK_MSG_ID_ATTITUDE] == pytest.approx(0.02)
     sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 

@@ -1,0 +1,170 @@
+"""ArduPilot's JSON physics interface: the documented format, over real UDP."""
+
+import json
+import os
+import shutil
+import socket
+import struct
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sitl.ardupilot_json import (
+    MAGIC_16,
+    JsonPhysicsServer,
+    ServoPacketError,
+    decode_servo_packet,
+    encode_servo_packet,
+    hover_pwm,
+)
+from sitl.dynamics import QuadDynamics
+
+
+def test_servo_packet_layout_is_little_endian_magic_rate_count_pwm16():
+    raw = struct.pack("<HHI16H", 18458, 1200, 7, *([1500] * 4 + [0] * 12))
+    pkt = decode_servo_packet(raw)
+    assert (pkt.frame_rate_hz, pkt.frame_count, pkt.pwm_us[:4]) == (1200, 7, (1500,) * 4)
+    assert pkt.motor_commands() == (0.5, 0.5, 0.5, 0.5)
+    assert encode_servo_packet(1200, 7, [1500] * 4) == raw
+    assert MAGIC_16 == 18458
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [
+        b"",
+        b"\x1a\x48",
+        struct.pack("<HHI", 1234, 1200, 1) + b"\0" * 32,
+        struct.pack("<HHI16H", 18458, 1200, 1, *[0] * 16)[:-2],
+        struct.pack("<HHI16H", 18458, 0, 1, *[0] * 16),
+    ],
+)
+def test_bad_servo_packets_are_refused(raw):
+    with pytest.raises(ServoPacketError):
+        decode_servo_packet(raw)
+
+
+class FakeArduPilot:
+    """Plays ArduPilot SITL's side: a servo packet per frame, waiting for each reply."""
+
+    def __init__(self, port):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.settimeout(2.0)
+        self.addr = ("127.0.0.1", port)
+
+    def frame(self, count, pwm, rate=1200):
+        self.sock.sendto(encode_servo_packet(rate, count, pwm), self.addr)
+        data, _ = self.sock.recvfrom(65536)
+        return data
+
+
+@pytest.fixture
+def server():
+    srv = JsonPhysicsServer(lambda rate: QuadDynamics(rate_hz=rate), port=0)
+    stop = threading.Event()
+    t = threading.Thread(target=srv.serve, args=(stop.is_set,))
+    t.start()
+    yield srv
+    stop.set()
+    t.join()
+    srv.close()
+
+
+def test_replies_are_framed_compact_json_with_specific_force(server):
+    ap = FakeArduPilot(server.port)
+    data = ap.frame(1, [1000] * 4)
+    assert data.startswith(b"\n{") and data.endswith(b"}\n") and data.count(b"\n") == 2
+    assert b" " not in data, "compact: no spaces after separators"
+    state = json.loads(data)
+    assert set(state) >= {"timestamp", "imu", "position", "velocity", "attitude"}
+    ax, ay, az = state["imu"]["accel_body"]
+    assert abs(ax) < 0.05 and abs(ay) < 0.05 and az == pytest.approx(-9.81, abs=0.05)
+    assert state["timestamp"] == pytest.approx(1 / 1200)
+
+
+def test_frames_step_the_physics_and_repeats_do_not(server):
+    ap = FakeArduPilot(server.port)
+    pwm = hover_pwm(QuadDynamics()) + 150  # more than hover: climb
+    last = None
+    for count in range(1, 1201):
+        last = json.loads(ap.frame(count, [pwm] * 4))
+    assert last["timestamp"] == pytest.approx(1.0, abs=1e-6)
+    assert last["position"][2] < -0.3, "climbed"
+    assert last["velocity"][2] < -0.2
+    again = json.loads(ap.frame(1200, [pwm] * 4))
+    assert again == last, "a repeated frame is answered, not stepped"
+    restart = json.loads(ap.frame(1, [1000] * 4))
+    assert restart["timestamp"] == pytest.approx(1 / 1200), "SITL restarted: vehicle reset"
+
+
+def test_garbage_is_ignored_and_serving_goes_on(server):
+    ap = FakeArduPilot(server.port)
+    ap.sock.sendto(b"garbage", ap.addr)
+    assert json.loads(ap.frame(1, [1000] * 4))["timestamp"] > 0
+    assert server.rejected == 1
+
+
+def test_real_arducopter_sitl_flies_on_this_physics(tmp_path):
+    """End to end with a real ArduCopter SITL binary: set BEESIGHT_ARDUCOPTER to its path
+    (built with ./waf copter; run from a folder where it may write eeprom.bin)."""
+    binary = os.environ.get("BEESIGHT_ARDUCOPTER")
+    if not binary:
+        pytest.skip(
+            "did not run: set BEESIGHT_ARDUCOPTER=/path/to/arducopter to fly the real "
+            "ArduCopter SITL on the harness's JSON physics"
+        )
+    assert Path(binary).is_file() or shutil.which(binary), f"no such binary: {binary}"
+    from companion.mavlink import mavlink, mavutil
+
+    srv = JsonPhysicsServer(lambda rate: QuadDynamics(rate_hz=rate), port=9002)
+    stop = threading.Event()
+    t = threading.Thread(target=srv.serve, args=(stop.is_set,))
+    t.start()
+    params = tmp_path / "beesight.parm"
+    params.write_text("ARMING_CHECK 0\nFRAME_CLASS 1\nFRAME_TYPE 1\nMOT_THST_EXPO 0\n")
+    proc = subprocess.Popen(
+        [
+            binary,
+            "--model",
+            "JSON:127.0.0.1",
+            "--speedup",
+            "1",
+            "-I0",
+            "--home",
+            "-35.363261,149.165230,584,0",
+            "--defaults",
+            str(params),
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        link = mavutil.mavlink_connection("tcp:127.0.0.1:5760", source_system=255)
+        assert link.wait_heartbeat(timeout=60) is not None
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            link.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+            link.mav.command_long_send(
+                1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+            )
+            ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+            if ack and ack.command == 400 and ack.result == 0:
+                break
+        link.mav.command_long_send(1, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 2.0)
+        deadline = time.monotonic() + 40
+        alt = 0.0
+        while time.monotonic() < deadline and alt < 1.8:
+            m = link.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2)
+            alt = m.relative_alt / 1000 if m else alt
+        assert alt >= 1.8, f"ArduCopter reached only {alt:.2f} m on the harness physics"
+        assert srv.frames > 1000
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        stop.set()
+        t.join()
+        srv.close()
