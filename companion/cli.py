@@ -114,7 +114,8 @@ def _sitl(args: argparse.Namespace) -> int:
         if u
     ]
     urls += args.udpout or []
-    runner = SitlRunner(world, cfg, out / "sitl.tlog", urls)
+    runner = SitlRunner(world, cfg, out / "sitl.tlog", urls,
+                        camera_port=None if args.camera_port < 0 else args.camera_port)
     stop = {"flag": False}
 
     def on_signal(signum, _frame):
@@ -192,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
         " physics for a real ArduCopter SITL over its JSON interface",
     )
     st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
+    st.add_argument("--camera-port", type=int, default=8080,
+                    help="MJPEG camera on http://127.0.0.1:PORT/stream.mjpg (-1: off)")
     st.set_defaults(func=_sitl)
 
     world = sub.add_parser("world", help="SITL worlds")

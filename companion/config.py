@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
+from companion.settings import CompanionConfig
 from control.config import ControlConfig
 from vision.config import CameraConfig, VisionConfig
 from vision.schema import CONFIG_DIR, Section, from_table, read_toml, setting
@@ -23,6 +24,7 @@ class BeesightConfig(Section):
     camera: CameraConfig = setting(CameraConfig())
     vision: VisionConfig = setting(VisionConfig())
     control: ControlConfig = setting(ControlConfig())
+    companion: CompanionConfig = setting(CompanionConfig())
 
 
 HARNESS_SECTIONS = ("sitl",)

@@ -12,34 +12,15 @@ from __future__ import annotations
 import contextlib
 import logging
 import socket
-import struct
 import time
 from collections import Counter
 from pathlib import Path
 
 from companion.mavlink import mavlink, mavutil
+from companion.tlog import TlogWriter
 from sitl.autopilot import SimAutopilot
 
 log = logging.getLogger("beesight.sitl.mavlink")
-
-TLOG_EPOCH_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: sim time 0 in the .tlog
-
-
-class TlogWriter:
-    """pymavlink's .tlog format: per message an 8-byte big-endian microsecond timestamp and
-    the raw packet. Timestamps come from the simulation clock, so a run's log repeats."""
-
-    def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self.path = path
-
-    def write(self, t_s: float, packet: bytes) -> None:
-        self._fh.write(struct.pack(">Q", TLOG_EPOCH_US + int(t_s * 1e6)) + packet)
-
-    def close(self) -> None:
-        self._fh.close()
-
 
 PEER_TIMEOUT_S = 10.0
 

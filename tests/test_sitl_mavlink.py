@@ -208,7 +208,7 @@ def test_tlog_is_readable_by_pymavlink(sitl, tmp_path):
     client.wait("HEARTBEAT")
     client.set_mode(4)
     time.sleep(0.5)
-    runner.server.tlog._fh.flush()
+    runner.server.tlog.flush()
     log = mavutil.mavlink_connection(str(tmp_path / "sitl.tlog"))
     kinds = set()
     while (m := log.recv_match()) is not None:

@@ -1,0 +1,235 @@
+"""The companion's control loop: camera -> vision -> fuzzy control -> MAVLink setpoints.
+
+Setpoints stream at a fixed rate (``[companion] setpoint_rate_hz``) whether frames come or
+not; a new frame's command goes out as soon as it is computed (low latency), and the
+periodic stream resumes from there. Every tick the failsafe rules decide whether we command,
+hold, hand over or stay silent; every change of reason is logged by name. Commands go out
+only while the vehicle is armed and in GUIDED/OFFBOARD.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import json
+import logging
+import math
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from companion.camera import Camera
+from companion.config import BeesightConfig
+from companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
+from companion.flight_log import FrameLog, rss_mb
+from companion.link import MavlinkLink
+from control.controller import AvoidanceController, build_evaluator
+from control.types import ControlDecision, VelocitySetpoint
+from vision.errors import BeesightError
+from vision.pipeline import VisionPipeline
+
+log = logging.getLogger("beesight.companion")
+
+
+class ExitReason(enum.Enum):
+    DURATION = "duration"
+    CONDITION = "condition"
+    SIGNAL = "signal"
+    CAMERA_LOST = "camera_lost"
+    LANDED = "landed"
+
+
+class AvoidanceLoop:
+    def __init__(self, cfg: BeesightConfig, link: MavlinkLink, camera: Camera,
+                 log_dir: Path | None = None, clock: Callable[[], float] = time.monotonic,
+                 print_status: bool = True) -> None:
+        self.cfg = cfg
+        self.link = link
+        self.camera = camera
+        self.clock = clock
+        self.print_status = print_status
+        self.pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+        self.controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
+        self.engagement = Engagement(cfg.companion.failsafe.reengage)
+        self.frame_log = FrameLog(log_dir / "frames.csv") if log_dir else None
+        self.log_dir = log_dir
+        self.decision: ControlDecision | None = None
+        self.last_flow = None
+        self.assessment = Assessment(Reason.NO_FRAME_YET, Action.SILENT)
+        self.last_capture_s = -math.inf
+        self.seen_frame = False
+        self.camera_action_done = False
+        self.latencies_ms: list[float] = []
+        self.process_ms: list[float] = []
+        self.frames = 0
+        self.bad_frames = 0
+        self.stop_requested = False
+        self.peak_rss_mb = rss_mb()
+        self.setpoints_sent = 0
+
+    # -------------------------------------------------------------- per frame
+    def _process(self, frame) -> None:
+        t0 = self.clock()
+        st = self.link.state
+        try:
+            rf = self.pipeline.process(frame, st.rates)
+        except BeesightError as exc:
+            self.bad_frames += 1
+            log.warning("bad frame %d dropped: %s", frame.index, exc)
+            if "size changed" in str(exc):
+                self.pipeline.reset()
+            return
+        self.last_flow = rf
+        self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
+        self.last_capture_s = frame.timestamp_s
+        self.seen_frame = True
+        self.frames += 1
+        self.process_ms.append(1e3 * (self.clock() - t0))
+
+    # -------------------------------------------------------------- per tick
+    def _inputs(self, now: float) -> Inputs:
+        st = self.link.state
+        return Inputs(
+            heartbeat_age_s=self.link.heartbeat_age_s(),
+            armed=st.armed,
+            engaged_mode=st.engaged_mode,
+            frame_age_s=now - self.last_capture_s,
+            camera_alive=self.camera.alive,
+            seen_frame=self.seen_frame,
+        )
+
+    def _tick(self, new_frame) -> None:
+        link = self.link
+        link.poll()
+        link.heartbeat()
+        st = link.state
+        if self.engagement.update(st.armed, st.engaged_mode):
+            log.warning("pilot took over: mode %s; commands stopped", st.mode)
+            link.statustext(f"stopped: pilot set {st.mode}")
+        now = self.clock()
+        a = assess(self._inputs(now), self.cfg.companion.failsafe,
+                   self.cfg.companion.link.heartbeat_timeout_s, self.engagement.locked_out,
+                   self.camera_action_done)
+        if a.reason is not self.assessment.reason:
+            level = logging.INFO if a.reason is Reason.ENGAGED else logging.WARNING
+            log.log(level, "state %s -> %s (%s)", self.assessment.reason.value, a.reason.value,
+                    a.action.value)
+            if a.reason in (Reason.CAMERA_LOST, Reason.STALE_FRAME, Reason.LINK_LOST):
+                self._try_statustext(a.reason.value)
+        self.assessment = a
+        sp = None
+        if a.action is Action.SEND_SETPOINT and self.decision is not None:
+            sp = self.decision.setpoint
+        elif a.action in (Action.SEND_STOP, Action.SEND_SETPOINT):
+            sp = VelocitySetpoint.stop(now)
+        elif a.action is Action.SWITCH_MODE:
+            action = self.cfg.companion.failsafe.camera_lost_action
+            log.error("camera lost (%s): switching to %s", self.camera.reason or "no frames",
+                      action)
+            link.send_velocity(VelocitySetpoint.stop(now))
+            link.set_mode(action, wait=False)
+            self.camera_action_done = True
+        if sp is not None:
+            link.send_velocity(sp)
+            self.setpoints_sent += 1
+            if new_frame is not None:
+                self.latencies_ms.append(1e3 * (self.clock() - new_frame.timestamp_s))
+        if new_frame is not None and self.frame_log is not None and self.decision is not None:
+            self._log_frame(new_frame, sp)
+
+    def _try_statustext(self, text: str) -> None:
+        with contextlib.suppress(OSError):
+            self.link.statustext(text)
+
+    def _log_frame(self, frame, sp: VelocitySetpoint | None) -> None:
+        d, rf = self.decision, self.last_flow
+        fz = d.fuzzy
+        row = {
+            "time_s": self.clock(), "frame": frame.index, "capture_s": frame.timestamp_s,
+            "angle": fz.angle if fz else "", "speed": fz.speed if fz else "",
+            "guard": d.guard.value, "mode": self.link.state.mode,
+            "reason": self.assessment.reason.value,
+            "forward_m_s": sp.forward_m_s if sp else "", "right_m_s": sp.right_m_s if sp else "",
+            "down_m_s": sp.down_m_s if sp else "",
+            "latency_ms": self.latencies_ms[-1] if self.latencies_ms and sp else "",
+            "process_ms": self.process_ms[-1] if self.process_ms else "",
+        }
+        if rf is not None:
+            row.update(left=rf.left.scaled, middle=rf.middle.scaled, right=rf.right.scaled,
+                       conf_left=rf.left.confidence, conf_middle=rf.middle.confidence,
+                       conf_right=rf.right.confidence)
+        self.frame_log.row(row)
+
+    # -------------------------------------------------------------- run
+    def run(self, duration_s: float | None = None,
+            until: Callable[[], bool] | None = None) -> ExitReason:
+        period = 1.0 / self.cfg.companion.setpoint_rate_hz
+        start = self.clock()
+        next_send = start
+        next_status = start
+        reason = None
+        while reason is None:
+            now = self.clock()
+            self.camera.wait(max(0.0, min(next_send - now, 0.02)))
+            frame = self.camera.latest()
+            if frame is not None:
+                self._process(frame)
+            now = self.clock()
+            if frame is not None or now >= next_send:
+                self._tick(frame)
+                next_send = now + period
+            if now >= next_status:
+                next_status = now + self.cfg.companion.status_interval_s
+                self._status()
+            if self.stop_requested:
+                reason = ExitReason.SIGNAL
+            elif duration_s is not None and now - start >= duration_s:
+                reason = ExitReason.DURATION
+            elif until is not None and until():
+                reason = ExitReason.CONDITION
+            elif self.camera_action_done:
+                reason = ExitReason.CAMERA_LOST
+        self._stop(reason)
+        return reason
+
+    def _stop(self, reason: ExitReason) -> None:
+        st = self.link.state
+        if st.armed and st.engaged_mode and not self.engagement.locked_out:
+            for _ in range(3):
+                self.link.send_velocity(VelocitySetpoint.stop(self.clock()))
+        log.info("avoidance ended: %s", reason.value)
+        self._write_summary(reason)
+        if self.frame_log is not None:
+            self.frame_log.close()
+
+    def summary(self, reason: ExitReason | None = None) -> dict:
+        lat = sorted(self.latencies_ms)
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None
+        return {
+            "exit_reason": reason.value if reason else None,
+            "frames": self.frames, "bad_frames": self.bad_frames,
+            "setpoints_sent": self.setpoints_sent,
+            "latency_ms_median": statistics.median(lat) if lat else None,
+            "latency_ms_p99": p99,
+            "process_ms_median": statistics.median(self.process_ms) if self.process_ms else None,
+            "rss_mb_peak": round(self.peak_rss_mb, 1),
+            "link": dict(self.link.counters),
+        }
+
+    def _write_summary(self, reason: ExitReason) -> None:
+        if self.log_dir is not None:
+            (self.log_dir / "summary.json").write_text(json.dumps(self.summary(reason), indent=2))
+
+    def _status(self) -> None:
+        self.peak_rss_mb = max(self.peak_rss_mb, rss_mb())
+        if not self.print_status:
+            return
+        st = self.link.state
+        sp = self.decision.setpoint if self.decision else None
+        lat = self.latencies_ms[-1] if self.latencies_ms else float("nan")
+        line = (f"[beesight] {st.mode:<8} {'ARMED' if st.armed else 'disarmed':<8} "
+                f"{self.assessment.reason.value:<15} frames {self.frames:>5} "
+                f"fwd {sp.forward_m_s if sp else 0:+.2f} right {sp.right_m_s if sp else 0:+.2f}"
+                f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB")
+        print(line, flush=True)

@@ -1,0 +1,86 @@
+"""The companion's failsafe rules: small pure functions of the link, camera and mode state.
+
+Order matters and is the order of :func:`assess`: a lost link silences us before anything
+else; without arming or GUIDED/OFFBOARD we never command (never fight the pilot); a camera
+lost for too long hands the vehicle to the autopilot's own mode; a stale frame holds.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from companion.settings import FailsafeConfig
+
+
+class Reason(enum.Enum):
+    ENGAGED = "engaged"
+    LINK_LOST = "link_lost"
+    NOT_ARMED = "not_armed"
+    NOT_GUIDED = "not_guided"
+    PILOT_TOOK_OVER = "pilot_took_over"
+    NO_FRAME_YET = "no_frame_yet"
+    STALE_FRAME = "stale_frame"
+    CAMERA_LOST = "camera_lost"
+
+
+class Action(enum.Enum):
+    SEND_SETPOINT = "send_setpoint"  # the controller's command
+    SEND_STOP = "send_stop"  # zero velocity: hold
+    SWITCH_MODE = "switch_mode"  # hand over to the autopilot's camera-lost mode, then silence
+    SILENT = "silent"  # send nothing (not ours to command)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    heartbeat_age_s: float
+    armed: bool
+    engaged_mode: bool  # GUIDED (ArduPilot) or OFFBOARD (PX4)
+    frame_age_s: float  # since the newest frame's capture; inf before the first
+    camera_alive: bool
+    seen_frame: bool
+
+
+@dataclass(frozen=True)
+class Assessment:
+    reason: Reason
+    action: Action
+
+
+def assess(x: Inputs, cfg: FailsafeConfig, heartbeat_timeout_s: float, locked_out: bool,
+           camera_action_done: bool) -> Assessment:
+    if x.heartbeat_age_s > heartbeat_timeout_s:
+        return Assessment(Reason.LINK_LOST, Action.SILENT)
+    if not x.armed:
+        return Assessment(Reason.NOT_ARMED, Action.SILENT)
+    if not x.engaged_mode:
+        return Assessment(Reason.NOT_GUIDED, Action.SILENT)
+    if locked_out:
+        return Assessment(Reason.PILOT_TOOK_OVER, Action.SILENT)
+    camera_lost = (not x.camera_alive) or (x.seen_frame and x.frame_age_s > cfg.camera_lost_s)
+    if camera_lost:
+        return Assessment(Reason.CAMERA_LOST,
+                          Action.SILENT if camera_action_done else Action.SWITCH_MODE)
+    if not x.seen_frame:
+        return Assessment(Reason.NO_FRAME_YET, Action.SEND_STOP)
+    if x.frame_age_s * 1000.0 > cfg.stale_frame_ms:
+        return Assessment(Reason.STALE_FRAME, Action.SEND_STOP)
+    return Assessment(Reason.ENGAGED, Action.SEND_SETPOINT)
+
+
+class Engagement:
+    """Tracks mode changes: leaving GUIDED/OFFBOARD while engaged is the pilot taking over;
+    with ``reengage`` off, we stay out until restarted."""
+
+    def __init__(self, reengage: bool) -> None:
+        self.reengage = reengage
+        self.was_engaged = False
+        self.locked_out = False
+
+    def update(self, armed: bool, engaged_mode: bool) -> bool:
+        """True at the moment the pilot takes over (to be announced once)."""
+        took_over = self.was_engaged and armed and not engaged_mode
+        if took_over and not self.reengage:
+            self.locked_out = True
+        self.was_engaged = armed and engaged_mode
+        return took_over

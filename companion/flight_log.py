@@ -1,0 +1,44 @@
+"""Per-flight logs: the per-frame CSV and the process's memory."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+FRAME_COLUMNS = (
+    "time_s", "frame", "capture_s", "left", "middle", "right", "conf_left", "conf_middle",
+    "conf_right", "angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s", "mode",
+    "reason", "latency_ms", "process_ms",
+)
+
+
+class FrameLog:
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
+        self._w = csv.writer(self._fh)
+        self._w.writerow(FRAME_COLUMNS)
+        self.path = path
+
+    def row(self, values: dict) -> None:
+        self._w.writerow([_fmt(values.get(c, "")) for c in FRAME_COLUMNS])
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4f}"
+    return str(v)
+
+
+def rss_mb() -> float:
+    """Resident set size of this process, MB (Linux /proc)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            pages = int(fh.read().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, ValueError):
+        return float("nan")
