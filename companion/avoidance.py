@@ -41,9 +41,15 @@ class ExitReason(enum.Enum):
 
 
 class AvoidanceLoop:
-    def __init__(self, cfg: BeesightConfig, link: MavlinkLink, camera: Camera,
-                 log_dir: Path | None = None, clock: Callable[[], float] = time.monotonic,
-                 print_status: bool = True) -> None:
+    def __init__(
+        self,
+        cfg: BeesightConfig,
+        link: MavlinkLink,
+        camera: Camera,
+        log_dir: Path | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        print_status: bool = True,
+    ) -> None:
         self.cfg = cfg
         self.link = link
         self.camera = camera
@@ -108,13 +114,22 @@ class AvoidanceLoop:
             log.warning("pilot took over: mode %s; commands stopped", st.mode)
             link.statustext(f"stopped: pilot set {st.mode}")
         now = self.clock()
-        a = assess(self._inputs(now), self.cfg.companion.failsafe,
-                   self.cfg.companion.link.heartbeat_timeout_s, self.engagement.locked_out,
-                   self.camera_action_done)
+        a = assess(
+            self._inputs(now),
+            self.cfg.companion.failsafe,
+            self.cfg.companion.link.heartbeat_timeout_s,
+            self.engagement.locked_out,
+            self.camera_action_done,
+        )
         if a.reason is not self.assessment.reason:
             level = logging.INFO if a.reason is Reason.ENGAGED else logging.WARNING
-            log.log(level, "state %s -> %s (%s)", self.assessment.reason.value, a.reason.value,
-                    a.action.value)
+            log.log(
+                level,
+                "state %s -> %s (%s)",
+                self.assessment.reason.value,
+                a.reason.value,
+                a.action.value,
+            )
             if a.reason in (Reason.CAMERA_LOST, Reason.STALE_FRAME, Reason.LINK_LOST):
                 self._try_statustext(a.reason.value)
         self.assessment = a
@@ -125,8 +140,9 @@ class AvoidanceLoop:
             sp = VelocitySetpoint.stop(now)
         elif a.action is Action.SWITCH_MODE:
             action = self.cfg.companion.failsafe.camera_lost_action
-            log.error("camera lost (%s): switching to %s", self.camera.reason or "no frames",
-                      action)
+            log.error(
+                "camera lost (%s): switching to %s", self.camera.reason or "no frames", action
+            )
             link.send_velocity(VelocitySetpoint.stop(now))
             link.set_mode(action, wait=False)
             self.camera_action_done = True
@@ -146,24 +162,35 @@ class AvoidanceLoop:
         d, rf = self.decision, self.last_flow
         fz = d.fuzzy
         row = {
-            "time_s": self.clock(), "frame": frame.index, "capture_s": frame.timestamp_s,
-            "angle": fz.angle if fz else "", "speed": fz.speed if fz else "",
-            "guard": d.guard.value, "mode": self.link.state.mode,
+            "time_s": self.clock(),
+            "frame": frame.index,
+            "capture_s": frame.timestamp_s,
+            "angle": fz.angle if fz else "",
+            "speed": fz.speed if fz else "",
+            "guard": d.guard.value,
+            "mode": self.link.state.mode,
             "reason": self.assessment.reason.value,
-            "forward_m_s": sp.forward_m_s if sp else "", "right_m_s": sp.right_m_s if sp else "",
+            "forward_m_s": sp.forward_m_s if sp else "",
+            "right_m_s": sp.right_m_s if sp else "",
             "down_m_s": sp.down_m_s if sp else "",
             "latency_ms": self.latencies_ms[-1] if self.latencies_ms and sp else "",
             "process_ms": self.process_ms[-1] if self.process_ms else "",
         }
         if rf is not None:
-            row.update(left=rf.left.scaled, middle=rf.middle.scaled, right=rf.right.scaled,
-                       conf_left=rf.left.confidence, conf_middle=rf.middle.confidence,
-                       conf_right=rf.right.confidence)
+            row.update(
+                left=rf.left.scaled,
+                middle=rf.middle.scaled,
+                right=rf.right.scaled,
+                conf_left=rf.left.confidence,
+                conf_middle=rf.middle.confidence,
+                conf_right=rf.right.confidence,
+            )
         self.frame_log.row(row)
 
     # -------------------------------------------------------------- run
-    def run(self, duration_s: float | None = None,
-            until: Callable[[], bool] | None = None) -> ExitReason:
+    def run(
+        self, duration_s: float | None = None, until: Callable[[], bool] | None = None
+    ) -> ExitReason:
         period = 1.0 / self.cfg.companion.setpoint_rate_hz
         start = self.clock()
         next_send = start
@@ -208,7 +235,8 @@ class AvoidanceLoop:
         p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None
         return {
             "exit_reason": reason.value if reason else None,
-            "frames": self.frames, "bad_frames": self.bad_frames,
+            "frames": self.frames,
+            "bad_frames": self.bad_frames,
             "setpoints_sent": self.setpoints_sent,
             "latency_ms_median": statistics.median(lat) if lat else None,
             "latency_ms_p99": p99,
@@ -228,8 +256,10 @@ class AvoidanceLoop:
         st = self.link.state
         sp = self.decision.setpoint if self.decision else None
         lat = self.latencies_ms[-1] if self.latencies_ms else float("nan")
-        line = (f"[beesight] {st.mode:<8} {'ARMED' if st.armed else 'disarmed':<8} "
-                f"{self.assessment.reason.value:<15} frames {self.frames:>5} "
-                f"fwd {sp.forward_m_s if sp else 0:+.2f} right {sp.right_m_s if sp else 0:+.2f}"
-                f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB")
+        line = (
+            f"[beesight] {st.mode:<8} {'ARMED' if st.armed else 'disarmed':<8} "
+            f"{self.assessment.reason.value:<15} frames {self.frames:>5} "
+            f"fwd {sp.forward_m_s if sp else 0:+.2f} right {sp.right_m_s if sp else 0:+.2f}"
+            f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB"
+        )
         print(line, flush=True)

@@ -35,7 +35,7 @@ class CameraError(BeesightError):
 
 def _open_capture(source: str) -> tuple[cv2.VideoCapture, str]:
     if source.startswith("file:"):
-        path = Path(source[len("file:"):])
+        path = Path(source[len("file:") :])
         if not path.is_file():
             raise CameraError(f"video file not found: {path}")
         return cv2.VideoCapture(str(path)), "file"
@@ -50,8 +50,10 @@ def _open_capture(source: str) -> tuple[cv2.VideoCapture, str]:
     path = Path(source)
     if path.is_file():
         return cv2.VideoCapture(str(path)), "file"
-    raise CameraError(f"cannot tell what camera {source!r} is: use /dev/videoN, an index, "
-                      f"file:PATH or an rtsp:// / http:// URL")
+    raise CameraError(
+        f"cannot tell what camera {source!r} is: use /dev/videoN, an index, "
+        f"file:PATH or an rtsp:// / http:// URL"
+    )
 
 
 class Camera:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from vision.errors import BeesightError
 
@@ -114,8 +115,13 @@ def _sitl(args: argparse.Namespace) -> int:
         if u
     ]
     urls += args.udpout or []
-    runner = SitlRunner(world, cfg, out / "sitl.tlog", urls,
-                        camera_port=None if args.camera_port < 0 else args.camera_port)
+    runner = SitlRunner(
+        world,
+        cfg,
+        out / "sitl.tlog",
+        urls,
+        camera_port=None if args.camera_port < 0 else args.camera_port,
+    )
     stop = {"flag": False}
 
     def on_signal(signum, _frame):
@@ -126,19 +132,51 @@ def _sitl(args: argparse.Namespace) -> int:
     mode = "lockstep" if args.lockstep else f"real time x{args.speedup:g}"
     print(
         f"beesight sitl: world {world.name}, {mode}; MAVLink on {', '.join(urls)}; "
-        f"tlog {out / 'sitl.tlog'}",
+        f"camera {runner.camera_url or 'off'}; tlog {out / 'sitl.tlog'}",
         flush=True,
     )
     try:
         why = runner.run(args.duration, args.speedup, args.lockstep, lambda: stop["flag"])
     finally:
         runner.close()
+    import json
+
+    (out / "sitl_summary.json").write_text(json.dumps(runner.summary(), indent=2))
     c = runner.server.counters
     print(
         f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "
         f"malformed {c['bad_data'] + c['decode_error']}",
         flush=True,
     )
+    return 0
+
+
+def _fly(args: argparse.Namespace) -> int:
+    import logging
+
+    from companion.mission import Mission
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    mission = Mission(
+        args.connect, args.camera, args.config, log_dir=Path(args.log_dir) if args.log_dir else None
+    )
+    try:
+        print(
+            f"beesight fly: autopilot {mission.state.kind.value} in {mission.state.mode}; "
+            f"logs in {mission.log_dir}",
+            flush=True,
+        )
+        if args.takeoff is not None:
+            mission.wait_ready()
+            mission.set_mode("OFFBOARD" if mission.state.kind.value == "px4" else "GUIDED")
+            mission.arm()
+            mission.takeoff(args.takeoff)
+        reason = mission.avoid(seconds=args.duration)
+        print(f"beesight fly: ended ({reason.value}); {mission.last_summary}", flush=True)
+        if args.land and not mission.stopped_by_signal and mission.state.armed:
+            mission.land()
+    finally:
+        mission.close()
     return 0
 
 
@@ -171,6 +209,30 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per case")
     bs.set_defaults(func=_bench_sitl)
 
+    fl = sub.add_parser("fly", help="the companion process: avoid obstacles with a camera")
+    fl.add_argument(
+        "--connect",
+        required=True,
+        help="MAVLink URL: udpout:127.0.0.1:14550, tcp:127.0.0.1:5760, /dev/ttyAMA0,921600, ...",
+    )
+    fl.add_argument(
+        "--camera",
+        required=True,
+        help="/dev/video0, 0, file:flight.mp4, rtsp://..., or the SITL camera "
+        "http://127.0.0.1:8080/stream.mjpg",
+    )
+    fl.add_argument("--config", help="TOML file overriding config/default.toml")
+    fl.add_argument("--duration", type=float, help="seconds of avoidance, then exit")
+    fl.add_argument(
+        "--takeoff",
+        type=float,
+        metavar="HEIGHT_M",
+        help="first set GUIDED/OFFBOARD, arm and take off (SITL and tests)",
+    )
+    fl.add_argument("--land", action="store_true", help="land at the end")
+    fl.add_argument("--log-dir", help="folder for this flight's logs")
+    fl.set_defaults(func=_fly)
+
     st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
     st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")
     st.add_argument("--config", help="TOML file overriding config/default.toml")
@@ -193,8 +255,12 @@ def build_parser() -> argparse.ArgumentParser:
         " physics for a real ArduCopter SITL over its JSON interface",
     )
     st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
-    st.add_argument("--camera-port", type=int, default=8080,
-                    help="MJPEG camera on http://127.0.0.1:PORT/stream.mjpg (-1: off)")
+    st.add_argument(
+        "--camera-port",
+        type=int,
+        default=8080,
+        help="MJPEG camera on http://127.0.0.1:PORT/stream.mjpg (-1: off)",
+    )
     st.set_defaults(func=_sitl)
 
     world = sub.add_parser("world", help="SITL worlds")

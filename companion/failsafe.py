@@ -47,8 +47,13 @@ class Assessment:
     action: Action
 
 
-def assess(x: Inputs, cfg: FailsafeConfig, heartbeat_timeout_s: float, locked_out: bool,
-           camera_action_done: bool) -> Assessment:
+def assess(
+    x: Inputs,
+    cfg: FailsafeConfig,
+    heartbeat_timeout_s: float,
+    locked_out: bool,
+    camera_action_done: bool,
+) -> Assessment:
     if x.heartbeat_age_s > heartbeat_timeout_s:
         return Assessment(Reason.LINK_LOST, Action.SILENT)
     if not x.armed:
@@ -59,8 +64,9 @@ def assess(x: Inputs, cfg: FailsafeConfig, heartbeat_timeout_s: float, locked_ou
         return Assessment(Reason.PILOT_TOOK_OVER, Action.SILENT)
     camera_lost = (not x.camera_alive) or (x.seen_frame and x.frame_age_s > cfg.camera_lost_s)
     if camera_lost:
-        return Assessment(Reason.CAMERA_LOST,
-                          Action.SILENT if camera_action_done else Action.SWITCH_MODE)
+        return Assessment(
+            Reason.CAMERA_LOST, Action.SILENT if camera_action_done else Action.SWITCH_MODE
+        )
     if not x.seen_frame:
         return Assessment(Reason.NO_FRAME_YET, Action.SEND_STOP)
     if x.frame_age_s * 1000.0 > cfg.stale_frame_ms:

@@ -7,9 +7,25 @@ import os
 from pathlib import Path
 
 FRAME_COLUMNS = (
-    "time_s", "frame", "capture_s", "left", "middle", "right", "conf_left", "conf_middle",
-    "conf_right", "angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s", "mode",
-    "reason", "latency_ms", "process_ms",
+    "time_s",
+    "frame",
+    "capture_s",
+    "left",
+    "middle",
+    "right",
+    "conf_left",
+    "conf_middle",
+    "conf_right",
+    "angle",
+    "speed",
+    "guard",
+    "forward_m_s",
+    "right_m_s",
+    "down_m_s",
+    "mode",
+    "reason",
+    "latency_ms",
+    "process_ms",
 )
 
 

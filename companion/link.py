@@ -27,8 +27,15 @@ from vision.types import BodyRates
 log = logging.getLogger("beesight.link")
 
 ARDUCOPTER_MODES = {
-    "STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9,
-    "POSHOLD": 16, "BRAKE": 17,
+    "STABILIZE": 0,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "LAND": 9,
+    "POSHOLD": 16,
+    "BRAKE": 17,
 }
 PX4_MAIN_MODES = {"POSCTL": 3, "AUTO": 4, "OFFBOARD": 6}
 PX4_AUTO_SUB = {"LOITER": 3, "LAND": 6}
@@ -85,15 +92,23 @@ def _mode_name(kind: Autopilot, custom_mode: int) -> str:
 
 
 class MavlinkLink:
-    def __init__(self, url: str, cfg: LinkConfig, clock: Callable[[], float] = time.monotonic,
-                 tlog_path: Path | None = None) -> None:
+    def __init__(
+        self,
+        url: str,
+        cfg: LinkConfig,
+        clock: Callable[[], float] = time.monotonic,
+        tlog_path: Path | None = None,
+    ) -> None:
         self.url = url
         self.cfg = cfg
         self.clock = clock
         try:
-            self.conn = mavutil.mavlink_connection(url, source_system=cfg.source_system,
-                                                   source_component=cfg.source_component,
-                                                   autoreconnect=True)
+            self.conn = mavutil.mavlink_connection(
+                url,
+                source_system=cfg.source_system,
+                source_component=cfg.source_component,
+                autoreconnect=True,
+            )
         except Exception as exc:
             raise LinkError(f"cannot open MAVLink link {url!r}: {exc}") from None
         self.state = AutopilotState()
@@ -114,9 +129,15 @@ class MavlinkLink:
         now = self.clock()
         if force or now - self._last_own_heartbeat >= 1.0:
             self._last_own_heartbeat = now
-            self._send(self.conn.mav.heartbeat_encode(
-                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                mavlink.MAV_STATE_ACTIVE))
+            self._send(
+                self.conn.mav.heartbeat_encode(
+                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink.MAV_STATE_ACTIVE,
+                )
+            )
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
         self._send(self.conn.mav.statustext_encode(severity, f"beesight: {text}"[:50].encode()))
@@ -124,8 +145,11 @@ class MavlinkLink:
     def command(self, command: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
         self._acks.pop(command, None)
-        self._send(self.conn.mav.command_long_encode(self.cfg.target_system,
-                                                     self.cfg.target_component, command, 0, *p))
+        self._send(
+            self.conn.mav.command_long_encode(
+                self.cfg.target_system, self.cfg.target_component, command, 0, *p
+            )
+        )
 
     def command_ack(self, command: int, *params: float, timeout_s: float = 3.0) -> int:
         """Send a command and wait for its COMMAND_ACK; the MAV_RESULT."""
@@ -138,9 +162,10 @@ class MavlinkLink:
         raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
 
     def request_streams(self) -> None:
-        for msg_id, rate in ((mavlink.MAVLINK_MSG_ID_ATTITUDE, self.cfg.attitude_rate_hz),
-                             (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                              self.cfg.position_rate_hz)):
+        for msg_id, rate in (
+            (mavlink.MAVLINK_MSG_ID_ATTITUDE, self.cfg.attitude_rate_hz),
+            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.cfg.position_rate_hz),
+        ):
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
 
     def mode_command(self, name: str) -> tuple[int, ...]:
@@ -165,13 +190,32 @@ class MavlinkLink:
     def send_velocity(self, sp: VelocitySetpoint) -> None:
         """A body-frame velocity + yaw-rate setpoint in the frame this autopilot rotates by
         yaw only: ArduPilot MAV_FRAME_BODY_OFFSET_NED, PX4 MAV_FRAME_BODY_NED."""
-        frame = (mavlink.MAV_FRAME_BODY_NED if self.state.kind is Autopilot.PX4
-                 else mavlink.MAV_FRAME_BODY_OFFSET_NED)
+        frame = (
+            mavlink.MAV_FRAME_BODY_NED
+            if self.state.kind is Autopilot.PX4
+            else mavlink.MAV_FRAME_BODY_OFFSET_NED
+        )
         boot_ms = int(self.clock() * 1000) & 0xFFFFFFFF
-        self._send(self.conn.mav.set_position_target_local_ned_encode(
-            boot_ms, self.cfg.target_system, self.cfg.target_component, frame,
-            VELOCITY_YAW_RATE_MASK, 0.0, 0.0, 0.0, sp.forward_m_s, sp.right_m_s, sp.down_m_s,
-            0.0, 0.0, 0.0, 0.0, sp.yaw_rate_rad_s))
+        self._send(
+            self.conn.mav.set_position_target_local_ned_encode(
+                boot_ms,
+                self.cfg.target_system,
+                self.cfg.target_component,
+                frame,
+                VELOCITY_YAW_RATE_MASK,
+                0.0,
+                0.0,
+                0.0,
+                sp.forward_m_s,
+                sp.right_m_s,
+                sp.down_m_s,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                sp.yaw_rate_rad_s,
+            )
+        )
         self.counters["setpoints"] += 1
 
     # ------------------------------------------------------------ receiving
@@ -181,7 +225,9 @@ class MavlinkLink:
         first = True
         while True:
             try:
-                msg = self.conn.recv_match(blocking=first and block_s > 0, timeout=block_s)
+                # pymavlink's timeout=0 returns before reading anything: pass None instead
+                wait = first and block_s > 0
+                msg = self.conn.recv_match(blocking=wait, timeout=block_s if wait else None)
             except Exception as exc:  # pymavlink raises on some malformed input
                 self.counters["decode_error"] += 1
                 log.debug("decode error: %s", exc)
@@ -200,8 +246,10 @@ class MavlinkLink:
             return
         if self.tlog is not None:
             self.tlog.write(time.time(), msg.get_msgbuf())
-        if (msg.get_srcSystem(), msg.get_srcComponent()) != (self.cfg.target_system,
-                                                              self.cfg.target_component):
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != (
+            self.cfg.target_system,
+            self.cfg.target_component,
+        ):
             self.counters["foreign"] += 1
             return
         st = self.state
@@ -209,9 +257,10 @@ class MavlinkLink:
         if kind == "HEARTBEAT":
             if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                 return
-            st.kind = {mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: Autopilot.ARDUPILOT,
-                       mavlink.MAV_AUTOPILOT_PX4: Autopilot.PX4}.get(msg.autopilot,
-                                                                     Autopilot.OTHER)
+            st.kind = {
+                mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: Autopilot.ARDUPILOT,
+                mavlink.MAV_AUTOPILOT_PX4: Autopilot.PX4,
+            }.get(msg.autopilot, Autopilot.OTHER)
             st.custom_mode = msg.custom_mode
             st.mode = _mode_name(st.kind, msg.custom_mode)
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -242,11 +291,17 @@ class MavlinkLink:
             self.heartbeat()
             self.poll(block_s=0.1)
             if self.state.last_heartbeat_s > -math.inf:
-                log.info("autopilot %s (system %d) in %s", self.state.kind.value,
-                         self.cfg.target_system, self.state.mode)
+                log.info(
+                    "autopilot %s (system %d) in %s",
+                    self.state.kind.value,
+                    self.cfg.target_system,
+                    self.state.mode,
+                )
                 return self.state
-        raise LinkError(f"no HEARTBEAT from system {self.cfg.target_system} on {self.url} "
-                        f"within {timeout_s:g} s")
+        raise LinkError(
+            f"no HEARTBEAT from system {self.cfg.target_system} on {self.url} "
+            f"within {timeout_s:g} s"
+        )
 
     def heartbeat_age_s(self) -> float:
         return self.clock() - self.state.last_heartbeat_s

@@ -16,8 +16,9 @@ class LinkConfig(Section):
     source_component: int = setting(191, ge=1, le=255, help="MAV_COMP_ID_ONBOARD_COMPUTER")
     target_system: int = setting(1, ge=1, le=255, help="the autopilot's system id")
     target_component: int = setting(1, ge=1, le=255, help="the autopilot's component id")
-    heartbeat_timeout_s: float = setting(3.0, gt=0.5, le=30.0,
-                                         help="autopilot silent this long = link lost")
+    heartbeat_timeout_s: float = setting(
+        3.0, gt=0.5, le=30.0, help="autopilot silent this long = link lost"
+    )
     connect_timeout_s: float = setting(30.0, gt=0.0, le=600.0)
     attitude_rate_hz: float = setting(50.0, gt=0.0, le=400.0)
     position_rate_hz: float = setting(20.0, gt=0.0, le=400.0)
@@ -25,18 +26,21 @@ class LinkConfig(Section):
 
 @dataclass(frozen=True)
 class FailsafeConfig(Section):
-    stale_frame_ms: float = setting(300.0, ge=20.0, le=5000.0,
-                                    help="newest frame older than this: hold (zero velocity)")
-    camera_lost_s: float = setting(2.0, gt=0.0, le=60.0,
-                                   help="no frame for this long: the camera-lost action")
+    stale_frame_ms: float = setting(
+        300.0, ge=20.0, le=5000.0, help="newest frame older than this: hold (zero velocity)"
+    )
+    camera_lost_s: float = setting(
+        2.0, gt=0.0, le=60.0, help="no frame for this long: the camera-lost action"
+    )
     camera_lost_action: Literal["BRAKE", "LOITER", "LAND"] = setting("BRAKE")
     reengage: bool = setting(True, help="resume when the mode returns to GUIDED/OFFBOARD")
 
 
 @dataclass(frozen=True)
 class CompanionConfig(Section):
-    setpoint_rate_hz: float = setting(10.0, ge=5.0, le=50.0,
-                                      help="setpoints stream at this fixed rate")
+    setpoint_rate_hz: float = setting(
+        10.0, ge=5.0, le=50.0, help="setpoints stream at this fixed rate"
+    )
     status_interval_s: float = setting(1.0, gt=0.0, le=60.0, help="console status line")
     log_dir: str = setting("runs", help="per-flight logs go to LOG_DIR/fly-TIMESTAMP")
     link: LinkConfig = setting(LinkConfig())

@@ -3,7 +3,6 @@
 from control.compiled import CompiledModel
 from control.config import ControlConfig
 from control.controller import AvoidanceController, build_evaluator
-from control.exact import ExactModel
 from control.model import FuzzyModel, load_model, parse_model
 from control.types import ControlDecision, FuzzyOutput, Guard, VelocitySetpoint
 
@@ -12,7 +11,6 @@ __all__ = [
     "CompiledModel",
     "ControlConfig",
     "ControlDecision",
-    "ExactModel",
     "FuzzyModel",
     "FuzzyOutput",
     "Guard",

@@ -18,13 +18,13 @@ import time
 
 import numpy as np
 
-from control.exact import resolve_outputs
 from control.model import FuzzyModel, Variable
+from control.outputs import resolve_outputs
 from control.types import FuzzyOutput
 from vision.errors import ConfigError
 
 _OUTPUT_OVERSAMPLING = 8
-_CHUNK_NODES = 4096
+_CHUNK_NODES = 1024  # bounds the temporary arrays (memory on small boards)
 _EMPTY_AREA = 1e-12
 
 

@@ -7,7 +7,6 @@ from typing import Protocol
 
 from control.compiled import CompiledModel
 from control.config import ControlConfig
-from control.exact import ExactModel
 from control.features import feature_vector
 from control.model import FuzzyModel, load_model
 from control.shaping import (
@@ -32,6 +31,8 @@ class FuzzyEvaluator(Protocol):
 def build_evaluator(cfg: ControlConfig, model: FuzzyModel | None = None) -> FuzzyEvaluator:
     model = model if model is not None else load_model(cfg.model)
     if cfg.evaluation == "exact":
+        from control.exact import ExactModel  # scikit-fuzzy's control API: networkx, ~40 MB
+
         return ExactModel(model, cfg.cruise_speed)
     return CompiledModel(model, cfg.cruise_speed, max_nodes=cfg.compile_max_nodes)
 

@@ -84,8 +84,7 @@ class MjpegServer:
         try:
             while True:
                 with self._cond:
-                    self._cond.wait_for(lambda s=seen: self._seq != s or self._closed,
-                                        timeout=1.0)
+                    self._cond.wait_for(lambda s=seen: self._seq != s or self._closed, timeout=1.0)
                     if self._closed:
                         return
                     if self._seq == seen or self._jpeg is None:
@@ -93,7 +92,10 @@ class MjpegServer:
                     jpeg, t, seen = self._jpeg, self._t_s, self._seq
                 h.wfile.write(
                     f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}"
-                    f"\r\nX-Timestamp: {t:.6f}\r\n\r\n".encode() + jpeg + b"\r\n")
+                    f"\r\nX-Timestamp: {t:.6f}\r\n\r\n".encode()
+                    + jpeg
+                    + b"\r\n"
+                )
                 h.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):
             return

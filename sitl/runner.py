@@ -66,8 +66,9 @@ class SitlRunner:
         self.camera = self.mjpeg = None
         self._next_frame_s = 0.0
         if camera_port is not None:
-            self.camera = VirtualCamera(world, cfg.camera, cfg.sitl.camera,
-                                        np.random.default_rng([cfg.sitl.seed, 2]))
+            self.camera = VirtualCamera(
+                world, cfg.camera, cfg.sitl.camera, np.random.default_rng([cfg.sitl.seed, 2])
+            )
             self.mjpeg = MjpegServer("127.0.0.1", camera_port)
             self.frames_published = 0
 
@@ -85,12 +86,17 @@ class SitlRunner:
         if not s.on_ground:
             d = self.geometry.distance_m(s.position_ned_m, t)
             self.min_clearance_m = min(self.min_clearance_m, d)
-            if d < VEHICLE_RADIUS_M and (not self.collisions
-                                         or t - self.collisions[-1]["t_s"] > 1.0):
+            if d < VEHICLE_RADIUS_M and (
+                not self.collisions or t - self.collisions[-1]["t_s"] > 1.0
+            ):
                 hit = self.geometry.nearest(s.position_ned_m, t)
-                self.collisions.append({"t_s": round(t, 2), "with": hit.label,
-                                        "position_ned_m": [round(v, 2) for v in
-                                                           s.position_ned_m]})
+                self.collisions.append(
+                    {
+                        "t_s": round(t, 2),
+                        "with": hit.label,
+                        "position_ned_m": [round(v, 2) for v in s.position_ned_m],
+                    }
+                )
                 log.warning("collision with %s at t=%.2f s", hit.label, t)
         if self.camera is not None and t + 1e-9 >= self._next_frame_s:
             self._next_frame_s += 1.0 / self.cfg.camera.fps
@@ -123,12 +129,15 @@ class SitlRunner:
     def summary(self) -> dict:
         s = self.vehicle.state
         return {
-            "world": self.world.name, "time_s": round(self.vehicle.time_s, 3),
+            "world": self.world.name,
+            "time_s": round(self.vehicle.time_s, 3),
             "collisions": self.collisions,
-            "min_clearance_m": (round(self.min_clearance_m, 3)
-                                if math.isfinite(self.min_clearance_m) else None),
+            "min_clearance_m": (
+                round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
+            ),
             "final_position_ned_m": [round(v, 3) for v in s.position_ned_m],
-            "autopilot": dict(self.autopilot.counters), "server": dict(self.server.counters),
+            "autopilot": dict(self.autopilot.counters),
+            "server": dict(self.server.counters),
         }
 
     def close(self) -> None:

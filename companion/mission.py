@@ -1,0 +1,180 @@
+"""A small mission-scripting API around the companion process.
+
+    from companion.mission import Mission
+
+    with Mission("udpout:127.0.0.1:14550", camera="http://127.0.0.1:8080/stream.mjpg") as m:
+        m.wait_ready()
+        m.set_mode("GUIDED")
+        m.arm()
+        m.takeoff(1.5)
+        m.avoid(seconds=20)
+        m.land()
+
+Every wait has a timeout and raises :class:`MissionError` saying what did not happen.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from companion.avoidance import AvoidanceLoop, ExitReason
+from companion.camera import Camera, open_camera
+from companion.config import BeesightConfig, load_config
+from companion.link import Autopilot, LinkError, MavlinkLink
+from companion.mavlink import mavlink
+from control.types import VelocitySetpoint
+from vision.errors import BeesightError
+
+log = logging.getLogger("beesight.mission")
+
+
+class MissionError(BeesightError):
+    """A mission step did not complete."""
+
+
+class Mission:
+    def __init__(
+        self,
+        connect: str,
+        camera: str | None = None,
+        config: str | Path | BeesightConfig | None = None,
+        log_dir: Path | None = None,
+        print_status: bool = True,
+    ) -> None:
+        self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
+        self.log_dir = log_dir or Path(self.cfg.companion.log_dir) / time.strftime(
+            "fly-%Y%m%d-%H%M%S"
+        )
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._setup_logging()
+        self.link = MavlinkLink(
+            connect, self.cfg.companion.link, tlog_path=self.log_dir / "companion.tlog"
+        )
+        self.link.wait_heartbeat()
+        self.link.request_streams()
+        self.camera_source = camera
+        self.camera: Camera | None = None
+        self.print_status = print_status
+        self.loop: AvoidanceLoop | None = None
+        self._stop = False
+        self.last_summary: dict | None = None
+
+    def _setup_logging(self) -> None:
+        handler = logging.FileHandler(self.log_dir / "companion.log")
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        root = logging.getLogger("beesight")
+        root.addHandler(handler)
+        root.setLevel(logging.INFO)
+
+    @property
+    def state(self):
+        return self.link.state
+
+    def _wait(self, what: str, cond: Callable[[], bool], timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.link.heartbeat()
+            self.link.poll(block_s=0.05)
+            if cond():
+                return
+        raise MissionError(f"{what}: not within {timeout_s:g} s")
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Until the autopilot reports a position estimate (LOCAL_POSITION_NED)."""
+        self._wait("autopilot ready (position estimate)", self.link.position_ok, timeout_s)
+
+    def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
+        if name == "OFFBOARD" and self.state.kind is Autopilot.PX4:
+            self._prestream_for_offboard()
+        result = self.link.set_mode(name)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise MissionError(f"set mode {name}: refused (MAV_RESULT {result})")
+        self._wait(f"mode {name}", lambda: self.state.mode == name, timeout_s)
+
+    def _prestream_for_offboard(self) -> None:
+        """PX4 enters OFFBOARD only with setpoints already streaming (> 2 Hz for > 1 s)."""
+        t_end = time.monotonic() + 1.3
+        while time.monotonic() < t_end:
+            self.link.send_velocity(VelocitySetpoint.stop(time.monotonic()))
+            self.link.poll(block_s=0.1)
+
+    def arm(self, timeout_s: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            result = self.link.command_ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                break
+            if time.monotonic() > deadline:
+                raise MissionError(
+                    f"arm: refused (MAV_RESULT {result}); last messages: "
+                    f"{self.state.statustexts[-3:]}"
+                )
+            time.sleep(0.5)
+        self._wait("armed", lambda: self.state.armed, 5.0)
+
+    def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
+        result = self.link.command_ack(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, height_m)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise MissionError(f"takeoff: refused (MAV_RESULT {result})")
+        self._wait(
+            f"takeoff to {height_m:g} m",
+            lambda: (self.state.height_m or 0.0) >= height_m - 0.15,
+            timeout_s,
+        )
+
+    def avoid(
+        self, seconds: float | None = None, until: Callable[[], bool] | None = None
+    ) -> ExitReason:
+        """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints)."""
+        if self.camera_source is None:
+            raise MissionError("avoid: no camera source given")
+        if self.camera is None:
+            self.camera = open_camera(self.camera_source)
+        self.loop = AvoidanceLoop(
+            self.cfg, self.link, self.camera, self.log_dir, print_status=self.print_status
+        )
+        previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def on_signal(signum, _frame):
+            log.warning("signal %d: stopping", signum)
+            self.loop.stop_requested = True
+            self._stop = True
+
+        for s in previous:
+            signal.signal(s, on_signal)
+        try:
+            reason = self.loop.run(seconds, until)
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+        self.last_summary = self.loop.summary(reason)
+        return reason
+
+    @property
+    def stopped_by_signal(self) -> bool:
+        return self._stop
+
+    def land(self, wait: bool = True, timeout_s: float = 60.0) -> None:
+        result = self.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise MissionError(f"land: refused (MAV_RESULT {result})")
+        if wait:
+            self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+        self.link.close()
+
+    def __enter__(self) -> Mission:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+__all__ = ["LinkError", "Mission", "MissionError"]
