@@ -49,6 +49,7 @@ class AvoidanceLoop:
         log_dir: Path | None = None,
         clock: Callable[[], float] = time.monotonic,
         print_status: bool = True,
+        record_path: Path | None = None,
     ) -> None:
         self.cfg = cfg
         self.link = link
@@ -73,10 +74,28 @@ class AvoidanceLoop:
         self.stop_requested = False
         self.peak_rss_mb = rss_mb()
         self.setpoints_sent = 0
+        self.record_path = record_path
+        self._recorder = None
 
     # -------------------------------------------------------------- per frame
+    def _record(self, frame) -> None:
+        """Keep the camera's frames as a video (MJPG AVI at the camera rate) for replay."""
+        import cv2
+
+        if self._recorder is None:
+            h, w = frame.image.shape[:2]
+            self._recorder = cv2.VideoWriter(
+                str(self.record_path), cv2.VideoWriter_fourcc(*"MJPG"), self.cfg.camera.fps, (w, h)
+            )
+        img = (
+            frame.image if frame.image.ndim == 3 else cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)
+        )
+        self._recorder.write(img)
+
     def _process(self, frame) -> None:
         t0 = self.clock()
+        if self.record_path is not None:
+            self._record(frame)
         st = self.link.state
         try:
             rf = self.pipeline.process(frame, st.rates)
@@ -192,6 +211,7 @@ class AvoidanceLoop:
         self, duration_s: float | None = None, until: Callable[[], bool] | None = None
     ) -> ExitReason:
         period = 1.0 / self.cfg.companion.setpoint_rate_hz
+        self._cpu0 = time.process_time()
         start = self.clock()
         next_send = start
         next_status = start
@@ -229,6 +249,8 @@ class AvoidanceLoop:
         self._write_summary(reason)
         if self.frame_log is not None:
             self.frame_log.close()
+        if self._recorder is not None:
+            self._recorder.release()
 
     def summary(self, reason: ExitReason | None = None) -> dict:
         lat = sorted(self.latencies_ms)
@@ -242,6 +264,11 @@ class AvoidanceLoop:
             "latency_ms_p99": p99,
             "process_ms_median": statistics.median(self.process_ms) if self.process_ms else None,
             "rss_mb_peak": round(self.peak_rss_mb, 1),
+            "cpu_ms_per_frame": (
+                1e3 * (time.process_time() - self._cpu0) / self.frames
+                if self.frames and hasattr(self, "_cpu0")
+                else None
+            ),
             "link": dict(self.link.counters),
         }
 

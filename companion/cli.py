@@ -43,6 +43,13 @@ def _bench_sitl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_companion(args: argparse.Namespace) -> int:
+    from sitl import bench_companion
+
+    bench_companion.run(args.world, args.seconds)
+    return 0
+
+
 def _world_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -171,12 +178,23 @@ def _fly(args: argparse.Namespace) -> int:
             mission.set_mode("OFFBOARD" if mission.state.kind.value == "px4" else "GUIDED")
             mission.arm()
             mission.takeoff(args.takeoff)
-        reason = mission.avoid(seconds=args.duration)
+        reason = mission.avoid(
+            seconds=args.duration, record=Path(args.record) if args.record else None
+        )
         print(f"beesight fly: ended ({reason.value}); {mission.last_summary}", flush=True)
         if args.land and not mission.stopped_by_signal and mission.state.armed:
             mission.land()
     finally:
         mission.close()
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from companion.config import load_config
+    from companion.replay import replay
+
+    rows = replay(args.video, load_config(args.config), Path(args.out) if args.out else None)
+    print(f"beesight replay: {len(rows)} frames" + (f" -> {args.out}" if args.out else ""))
     return 0
 
 
@@ -208,6 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--config", help="TOML file overriding config/default.toml")
     bs.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per case")
     bs.set_defaults(func=_bench_sitl)
+    bcp = bench_sub.add_parser("companion", help="frame-to-setpoint latency, multi-process")
+    bcp.add_argument("--world", default="straight_corridor")
+    bcp.add_argument("--seconds", type=float, default=20.0)
+    bcp.set_defaults(func=_bench_companion)
 
     fl = sub.add_parser("fly", help="the companion process: avoid obstacles with a camera")
     fl.add_argument(
@@ -231,7 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fl.add_argument("--land", action="store_true", help="land at the end")
     fl.add_argument("--log-dir", help="folder for this flight's logs")
+    fl.add_argument("--record", help="save the camera's frames as a video (.avi) for replay")
     fl.set_defaults(func=_fly)
+
+    rp = sub.add_parser("replay", help="a recorded video through vision and control, as CSV")
+    rp.add_argument("video", help="video file (e.g. recorded with beesight fly --record)")
+    rp.add_argument("--out", help="CSV of the L/M/R series and commands")
+    rp.add_argument("--config", help="TOML file overriding config/default.toml")
+    rp.set_defaults(func=_replay)
 
     st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
     st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")

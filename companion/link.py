@@ -61,6 +61,7 @@ class AutopilotState:
     last_heartbeat_s: float = -math.inf
     last_position_s: float = -math.inf
     height_m: float | None = None
+    position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rates: BodyRates | None = None
     yaw_rad: float = 0.0
@@ -275,6 +276,7 @@ class MavlinkLink:
         elif kind == "LOCAL_POSITION_NED":
             if all(math.isfinite(v) for v in (msg.z, msg.vx, msg.vy, msg.vz)):
                 st.height_m = -msg.z
+                st.position_ned_m = (msg.x, msg.y, msg.z)
                 st.velocity_ned_m_s = (msg.vx, msg.vy, msg.vz)
                 st.last_position_s = now
         elif kind == "COMMAND_ACK":

@@ -127,7 +127,10 @@ class Mission:
         )
 
     def avoid(
-        self, seconds: float | None = None, until: Callable[[], bool] | None = None
+        self,
+        seconds: float | None = None,
+        until: Callable[[], bool] | None = None,
+        record: Path | None = None,
     ) -> ExitReason:
         """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints)."""
         if self.camera_source is None:
@@ -135,7 +138,12 @@ class Mission:
         if self.camera is None:
             self.camera = open_camera(self.camera_source)
         self.loop = AvoidanceLoop(
-            self.cfg, self.link, self.camera, self.log_dir, print_status=self.print_status
+            self.cfg,
+            self.link,
+            self.camera,
+            self.log_dir,
+            print_status=self.print_status,
+            record_path=record,
         )
         previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 

@@ -135,3 +135,14 @@ def test_bench_sitl_prints_real_time_factors():
         check=True,
     ).stdout
     assert "hover, physics only" in out and "x" in out.splitlines()[-1]
+
+
+def test_bench_companion_prints_latency():
+    out = subprocess.run(
+        [sys.executable, "-m", "companion.cli", "bench", "companion", "--seconds", "3"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=True,
+    ).stdout
+    assert "frame -> setpoint latency" in out and "p99" in out

@@ -208,3 +208,81 @@ def test_a_camera_that_fails_to_open_is_an_error(source):
 
     with pytest.raises(CameraError):
         open_camera(source)
+
+
+def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
+    """Live: the companion flies with the SITL camera and records what it saw. Replay: the
+    file through the file source. Tolerance: the live run stamps frames on arrival (wall-clock
+    jitter of a few ms on 100 ms) where the file has exact 10 fps times, so the scaled flow
+    (0-10) agrees to 0.5 on 95% of frames and 0.15 in the median."""
+    import csv
+
+    from companion.config import load_config
+    from companion.replay import replay
+
+    cfg_file = tmp_path / "no_derotation.toml"  # the file carries no body rates
+    cfg_file.write_text("[vision.derotation]\nenabled = false\n")
+    sitl = Sitl(tmp_path)
+    video = tmp_path / "flight.avi"
+    proc, log_dir = fly(
+        sitl,
+        tmp_path,
+        "--takeoff",
+        "1.5",
+        "--duration",
+        "8",
+        "--record",
+        str(video),
+        "--config",
+        str(cfg_file),
+    )
+    try:
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        sitl.stop()
+    assert proc.returncode == 0, out
+    live = [r for r in csv.DictReader(open(log_dir / "frames.csv")) if r["left"]]
+    rows = [r for r in replay(str(video), load_config(cfg_file)) if "left" in r]
+    assert abs(len(rows) - len(live)) <= 1 and len(rows) > 60
+    diffs = []
+    for a, b in zip(live, rows, strict=False):
+        for k in ("left", "middle", "right"):
+            diffs.append(abs(float(a[k]) - b[k]))
+    diffs = np.array(diffs)
+    assert np.percentile(diffs, 95) <= 0.5 and np.median(diffs) <= 0.15, (
+        np.percentile(diffs, 95),
+        np.median(diffs),
+    )
+
+
+def test_example_mission_flies_against_the_sitl(tmp_path):
+    import subprocess
+    import sys
+
+    sitl = Sitl(tmp_path, world="pillars")
+    try:
+        res = subprocess.run(
+            [
+                sys.executable,
+                "missions/until_goal.py",
+                "--connect",
+                f"udpout:127.0.0.1:{sitl.udp}",
+                "--camera",
+                sitl.camera_url,
+                "--distance",
+                "6",
+                "--timeout",
+                "40",
+                "--log-dir",
+                str(tmp_path / "mission"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        summary = sitl.stop()
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "avoidance ended: condition" in res.stdout
+    assert summary["collisions"] == []
+    assert summary["final_position_ned_m"][0] > 5.5

@@ -1,0 +1,63 @@
+"""Replay a recorded video through the vision and control stages (no vehicle): the L/M/R
+series and the commands the companion would have sent, as CSV."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from companion.camera import open_camera
+from companion.config import BeesightConfig
+from control.controller import AvoidanceController, build_evaluator
+from vision.pipeline import VisionPipeline
+
+COLUMNS = (
+    "frame",
+    "time_s",
+    "left",
+    "middle",
+    "right",
+    "conf_left",
+    "conf_middle",
+    "conf_right",
+    "guard",
+    "forward_m_s",
+    "right_m_s",
+)
+
+
+def replay(video: str, cfg: BeesightConfig, out_csv: Path | None = None) -> list[dict]:
+    source = video if video.startswith("file:") else f"file:{video}"
+    camera = open_camera(source)
+    pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+    controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
+    rows = []
+    try:
+        while (frame := camera.latest()) is not None:
+            rf = pipeline.process(frame)
+            d = controller.step(rf, frame.timestamp_s)
+            row = {
+                "frame": frame.index,
+                "time_s": frame.timestamp_s,
+                "guard": d.guard.value,
+                "forward_m_s": d.setpoint.forward_m_s,
+                "right_m_s": d.setpoint.right_m_s,
+            }
+            if rf is not None:
+                row.update(
+                    left=rf.left.scaled,
+                    middle=rf.middle.scaled,
+                    right=rf.right.scaled,
+                    conf_left=rf.left.confidence,
+                    conf_middle=rf.middle.confidence,
+                    conf_right=rf.right.confidence,
+                )
+            rows.append(row)
+    finally:
+        camera.close()
+    if out_csv is not None:
+        with open(out_csv, "w", newline="") as fh:
+            w = csv.DictWriter(fh, COLUMNS)
+            w.writeheader()
+            w.writerows(rows)
+    return rows
