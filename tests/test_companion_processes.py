@@ -241,7 +241,8 @@ def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
     finally:
         sitl.stop()
     assert proc.returncode == 0, out
-    live = [r for r in csv.DictReader(open(log_dir / "frames.csv")) if r["left"]]
+    with open(log_dir / "frames.csv") as fh:
+        live = [r for r in csv.DictReader(fh) if r["left"]]
     rows = [r for r in replay(str(video), load_config(cfg_file)) if "left" in r]
     assert abs(len(rows) - len(live)) <= 1 and len(rows) > 60
     diffs = []
