@@ -149,8 +149,17 @@ class DerotationConfig(Section):
 
 
 @dataclass(frozen=True)
+class SidestepCompensationConfig(Section):
+    """Remove the flow of the vehicle's own sidestep (needs its velocity; see
+    vision/translation.py). Without it center flying swings from wall to wall."""
+
+    enabled: bool = setting(True)
+
+
+@dataclass(frozen=True)
 class VisionConfig(Section):
     preprocess: PreprocessConfig = setting(PreprocessConfig())
     flow: FlowConfig = setting(FlowConfig())
     regions: RegionsConfig = setting(RegionsConfig())
     derotation: DerotationConfig = setting(DerotationConfig())
+    sidestep_compensation: SidestepCompensationConfig = setting(SidestepCompensationConfig())

@@ -12,6 +12,7 @@ from vision.errors import FrameError
 from vision.flow import FlowMethod, make_flow_method
 from vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
 from vision.regions import RegionSplitter
+from vision.translation import CameraVelocity, check_velocity, forward_only_flow
 from vision.types import BodyRates, CameraIntrinsics, FlowField, Frame, RegionFlow
 
 
@@ -101,7 +102,8 @@ class VisionPipeline:
             d = self._derotator = Derotator(k)
         return d
 
-    def process(self, frame: Frame, rates: BodyRates | None = None) -> RegionFlow | None:
+    def process(self, frame: Frame, rates: BodyRates | None = None,
+                velocity: CameraVelocity | None = None) -> RegionFlow | None:
         """Region flow between the previous frame and ``frame``; ``None`` for the first frame.
 
         ``rates``: mean body rates over the interval (from ATTITUDE); used when derotation is
@@ -110,6 +112,8 @@ class VisionPipeline:
         shape = self._check_stream(frame)
         if rates is not None:
             check_rates(rates)
+        if velocity is not None:
+            check_velocity(velocity)
         pre = self.preprocessor(frame.image)
         field = self.estimator.update(pre.enhanced, float(frame.timestamp_s))
         self._input_shape = shape
@@ -119,6 +123,9 @@ class VisionPipeline:
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
             field = self._derotator_for(field.image_size_hw)(field, rates)
+        if self.config.sidestep_compensation.enabled and velocity is not None:
+            field = forward_only_flow(field, self._derotator_for(field.image_size_hw).intrinsics,
+                                      velocity)
         self.last_field = field
         profile = texture_profile(pre.gray, self.config.regions.rows)
         return self.splitter(field, profile, derotated=derotated)
