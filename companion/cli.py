@@ -198,6 +198,27 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim(args: argparse.Namespace) -> int:
+    from sitl.sim import configure, run_sim
+
+    cfg = configure(args.config, args.world, args.model, args.flow, args.seed)
+    if args.processes:
+        from sitl.processes import run_processes
+
+        out, metrics = run_processes(cfg, Path(args.out) if args.out else None, args.duration)
+    else:
+        out, metrics = run_sim(cfg, Path(args.out) if args.out else None, args.duration,
+                               video=args.video)
+    print(f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
+          f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}")
+    for k in ("collided", "min_clearance_m", "goal_reached", "progress_fraction",
+              "flight_time_s", "mean_speed_m_s", "centring_error_m", "real_time_factor"):
+        if k in metrics:
+            print(f"  {k:<20} {metrics[k]}")
+    print(f"  report: {out / 'report.html'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beesight",
@@ -230,6 +251,19 @@ def build_parser() -> argparse.ArgumentParser:
     bcp.add_argument("--world", default="straight_corridor")
     bcp.add_argument("--seconds", type=float, default=20.0)
     bcp.set_defaults(func=_bench_companion)
+
+    sm = sub.add_parser("sim", help="a whole SITL flight, written to a run folder with report")
+    sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")
+    sm.add_argument("--model", help="fuzzy model (default: [control] model)")
+    sm.add_argument("--flow", choices=["lucas_kanade", "horn_schunck", "farneback", "dis"])
+    sm.add_argument("--seed", type=int)
+    sm.add_argument("--duration", type=float, default=40.0, help="avoidance seconds at most")
+    sm.add_argument("--config", help="TOML file overriding config/default.toml")
+    sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")
+    sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
+    sm.add_argument("--processes", action="store_true",
+                    help="as deployed: SITL and companion as processes over UDP, real time")
+    sm.set_defaults(func=_sim)
 
     fl = sub.add_parser("fly", help="the companion process: avoid obstacles with a camera")
     fl.add_argument(

@@ -1,0 +1,116 @@
+"""Flight reports: PNG plots (matplotlib) and one HTML page that shows them together."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import cv2
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sitl.flight import FlightResult  # noqa: E402
+from sitl.world import World  # noqa: E402
+from sitl.world_map import draw_world  # noqa: E402
+from vision.config import RegionsConfig  # noqa: E402
+from vision.draw import draw_flow  # noqa: E402
+
+
+def _path_plot(world: World, result: FlightResult, path: Path) -> None:
+    (nmin, nmax), (emin, emax) = world.extent_ne_m
+    aspect = (nmax - nmin) / max(1e-6, emax - emin)
+    fig, ax = plt.subplots(figsize=(6, max(3.0, min(11.0, 6 * aspect))), dpi=110)
+    t_end = result.samples[-1].t_s if result.samples else 0.0
+    draw_world(ax, world, t_end)
+    if result.samples:
+        pos = np.array([s.pos for s in result.samples])
+        vel = np.array([s.vel for s in result.samples])
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        sc = ax.scatter(pos[:, 1], pos[:, 0], c=speed, cmap="viridis", s=6, zorder=5)
+        fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
+    m = result.metrics
+    if m.collision_ne_m is not None:
+        ax.plot(m.collision_ne_m[1], m.collision_ne_m[0], "rx", ms=12, mew=3, zorder=6,
+                label=f"collision ({m.collision_with})")
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(f"{world.name}: path coloured by speed ({m.exit_reason})", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _speed_plot(result: FlightResult, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 3), dpi=110)
+    if result.samples:
+        t = [s.t_s for s in result.samples]
+        vel = np.array([s.vel for s in result.samples])
+        ax.plot(t, np.hypot(vel[:, 0], vel[:, 1]), label="ground speed")
+    ft = [f.t_s for f in result.frames]
+    ax.plot(ft, [f.decision.setpoint.forward_m_s for f in result.frames], "--",
+            label="forward command")
+    ax.plot(ft, [f.decision.setpoint.right_m_s for f in result.frames], ":",
+            label="sidestep command")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("m/s")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("speed against time", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _flow_plot(result: FlightResult, path: Path) -> None:
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), dpi=110, sharex=True)
+    rows = [f for f in result.frames if f.rf is not None]
+    t = [f.t_s for f in rows]
+    for name in ("left", "middle", "right"):
+        a1.plot(t, [getattr(f.rf, name).scaled for f in rows], label=name)
+    a1.set_ylabel("flow (0-10)")
+    a1.legend(fontsize=7)
+    a1.grid(True, lw=0.3)
+    fz = [f for f in rows if f.decision.fuzzy is not None]
+    a2.plot([f.t_s for f in fz], [f.decision.fuzzy.angle for f in fz], label="angle")
+    a2.plot([f.t_s for f in fz], [f.decision.fuzzy.speed for f in fz], label="speed")
+    a2.set_ylabel("fuzzy outputs")
+    a2.set_xlabel("time (s)")
+    a2.legend(fontsize=7)
+    a2.grid(True, lw=0.3)
+    a1.set_title("L/M/R flow and fuzzy outputs against time", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(out: Path, world: World, result: FlightResult, regions: RegionsConfig,
+                 title: str) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    _path_plot(world, result, out / "path.png")
+    _speed_plot(result, out / "speed.png")
+    _flow_plot(result, out / "flow.png")
+    images = ["path.png", "speed.png", "flow.png"]
+    snap = result.snapshot
+    if snap is not None:
+        img = draw_flow(snap["image"], snap["field"], regions, snap["rf"],
+                        arrow_scale_s=snap["rf"].dt_s * 3)
+        cv2.imwrite(str(out / "flow_frame.png"),
+                    cv2.resize(img, (img.shape[1] * 2, img.shape[0] * 2),
+                               interpolation=cv2.INTER_NEAREST))
+        images.append("flow_frame.png")
+    rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
+                   for k, v in result.metrics.as_dict().items())
+    figs = "".join(f'<figure><img src="{i}"><figcaption>{i}</figcaption></figure>'
+                   for i in images)
+    video = ('<p><a href="camera.mp4">camera with flow overlay (MP4)</a></p>'
+             if (out / "camera.mp4").exists() else "")
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse}}
+td{{border:1px solid #ccc;padding:2px 8px;font-size:13px}} figure{{display:inline-block;
+margin:8px;vertical-align:top}} img{{max-width:640px}}</style></head><body>
+<h1>{html.escape(title)}</h1><table>{rows}</table>{video}{figs}
+<p>Files: config.toml, metrics.json, trajectory.csv, frames.csv, sim.tlog</p></body></html>"""
+    (out / "report.html").write_text(page)
+    return out / "report.html"
