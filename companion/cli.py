@@ -207,12 +207,23 @@ def _sim(args: argparse.Namespace) -> int:
 
         out, metrics = run_processes(cfg, Path(args.out) if args.out else None, args.duration)
     else:
-        out, metrics = run_sim(cfg, Path(args.out) if args.out else None, args.duration,
-                               video=args.video)
-    print(f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
-          f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}")
-    for k in ("collided", "min_clearance_m", "goal_reached", "progress_fraction",
-              "flight_time_s", "mean_speed_m_s", "centring_error_m", "real_time_factor"):
+        out, metrics = run_sim(
+            cfg, Path(args.out) if args.out else None, args.duration, video=args.video
+        )
+    print(
+        f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
+        f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}"
+    )
+    for k in (
+        "collided",
+        "min_clearance_m",
+        "goal_reached",
+        "progress_fraction",
+        "flight_time_s",
+        "mean_speed_m_s",
+        "centring_error_m",
+        "real_time_factor",
+    ):
         if k in metrics:
             print(f"  {k:<20} {metrics[k]}")
     print(f"  report: {out / 'report.html'}")
@@ -261,8 +272,11 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--config", help="TOML file overriding config/default.toml")
     sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")
     sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
-    sm.add_argument("--processes", action="store_true",
-                    help="as deployed: SITL and companion as processes over UDP, real time")
+    sm.add_argument(
+        "--processes",
+        action="store_true",
+        help="as deployed: SITL and companion as processes over UDP, real time",
+    )
     sm.set_defaults(func=_sim)
 
     fl = sub.add_parser("fly", help="the companion process: avoid obstacles with a camera")

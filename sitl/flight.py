@@ -75,17 +75,25 @@ class FlightResult:
 
 
 class LockstepFlight:
-    def __init__(self, cfg: SimulationConfig, world: World, duration_s: float = 40.0,
-                 takeoff_m: float | None = None, tlog_path: Path | None = None,
-                 video_path: Path | None = None, progress: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: SimulationConfig,
+        world: World,
+        duration_s: float = 40.0,
+        takeoff_m: float | None = None,
+        tlog_path: Path | None = None,
+        video_path: Path | None = None,
+        progress: bool = False,
+    ) -> None:
         self.cfg = cfg
         self.world = world
         self.duration_s = duration_s
         self.takeoff_m = takeoff_m or cfg.control.altitude.target_height_m
         self.vehicle = build_vehicle(world, cfg)
         self.ap = SimAutopilot(self.vehicle, ready_after_s=cfg.sitl.ready_after_s)
-        self.camera = VirtualCamera(world, cfg.camera, cfg.sitl.camera,
-                                    np.random.default_rng([cfg.sitl.seed, 2]))
+        self.camera = VirtualCamera(
+            world, cfg.camera, cfg.sitl.camera, np.random.default_rng([cfg.sitl.seed, 2])
+        )
         self.pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
         self.controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
         self.geometry = WorldGeometry(world)
@@ -154,21 +162,44 @@ class LockstepFlight:
             t = self.vehicle.time_s
             if t + 1e-9 >= next_frame:
                 next_frame += frame_period
-                rendered = self.camera.render(s.position_ned_m, s.roll_rad, s.pitch_rad,
-                                              s.yaw_rad, t)
+                rendered = self.camera.render(
+                    s.position_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, t
+                )
                 frame = Frame(rendered.bgr, t, len(frames))
                 vb = s.rotation().T @ np.asarray(s.velocity_ned_m_s)  # as the link estimates
-                rf = self.pipeline.process(frame, BodyRates(*s.rates_body_rad_s),
-                                           CameraVelocity(vb[0], vb[1], vb[2]))
+                rf = self.pipeline.process(
+                    frame, BodyRates(*s.rates_body_rad_s), CameraVelocity(vb[0], vb[1], vb[2])
+                )
                 d = self.controller.step(rf, t, s.height_m - (-self.ap.home_ned_m[2]))
                 sp = d.setpoint
-                self._send(COMPANION.set_position_target_local_ned_encode(
-                    int(t * 1000), 1, 1, mavlink.MAV_FRAME_BODY_OFFSET_NED, 0x05C7, 0, 0, 0,
-                    sp.forward_m_s, sp.right_m_s, sp.down_m_s, 0, 0, 0, 0, sp.yaw_rate_rad_s))
+                self._send(
+                    COMPANION.set_position_target_local_ned_encode(
+                        int(t * 1000),
+                        1,
+                        1,
+                        mavlink.MAV_FRAME_BODY_OFFSET_NED,
+                        0x05C7,
+                        0,
+                        0,
+                        0,
+                        sp.forward_m_s,
+                        sp.right_m_s,
+                        sp.down_m_s,
+                        0,
+                        0,
+                        0,
+                        0,
+                        sp.yaw_rate_rad_s,
+                    )
+                )
                 frames.append(FrameRecord(t - t0, rf, d, self._centring(s)))
                 if snapshot is None and rf is not None and t - t0 >= 0.4 * self.duration_s:
-                    snapshot = {"image": self.pipeline.last_preprocessed.enhanced.copy(),
-                                "field": self.pipeline.last_field, "rf": rf, "t_s": t - t0}
+                    snapshot = {
+                        "image": self.pipeline.last_preprocessed.enhanced.copy(),
+                        "field": self.pipeline.last_field,
+                        "rf": rf,
+                        "t_s": t - t0,
+                    }
                 if self.video_path is not None and rf is not None:
                     writer = self._write_video(writer, frame.image, rf)
             self._tick()
@@ -180,16 +211,28 @@ class LockstepFlight:
             clearance = self.geometry.nearest(s.position_ned_m, t)
             if t + 1e-9 >= next_sample:
                 next_sample += 0.1
-                samples.append(Sample(t - t0, s.position_ned_m, s.velocity_ned_m_s, s.yaw_rad,
-                                      clearance.distance_m))
+                samples.append(
+                    Sample(
+                        t - t0,
+                        s.position_ned_m,
+                        s.velocity_ned_m_s,
+                        s.yaw_rad,
+                        clearance.distance_m,
+                    )
+                )
             if clearance.distance_m < VEHICLE_RADIUS_M:
                 end = FlightEnd.COLLISION
                 collision = (t - t0, clearance.label, (s.position_ned_m[0], s.position_ned_m[1]))
                 break
             goal = self.world.goal
-            if goal is not None and math.hypot(s.position_ned_m[0] - goal.center_ne_m[0],
-                                               s.position_ned_m[1] - goal.center_ne_m[1]) \
-                    < goal.radius_m:
+            if (
+                goal is not None
+                and math.hypot(
+                    s.position_ned_m[0] - goal.center_ne_m[0],
+                    s.position_ned_m[1] - goal.center_ne_m[1],
+                )
+                < goal.radius_m
+            ):
                 end = FlightEnd.GOAL_REACHED
                 break
             if self.progress and len(samples) % 50 == 0:
@@ -201,8 +244,9 @@ class LockstepFlight:
         if self.tlog is not None:
             self.tlog.close()
         self.camera.release()
-        result = self._result(end, samples, frames, collision, wall_avoid0,
-                              self.vehicle.time_s - t0, start)
+        result = self._result(
+            end, samples, frames, collision, wall_avoid0, self.vehicle.time_s - t0, start
+        )
         result.snapshot = snapshot
         return result
 
@@ -219,21 +263,31 @@ class LockstepFlight:
 
         if writer is None:
             h, w = image.shape[:2]
-            writer = cv2.VideoWriter(str(self.video_path), cv2.VideoWriter_fourcc(*"mp4v"),
-                                     self.cfg.camera.fps, (w, h))
-        overlay = draw_flow(self.pipeline.last_preprocessed.enhanced, self.pipeline.last_field,
-                            self.cfg.vision.regions, rf, arrow_scale_s=rf.dt_s * 3)
+            writer = cv2.VideoWriter(
+                str(self.video_path), cv2.VideoWriter_fourcc(*"mp4v"), self.cfg.camera.fps, (w, h)
+            )
+        overlay = draw_flow(
+            self.pipeline.last_preprocessed.enhanced,
+            self.pipeline.last_field,
+            self.cfg.vision.regions,
+            rf,
+            arrow_scale_s=rf.dt_s * 3,
+        )
         writer.write(cv2.resize(overlay, (image.shape[1], image.shape[0])))
         return writer
 
-    def _result(self, end: FlightEnd, samples, frames, collision, wall0: float,
-                flown_s: float, start=None) -> FlightResult:
+    def _result(
+        self, end: FlightEnd, samples, frames, collision, wall0: float, flown_s: float, start=None
+    ) -> FlightResult:
         wall = time.perf_counter() - wall0
         pos = np.array([s.pos for s in samples]) if samples else np.zeros((0, 3))
         vel = np.array([s.vel for s in samples]) if samples else np.zeros((0, 3))
         speed = np.hypot(vel[:, 0], vel[:, 1]) if len(vel) else np.zeros(0)
-        path = float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))) \
-            if len(pos) > 1 else 0.0
+        path = (
+            float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1)))
+            if len(pos) > 1
+            else 0.0
+        )
         goal = self.world.goal
         progress = 0.0
         if goal is not None and start is not None and len(pos):
@@ -242,9 +296,13 @@ class LockstepFlight:
             progress = 1.0 if end is FlightEnd.GOAL_REACHED else max(0.0, 1.0 - d1 / d0)
         centring = [f.centring_m for f in frames if f.centring_m is not None]
         right_cmd = np.array([f.decision.setpoint.right_m_s for f in frames])
-        clearance_at_frames = np.interp([f.t_s for f in frames], [s.t_s for s in samples],
-                                        [s.clearance_m for s in samples]) \
-            if samples and frames else np.zeros(len(frames))
+        clearance_at_frames = (
+            np.interp(
+                [f.t_s for f in frames], [s.t_s for s in samples], [s.clearance_m for s in samples]
+            )
+            if samples and frames
+            else np.zeros(len(frames))
+        )
         m = FlightMetrics(
             exit_reason=end.value,
             collided=end is FlightEnd.COLLISION,
@@ -272,21 +330,72 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
     (out / "metrics.json").write_text(json.dumps(result.metrics.as_dict(), indent=2))
     with open(out / "trajectory.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s",
-                    "yaw_rad", "clearance_m"])
+        w.writerow(
+            [
+                "t_s",
+                "north_m",
+                "east_m",
+                "down_m",
+                "vn_m_s",
+                "ve_m_s",
+                "vd_m_s",
+                "yaw_rad",
+                "clearance_m",
+            ]
+        )
         for s in result.samples:
-            w.writerow([f"{s.t_s:.2f}", *(f"{v:.3f}" for v in s.pos),
-                        *(f"{v:.3f}" for v in s.vel), f"{s.yaw:.4f}", f"{s.clearance_m:.3f}"])
+            w.writerow(
+                [
+                    f"{s.t_s:.2f}",
+                    *(f"{v:.3f}" for v in s.pos),
+                    *(f"{v:.3f}" for v in s.vel),
+                    f"{s.yaw:.4f}",
+                    f"{s.clearance_m:.3f}",
+                ]
+            )
     with open(out / "frames.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "left", "middle", "right", "conf_left", "conf_middle", "conf_right",
-                    "angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s"])
+        w.writerow(
+            [
+                "t_s",
+                "left",
+                "middle",
+                "right",
+                "conf_left",
+                "conf_middle",
+                "conf_right",
+                "angle",
+                "speed",
+                "guard",
+                "forward_m_s",
+                "right_m_s",
+                "down_m_s",
+            ]
+        )
         for f in result.frames:
             rf, d = f.rf, f.decision
-            flow = ([rf.left.scaled, rf.middle.scaled, rf.right.scaled, rf.left.confidence,
-                     rf.middle.confidence, rf.right.confidence] if rf else [""] * 6)
+            flow = (
+                [
+                    rf.left.scaled,
+                    rf.middle.scaled,
+                    rf.right.scaled,
+                    rf.left.confidence,
+                    rf.middle.confidence,
+                    rf.right.confidence,
+                ]
+                if rf
+                else [""] * 6
+            )
             fz = [d.fuzzy.angle, d.fuzzy.speed] if d.fuzzy else ["", ""]
             sp = d.setpoint
-            w.writerow([f"{f.t_s:.2f}", *(f"{v:.4f}" if v != "" else "" for v in flow),
-                        *(f"{v:.4f}" if v != "" else "" for v in fz), d.guard.value,
-                        f"{sp.forward_m_s:.4f}", f"{sp.right_m_s:.4f}", f"{sp.down_m_s:.4f}"])
+            w.writerow(
+                [
+                    f"{f.t_s:.2f}",
+                    *(f"{v:.4f}" if v != "" else "" for v in flow),
+                    *(f"{v:.4f}" if v != "" else "" for v in fz),
+                    d.guard.value,
+                    f"{sp.forward_m_s:.4f}",
+                    f"{sp.right_m_s:.4f}",
+                    f"{sp.down_m_s:.4f}",
+                ]
+            )

@@ -12,8 +12,9 @@ from sitl.geometry import WorldGeometry
 PROBE_RANGE_M = 5.0
 
 
-def free_distance_m(geometry: WorldGeometry, origin_ned, direction_ne, t_s: float,
-                    max_m: float = PROBE_RANGE_M) -> float:
+def free_distance_m(
+    geometry: WorldGeometry, origin_ned, direction_ne, t_s: float, max_m: float = PROBE_RANGE_M
+) -> float:
     """Distance along a horizontal ray to the first obstacle (sphere tracing on the SDF)."""
     n0, e0, d0 = origin_ned
     dn, de = direction_ne
@@ -52,8 +53,9 @@ class FlightMetrics:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
 
 
-def count_sidesteps(right_cmd: np.ndarray, clearance: np.ndarray, threshold_m_s: float = 0.3,
-                    clear_m: float = 1.5) -> int:
+def count_sidesteps(
+    right_cmd: np.ndarray, clearance: np.ndarray, threshold_m_s: float = 0.3, clear_m: float = 1.5
+) -> int:
     """Sidestep commands (|right| above ``threshold``) begun while nothing was within
     ``clear_m``: moves the paper's 'turn at threshold' was made to avoid."""
     active = np.abs(right_cmd) > threshold_m_s

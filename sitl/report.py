@@ -33,8 +33,15 @@ def _path_plot(world: World, result: FlightResult, path: Path) -> None:
         fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
     m = result.metrics
     if m.collision_ne_m is not None:
-        ax.plot(m.collision_ne_m[1], m.collision_ne_m[0], "rx", ms=12, mew=3, zorder=6,
-                label=f"collision ({m.collision_with})")
+        ax.plot(
+            m.collision_ne_m[1],
+            m.collision_ne_m[0],
+            "rx",
+            ms=12,
+            mew=3,
+            zorder=6,
+            label=f"collision ({m.collision_with})",
+        )
     ax.legend(loc="upper right", fontsize=7)
     ax.set_title(f"{world.name}: path coloured by speed ({m.exit_reason})", fontsize=9)
     fig.tight_layout()
@@ -49,10 +56,12 @@ def _speed_plot(result: FlightResult, path: Path) -> None:
         vel = np.array([s.vel for s in result.samples])
         ax.plot(t, np.hypot(vel[:, 0], vel[:, 1]), label="ground speed")
     ft = [f.t_s for f in result.frames]
-    ax.plot(ft, [f.decision.setpoint.forward_m_s for f in result.frames], "--",
-            label="forward command")
-    ax.plot(ft, [f.decision.setpoint.right_m_s for f in result.frames], ":",
-            label="sidestep command")
+    ax.plot(
+        ft, [f.decision.setpoint.forward_m_s for f in result.frames], "--", label="forward command"
+    )
+    ax.plot(
+        ft, [f.decision.setpoint.right_m_s for f in result.frames], ":", label="sidestep command"
+    )
     ax.set_xlabel("time (s)")
     ax.set_ylabel("m/s")
     ax.grid(True, lw=0.3)
@@ -85,8 +94,9 @@ def _flow_plot(result: FlightResult, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(out: Path, world: World, result: FlightResult, regions: RegionsConfig,
-                 title: str) -> Path:
+def write_report(
+    out: Path, world: World, result: FlightResult, regions: RegionsConfig, title: str
+) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     _path_plot(world, result, out / "path.png")
     _speed_plot(result, out / "speed.png")
@@ -94,18 +104,24 @@ def write_report(out: Path, world: World, result: FlightResult, regions: Regions
     images = ["path.png", "speed.png", "flow.png"]
     snap = result.snapshot
     if snap is not None:
-        img = draw_flow(snap["image"], snap["field"], regions, snap["rf"],
-                        arrow_scale_s=snap["rf"].dt_s * 3)
-        cv2.imwrite(str(out / "flow_frame.png"),
-                    cv2.resize(img, (img.shape[1] * 2, img.shape[0] * 2),
-                               interpolation=cv2.INTER_NEAREST))
+        img = draw_flow(
+            snap["image"], snap["field"], regions, snap["rf"], arrow_scale_s=snap["rf"].dt_s * 3
+        )
+        cv2.imwrite(
+            str(out / "flow_frame.png"),
+            cv2.resize(img, (img.shape[1] * 2, img.shape[0] * 2), interpolation=cv2.INTER_NEAREST),
+        )
         images.append("flow_frame.png")
-    rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
-                   for k, v in result.metrics.as_dict().items())
-    figs = "".join(f'<figure><img src="{i}"><figcaption>{i}</figcaption></figure>'
-                   for i in images)
-    video = ('<p><a href="camera.mp4">camera with flow overlay (MP4)</a></p>'
-             if (out / "camera.mp4").exists() else "")
+    rows = "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
+        for k, v in result.metrics.as_dict().items()
+    )
+    figs = "".join(f'<figure><img src="{i}"><figcaption>{i}</figcaption></figure>' for i in images)
+    video = (
+        '<p><a href="camera.mp4">camera with flow overlay (MP4)</a></p>'
+        if (out / "camera.mp4").exists()
+        else ""
+    )
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse}}
 td{{border:1px solid #ccc;padding:2px 8px;font-size:13px}} figure{{display:inline-block;

@@ -14,8 +14,13 @@ from sitl.report import write_report
 from sitl.world_file import load_world
 
 
-def configure(config_path: str | None, world: str | None, model: str | None,
-              flow: str | None, seed: int | None) -> SimulationConfig:
+def configure(
+    config_path: str | None,
+    world: str | None,
+    model: str | None,
+    flow: str | None,
+    seed: int | None,
+) -> SimulationConfig:
     cfg = load_sim_config(config_path)
     if world:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, world=world))
@@ -23,8 +28,9 @@ def configure(config_path: str | None, world: str | None, model: str | None,
         cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, model=model))
     if flow:
         v = cfg.vision
-        cfg = dataclasses.replace(cfg, vision=dataclasses.replace(
-            v, flow=dataclasses.replace(v.flow, method=flow)))
+        cfg = dataclasses.replace(
+            cfg, vision=dataclasses.replace(v, flow=dataclasses.replace(v.flow, method=flow))
+        )
     if seed is not None:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, seed=seed))
     return cfg
@@ -32,6 +38,7 @@ def configure(config_path: str | None, world: str | None, model: str | None,
 
 def config_text(cfg: SimulationConfig) -> str:
     """The configuration used, as TOML-like text (every key, for the record)."""
+
     def emit(prefix, obj, lines):
         scalars, tables = [], []
         for f in dataclasses.fields(obj):
@@ -44,24 +51,41 @@ def config_text(cfg: SimulationConfig) -> str:
             lines.append("")
         for k, v in tables:
             emit(f"{prefix}.{k}" if prefix else k, v, lines)
+
     lines: list[str] = []
     emit("", cfg, lines)
     return "\n".join(lines)
 
 
-def run_sim(cfg: SimulationConfig, out: Path | None = None, duration_s: float = 40.0,
-            video: bool = False, progress: bool = True) -> tuple[Path, dict]:
+def run_sim(
+    cfg: SimulationConfig,
+    out: Path | None = None,
+    duration_s: float = 40.0,
+    video: bool = False,
+    progress: bool = True,
+) -> tuple[Path, dict]:
     world = load_world(cfg.sitl.world)
-    name = (f"sim-{world.name}-{cfg.control.model}-{cfg.vision.flow.method}"
-            f"-s{cfg.sitl.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
+    name = (
+        f"sim-{world.name}-{cfg.control.model}-{cfg.vision.flow.method}"
+        f"-s{cfg.sitl.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
     out = out or Path("runs") / name
     out.mkdir(parents=True, exist_ok=True)
-    flight = LockstepFlight(cfg, world, duration_s, tlog_path=out / "sim.tlog",
-                            video_path=(out / "camera.mp4") if video else None,
-                            progress=progress)
+    flight = LockstepFlight(
+        cfg,
+        world,
+        duration_s,
+        tlog_path=out / "sim.tlog",
+        video_path=(out / "camera.mp4") if video else None,
+        progress=progress,
+    )
     result = flight.run()
     write_run_folder(out, config_text(cfg), result)
-    write_report(out, world, result, cfg.vision.regions,
-                 f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / "
-                 f"seed {cfg.sitl.seed}")
+    write_report(
+        out,
+        world,
+        result,
+        cfg.vision.regions,
+        f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / seed {cfg.sitl.seed}",
+    )
     return out, result.metrics.as_dict()

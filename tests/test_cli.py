@@ -146,3 +146,52 @@ def test_bench_companion_prints_latency():
         check=True,
     ).stdout
     assert "frame -> setpoint latency" in out and "p99" in out
+
+
+def test_sim_writes_a_run_folder_with_report(tmp_path):
+    out = tmp_path / "run"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "companion.cli",
+            "sim",
+            "--world",
+            "straight_corridor",
+            "--duration",
+            "6",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=True,
+    )
+    assert "report:" in res.stdout
+    for name in (
+        "config.toml",
+        "frames.csv",
+        "trajectory.csv",
+        "sim.tlog",
+        "metrics.json",
+        "report.html",
+        "path.png",
+        "speed.png",
+        "flow.png",
+        "flow_frame.png",
+    ):
+        assert (out / name).is_file(), name
+    import json
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["collided"] is False and metrics["flight_time_s"] > 5.0
+    html = (out / "report.html").read_text()
+    assert "path.png" in html and "min_clearance_m" in html
+    from companion.mavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(out / "sim.tlog"))
+    kinds = set()
+    while (m := log.recv_match()) is not None:
+        kinds.add(m.get_type())
+    assert {"SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT", "COMMAND_LONG"} <= kinds

@@ -102,8 +102,9 @@ class VisionPipeline:
             d = self._derotator = Derotator(k)
         return d
 
-    def process(self, frame: Frame, rates: BodyRates | None = None,
-                velocity: CameraVelocity | None = None) -> RegionFlow | None:
+    def process(
+        self, frame: Frame, rates: BodyRates | None = None, velocity: CameraVelocity | None = None
+    ) -> RegionFlow | None:
         """Region flow between the previous frame and ``frame``; ``None`` for the first frame.
 
         ``rates``: mean body rates over the interval (from ATTITUDE); used when derotation is
@@ -124,8 +125,9 @@ class VisionPipeline:
         if derotated:
             field = self._derotator_for(field.image_size_hw)(field, rates)
         if self.config.sidestep_compensation.enabled and velocity is not None:
-            field = forward_only_flow(field, self._derotator_for(field.image_size_hw).intrinsics,
-                                      velocity)
+            field = forward_only_flow(
+                field, self._derotator_for(field.image_size_hw).intrinsics, velocity
+            )
         self.last_field = field
         profile = texture_profile(pre.gray, self.config.regions.rows)
         return self.splitter(field, profile, derotated=derotated)

@@ -40,8 +40,9 @@ def check_velocity(v: CameraVelocity) -> None:
             raise RatesError(f"velocity {name} must be a finite number; got {value!r}")
 
 
-def forward_only_flow(field: FlowField, intrinsics: CameraIntrinsics,
-                      velocity: CameraVelocity) -> FlowField:
+def forward_only_flow(
+    field: FlowField, intrinsics: CameraIntrinsics, velocity: CameraVelocity
+) -> FlowField:
     """``field`` (derotated) with the sidestep's flow removed; unchanged when the vehicle is
     barely moving forward (then nearness cannot be separated from the sidestep)."""
     check_velocity(velocity)

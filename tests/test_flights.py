@@ -1,0 +1,90 @@
+"""The paper's results as SITL flight tests: each flies for real, in lockstep (deterministic)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sitl.flight import FlightEnd, LockstepFlight
+from sitl.sim import configure
+from sitl.world import Start
+from sitl.world_file import load_world
+
+
+def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0):
+    cfg = configure(None, world_name, model, None, seed)
+    world = load_world(world_name)
+    if start_east_m is not None:
+        n, _, d = world.start.position_ned_m
+        world = dataclasses.replace(world, start=Start((n, start_east_m, d)))
+    return LockstepFlight(cfg, world, duration_s).run()
+
+
+def test_center_flying_keeps_to_the_middle_of_the_straight_corridor():
+    r = fly("straight_corridor", "center_flying", start_east_m=0.8)
+    m = r.metrics
+    assert not m.collided and m.goal_reached
+    late = [abs(s.pos[1]) for s in r.samples if s.t_s > 10.0]
+    assert max(late) < 0.2, "converged to the centre line from 0.8 m off"
+    assert m.centring_error_m < 0.25
+
+
+def test_speed_control_slows_where_the_corridor_narrows():
+    r = fly("tapered_corridor", "center_flying_speed")
+    assert not r.metrics.collided and r.metrics.goal_reached
+    speed = {s.pos[0]: np.hypot(s.vel[0], s.vel[1]) for s in r.samples}
+    wide = np.mean([v for n, v in speed.items() if 2.0 < n < 5.0])
+    narrow = np.mean([v for n, v in speed.items() if 21.0 < n < 28.0])
+    assert narrow < 0.8 * wide, (wide, narrow)
+
+
+def _bay_drift(r):
+    left = min(s.pos[1] for s in r.samples if 7.0 < s.pos[0] < 14.0)
+    right = max(s.pos[1] for s in r.samples if 17.0 < s.pos[0] < 24.0)
+    return max(-left, right)
+
+
+def test_center_flying_drifts_to_side_openings_and_turn_at_threshold_does_not():
+    center = fly("side_openings_corridor", "center_flying")
+    threshold = fly("side_openings_corridor", "turn_at_threshold")
+    assert _bay_drift(center) > 0.4, "center flying is drawn towards the openings"
+    assert _bay_drift(threshold) < 0.1, "turn at threshold flies straight past"
+    assert threshold.metrics.needless_sidesteps == 0
+    assert not center.metrics.collided and not threshold.metrics.collided
+
+
+def test_turn_at_threshold_flies_the_complex_path_without_collision():
+    r = fly("zigzag", "turn_at_threshold")
+    assert r.metrics.goal_reached and not r.metrics.collided
+
+
+def test_turn_at_threshold_meets_the_steep_turn_without_collision():
+    r = fly("turn_corridor", "turn_at_threshold", duration_s=25.0)
+    assert not r.metrics.collided
+    assert r.metrics.min_clearance_m > 0.3
+
+
+def test_center_flying_evades_the_moving_obstacles():
+    r = fly("dynamic", "center_flying")
+    assert r.metrics.goal_reached and not r.metrics.collided, r.metrics
+
+
+@pytest.mark.parametrize("world", ["textureless_corridor", "dark_room"])
+def test_blank_or_dark_walls_make_it_hold_not_speed(world):
+    r = fly(world, "center_flying_speed", duration_s=15.0)
+    assert not r.metrics.collided
+    assert r.metrics.max_speed_m_s < 0.5, "the low-confidence policy holds or crawls"
+    guards = {f.decision.guard.value for f in r.frames}
+    assert guards & {"blind_frame", "blind_sides"}, guards
+
+
+def test_a_flight_repeats_exactly_from_its_seed():
+    a = fly("pillars", "center_flying", duration_s=8.0, seed=3)
+    b = fly("pillars", "center_flying", duration_s=8.0, seed=3)
+    assert [s.pos for s in a.samples] == [s.pos for s in b.samples]
+    assert a.metrics.exit_reason == b.metrics.exit_reason
+    assert a.metrics.min_clearance_m == b.metrics.min_clearance_m
+
+
+def test_exit_reasons_are_named():
+    assert {e.value for e in FlightEnd} >= {"goal_reached", "collision", "timeout"}
