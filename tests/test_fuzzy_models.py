@@ -83,7 +83,8 @@ def test_turn_at_threshold_one_side_high_fires_no_speed_rule(models):
 # S(x) = smf on [0, 1]: its centroid is 17/24 = 0.70833 (area 1/2, moment 17/48), so a fully
 # fired turn_right (smf(0, 1) on [-1, 1]) gives +0.70833, turn_left -0.70833, a fully fired
 # slow (zmf(0, 0.5)) 0.5 * 7/24 = 0.14583 and fast (smf(0.5, 1)) 0.5 + 0.5 * 17/24 = 0.85417.
-# turn_at_threshold at (5.5, 0): high(5.5) = smf(5.5; 4, 7) = 0.5 (its midpoint), so turn_right is clipped at 0.5:
+# turn_at_threshold at (5.5, 0): high(5.5) = smf(5.5; 4, 7) = 0.5 (its midpoint), so
+# turn_right is clipped at 0.5:
 # area 1/12 + 1/4 = 1/3, moment 1/32 + 3/16 = 7/32, centroid 21/32 = 0.65625; fast is clipped
 # at 0.5 too: area 1/6, moment 0.138021, centroid 0.828125.
 REFERENCE = {
