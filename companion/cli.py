@@ -50,6 +50,26 @@ def _bench_companion(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_flights(args: argparse.Namespace) -> int:
+    import time
+
+    from sitl.batch import run_batch
+
+    out = Path(args.out or f"runs/bench-flights-{time.strftime('%Y%m%d-%H%M%S')}")
+    run_batch(
+        args.worlds,
+        args.models,
+        args.flows,
+        args.seeds,
+        out,
+        args.duration,
+        args.jobs,
+        args.ray,
+        args.config,
+    )
+    return 0
+
+
 def _world_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -262,6 +282,28 @@ def build_parser() -> argparse.ArgumentParser:
     bcp.add_argument("--world", default="straight_corridor")
     bcp.add_argument("--seconds", type=float, default=20.0)
     bcp.set_defaults(func=_bench_companion)
+    bf = bench_sub.add_parser("flights", help="every world x model x flow x seed, compared")
+    bf.add_argument(
+        "--worlds",
+        nargs="+",
+        default=["straight_corridor", "tapered_corridor", "side_openings_corridor", "zigzag"],
+    )
+    bf.add_argument(
+        "--models", nargs="+", default=["center_flying", "center_flying_speed", "turn_at_threshold"]
+    )
+    bf.add_argument(
+        "--flows",
+        nargs="+",
+        default=["lucas_kanade"],
+        choices=["lucas_kanade", "horn_schunck", "farneback", "dis"],
+    )
+    bf.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per combination")
+    bf.add_argument("--duration", type=float, default=40.0)
+    bf.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    bf.add_argument("--ray", help="Ray cluster address, or 'local' for a local Ray instance")
+    bf.add_argument("--config", help="TOML file overriding config/default.toml")
+    bf.add_argument("--out", help="output folder (default runs/bench-flights-TIMESTAMP)")
+    bf.set_defaults(func=_bench_flights)
 
     sm = sub.add_parser("sim", help="a whole SITL flight, written to a run folder with report")
     sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")

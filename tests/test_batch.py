@@ -1,0 +1,51 @@
+"""Batch comparisons: every combination flown under identical conditions."""
+
+import csv
+
+from sitl.batch import FlightJob, fly_job, markdown, run_batch, summarise
+
+
+def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp_path):
+    results = run_batch(
+        ["straight_corridor"],
+        ["center_flying", "turn_at_threshold"],
+        ["lucas_kanade"],
+        1,
+        tmp_path,
+        duration_s=5.0,
+        workers=2,
+        progress=False,
+    )
+    assert {(r["model"], r["seed"]) for r in results} == {
+        ("center_flying", 0),
+        ("turn_at_threshold", 0),
+    }
+    single = fly_job(FlightJob("straight_corridor", "center_flying", "lucas_kanade", 0, 5.0, None))
+    parallel = next(r for r in results if r["model"] == "center_flying")
+    for key in ("min_clearance_m", "path_length_m", "exit_reason", "mean_speed_m_s"):
+        assert parallel[key] == single[key], key
+    with open(tmp_path / "summary.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 and rows[0]["flights"] == "1"
+    assert (tmp_path / "summary.md").read_text().startswith("| world | model |")
+    assert (tmp_path / "comparison.png").stat().st_size > 1000
+    assert (tmp_path / "flights.csv").is_file()
+
+
+def test_summary_counts_success_and_collisions():
+    base = {
+        "world": "w",
+        "model": "m",
+        "flow": "f",
+        "mean_speed_m_s": 1.0,
+        "centring_error_m": None,
+        "real_time_factor": 10.0,
+    }
+    rows = summarise(
+        [
+            dict(base, goal_reached=True, collided=False),
+            dict(base, goal_reached=False, collided=True),
+        ]
+    )
+    assert rows[0]["success_rate"] == 0.5 and rows[0]["collisions"] == 1
+    assert "| w | m | f | 2 | 0.5 | 1 |" in markdown(rows)
