@@ -28,6 +28,7 @@ from control.controller import AvoidanceController, build_evaluator
 from control.types import ControlDecision, VelocitySetpoint
 from vision.errors import BeesightError
 from vision.pipeline import VisionPipeline
+from vision.translation import CameraVelocity
 
 log = logging.getLogger("beesight.companion")
 
@@ -98,7 +99,8 @@ class AvoidanceLoop:
             self._record(frame)
         st = self.link.state
         try:
-            rf = self.pipeline.process(frame, st.rates)
+            velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
+            rf = self.pipeline.process(frame, st.rates, velocity)
         except BeesightError as exc:
             self.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)

@@ -169,6 +169,7 @@ def _sitl(args: argparse.Namespace) -> int:
     import json
 
     (out / "sitl_summary.json").write_text(json.dumps(runner.summary(), indent=2))
+    runner.write_trajectory(out / "trajectory.csv")
     c = runner.server.counters
     print(
         f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "

@@ -64,8 +64,22 @@ class AutopilotState:
     position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rates: BodyRates | None = None
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
     yaw_rad: float = 0.0
     statustexts: list[str] = field(default_factory=list)
+
+    def body_velocity_m_s(self) -> tuple[float, float, float]:
+        """The NED velocity estimate in the body frame (FRD), from the latest attitude."""
+        vn, ve, vd = self.velocity_ned_m_s
+        cr, sr = math.cos(self.roll_rad), math.sin(self.roll_rad)
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        cy, sy = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        # rows of R_world_from_body^T (ZYX Euler)
+        fwd = cy * cp * vn + sy * cp * ve - sp * vd
+        right = (cy * sp * sr - sy * cr) * vn + (sy * sp * sr + cy * cr) * ve + cp * sr * vd
+        down = (cy * sp * cr + sy * sr) * vn + (sy * sp * cr - cy * sr) * ve + cp * cr * vd
+        return fwd, right, down
 
     @property
     def engaged_mode(self) -> bool:
@@ -270,7 +284,7 @@ class MavlinkLink:
             vals = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
             if all(math.isfinite(v) for v in vals):
                 st.rates = BodyRates(*vals)
-                st.yaw_rad = msg.yaw
+                st.roll_rad, st.pitch_rad, st.yaw_rad = msg.roll, msg.pitch, msg.yaw
             else:
                 self.counters["nan_attitude"] += 1
         elif kind == "LOCAL_POSITION_NED":

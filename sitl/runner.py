@@ -63,6 +63,8 @@ class SitlRunner:
         self.geometry = WorldGeometry(world)
         self.min_clearance_m = math.inf
         self.collisions: list[dict] = []
+        self.trajectory: list[tuple] = []
+        self._next_sample_s = 0.0
         self.camera = self.mjpeg = None
         self._next_frame_s = 0.0
         if camera_port is not None:
@@ -83,6 +85,15 @@ class SitlRunner:
         self.autopilot.tick()
         self.server.flush()
         t = self.vehicle.time_s
+        if t + 1e-9 >= self._next_sample_s:
+            self._next_sample_s += 0.1
+            self.trajectory.append(
+                (
+                    round(t, 2),
+                    *(round(v, 3) for v in s.position_ned_m),
+                    *(round(v, 3) for v in s.velocity_ned_m_s),
+                )
+            )
         if not s.on_ground:
             d = self.geometry.distance_m(s.position_ned_m, t)
             self.min_clearance_m = min(self.min_clearance_m, d)
@@ -125,6 +136,12 @@ class SitlRunner:
                     time.sleep(min(ahead, 0.05))
                     continue
             self.step()
+
+    def write_trajectory(self, path: Path) -> None:
+        with open(path, "w") as fh:
+            fh.write("t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s\n")
+            for row in self.trajectory:
+                fh.write(",".join(str(v) for v in row) + "\n")
 
     def summary(self) -> dict:
         s = self.vehicle.state

@@ -195,3 +195,51 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
     while (m := log.recv_match()) is not None:
         kinds.add(m.get_type())
     assert {"SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT", "COMMAND_LONG"} <= kinds
+
+
+def test_sim_processes_flies_as_deployed(tmp_path):
+    import json
+
+    out = tmp_path / "proc"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "companion.cli",
+            "sim",
+            "--processes",
+            "--duration",
+            "6",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=True,
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["collided"] is False and metrics["exit_reason"] == "duration"
+    assert metrics["latency_ms_p99"] is not None
+    for name in (
+        "sitl/sitl.tlog",
+        "sitl/trajectory.csv",
+        "fly/frames.csv",
+        "fly/companion.tlog",
+        "report.html",
+        "path.png",
+    ):
+        assert (out / name).is_file(), name
+
+
+def test_body_velocity_uses_the_full_attitude():
+    import numpy as np
+
+    from companion.link import AutopilotState
+    from sitl.frames import rotation_world_from_body
+
+    st = AutopilotState(
+        roll_rad=0.2, pitch_rad=-0.1, yaw_rad=1.1, velocity_ned_m_s=(1.0, 0.5, -0.2)
+    )
+    r = rotation_world_from_body(0.2, -0.1, 1.1)
+    np.testing.assert_allclose(st.body_velocity_m_s(), r.T @ np.array([1.0, 0.5, -0.2]))
