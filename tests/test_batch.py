@@ -49,3 +49,16 @@ def test_summary_counts_success_and_collisions():
     )
     assert rows[0]["success_rate"] == 0.5 and rows[0]["collisions"] == 1
     assert "| w | m | f | 2 | 0.5 | 1 |" in markdown(rows)
+
+
+def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
+    """On a local Ray instance (the ray extra, installed by .ci/install)."""
+    args = (["straight_corridor"], ["center_flying"], ["lucas_kanade"], 2)
+    local = run_batch(*args, tmp_path / "local", duration_s=4.0, workers=2, progress=False)
+    remote = run_batch(*args, tmp_path / "ray", duration_s=4.0, ray="local", progress=False)
+
+    def comparable(rows):
+        return sorted((r["seed"], {k: v for k, v in r.items() if k != "real_time_factor"})
+                      for r in rows)
+
+    assert [r for _, r in comparable(local)] == [r for _, r in comparable(remote)]
