@@ -58,7 +58,8 @@ def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
     remote = run_batch(*args, tmp_path / "ray", duration_s=4.0, ray="local", progress=False)
 
     def comparable(rows):
-        return sorted((r["seed"], {k: v for k, v in r.items() if k != "real_time_factor"})
-                      for r in rows)
+        return sorted(
+            (r["seed"], {k: v for k, v in r.items() if k != "real_time_factor"}) for r in rows
+        )
 
     assert [r for _, r in comparable(local)] == [r for _, r in comparable(remote)]

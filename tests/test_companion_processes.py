@@ -221,8 +221,9 @@ def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
     from companion.replay import replay
 
     cfg_file = tmp_path / "no_motion.toml"  # the file carries no body rates or velocity
-    cfg_file.write_text("[vision.derotation]\nenabled = false\n"
-                        "[vision.sidestep_compensation]\nenabled = false\n")
+    cfg_file.write_text(
+        "[vision.derotation]\nenabled = false\n[vision.sidestep_compensation]\nenabled = false\n"
+    )
     sitl = Sitl(tmp_path)
     video = tmp_path / "flight.avi"
     proc, log_dir = fly(
