@@ -22,7 +22,7 @@ from pathlib import Path
 from companion.camera import Camera
 from companion.config import BeesightConfig
 from companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
-from companion.flight_log import FrameLog, rss_mb
+from companion.flight_log import FrameLog, flow_columns, rss_mb
 from companion.link import MavlinkLink
 from control.controller import AvoidanceController, build_evaluator
 from control.types import ControlDecision, VelocitySetpoint
@@ -197,15 +197,7 @@ class AvoidanceLoop:
             "latency_ms": self.latencies_ms[-1] if self.latencies_ms and sp else "",
             "process_ms": self.process_ms[-1] if self.process_ms else "",
         }
-        if rf is not None:
-            row.update(
-                left=rf.left.scaled,
-                middle=rf.middle.scaled,
-                right=rf.right.scaled,
-                conf_left=rf.left.confidence,
-                conf_middle=rf.middle.confidence,
-                conf_right=rf.right.confidence,
-            )
+        row.update(flow_columns(rf))
         self.frame_log.row(row)
 
     # -------------------------------------------------------------- run

@@ -29,6 +29,20 @@ FRAME_COLUMNS = (
 )
 
 
+def flow_columns(rf) -> dict:
+    """The L/M/R scaled flow and confidences of a RegionFlow, as log columns."""
+    if rf is None:
+        return {}
+    return {
+        "left": rf.left.scaled,
+        "middle": rf.middle.scaled,
+        "right": rf.right.scaled,
+        "conf_left": rf.left.confidence,
+        "conf_middle": rf.middle.confidence,
+        "conf_right": rf.right.confidence,
+    }
+
+
 class FrameLog:
     def __init__(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

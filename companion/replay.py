@@ -8,6 +8,7 @@ from pathlib import Path
 
 from companion.camera import open_camera
 from companion.config import BeesightConfig
+from companion.flight_log import flow_columns
 from control.controller import AvoidanceController, build_evaluator
 from vision.pipeline import VisionPipeline
 
@@ -43,15 +44,7 @@ def replay(video: str, cfg: BeesightConfig, out_csv: Path | None = None) -> list
                 "forward_m_s": d.setpoint.forward_m_s,
                 "right_m_s": d.setpoint.right_m_s,
             }
-            if rf is not None:
-                row.update(
-                    left=rf.left.scaled,
-                    middle=rf.middle.scaled,
-                    right=rf.right.scaled,
-                    conf_left=rf.left.confidence,
-                    conf_middle=rf.middle.confidence,
-                    conf_right=rf.right.confidence,
-                )
+            row.update(flow_columns(rf))
             rows.append(row)
     finally:
         camera.close()

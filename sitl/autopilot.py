@@ -14,8 +14,9 @@ from collections import Counter
 from dataclasses import dataclass
 
 from companion.mavlink import mavlink
+from sitl.autopilot_telemetry import encode_message, heartbeat
 from sitl.flight_controller import FlightTarget
-from sitl.frames import body_to_world_yaw_only
+from sitl.guided_setpoints import decode_position_target
 from sitl.vehicle import IDLE, SimVehicle
 
 COPTER_MODES = {
@@ -44,20 +45,7 @@ GUID_TIMEOUT_S = 3.0
 DISARM_DELAY_S = 10.0
 LAND_SPEED_M_S = 0.5
 FORCE_MAGIC = 21196
-MAX_SETPOINT_SPEED_M_S = 30.0
-MAX_SETPOINT_OFFSET_M = 10_000.0
 
-MASK_POS_IGNORE = 0x007
-MASK_VEL_IGNORE = 0x038
-MASK_ACC_IGNORE = 0x1C0
-MASK_YAW_IGNORE = 0x400
-MASK_YAW_RATE_IGNORE = 0x800
-GUIDED_FRAMES = (
-    mavlink.MAV_FRAME_LOCAL_NED,
-    mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-    mavlink.MAV_FRAME_BODY_NED,
-    mavlink.MAV_FRAME_BODY_OFFSET_NED,
-)
 
 DEFAULT_INTERVALS_S = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -308,57 +296,10 @@ class SimAutopilot:
         if not self.armed or not self.flying or self.takeoff_alt_m is not None:
             self.counters["setpoint_not_flying"] += 1
             return
-        frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
-        if frame not in GUIDED_FRAMES:
-            return self._stop("bad_frame")
-        use_pos = (mask & MASK_POS_IGNORE) != MASK_POS_IGNORE
-        use_vel = (mask & MASK_VEL_IGNORE) != MASK_VEL_IGNORE
-        use_acc = (mask & MASK_ACC_IGNORE) != MASK_ACC_IGNORE
-        use_yaw = not mask & MASK_YAW_IGNORE
-        use_yaw_rate = not mask & MASK_YAW_RATE_IGNORE
-        if use_acc or not (use_pos or use_vel):
-            return self._stop("unsupported_mask")
-        values = []
-        if use_pos:
-            values += [msg.x, msg.y, msg.z]
-        if use_vel:
-            values += [msg.vx, msg.vy, msg.vz]
-        if use_yaw:
-            values.append(msg.yaw)
-        if use_yaw_rate:
-            values.append(msg.yaw_rate)
-        if not all(math.isfinite(v) for v in values):
-            return self._stop("nan")
-        if use_vel and math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) > MAX_SETPOINT_SPEED_M_S:
-            return self._stop("absurd")
-        if use_pos and max(abs(msg.x), abs(msg.y), abs(msg.z)) > MAX_SETPOINT_OFFSET_M:
-            return self._stop("absurd")
-        s = self.vehicle.state
-        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-        yaw = s.yaw_rad
-        yaw_kw: dict = {"yaw_mode": "travel"}
-        if use_yaw:
-            yaw_kw = {"yaw_mode": "hold", "yaw_rad": msg.yaw}
-        elif use_yaw_rate:
-            yaw_kw = (
-                {"yaw_mode": "hold", "yaw_rad": yaw}
-                if msg.yaw_rate == 0.0
-                else {"yaw_mode": "rate", "yaw_rate_rad_s": msg.yaw_rate}
-            )
-        if use_pos:
-            if frame == mavlink.MAV_FRAME_LOCAL_NED:
-                h = self.home_ned_m
-                pos = (h[0] + msg.x, h[1] + msg.y, h[2] + msg.z)
-            else:
-                dn, de = body_to_world_yaw_only(msg.x, msg.y, yaw) if body else (msg.x, msg.y)
-                pn, pe, pd = s.position_ned_m
-                pos = (pn + dn, pe + de, pd + msg.z)
-            target = FlightTarget("position", position_ned_m=pos, **yaw_kw)
-            self.guided = GuidedTarget(target, self.now_s, is_velocity=False)
-        else:
-            vn, ve = body_to_world_yaw_only(msg.vx, msg.vy, yaw) if body else (msg.vx, msg.vy)
-            target = FlightTarget("velocity", velocity_ned_m_s=(vn, ve, msg.vz), **yaw_kw)
-            self.guided = GuidedTarget(target, self.now_s, is_velocity=True)
+        target, why = decode_position_target(msg, self.vehicle.state, self.home_ned_m)
+        if target is None:
+            return self._stop(why)
+        self.guided = GuidedTarget(target, self.now_s, is_velocity=target.kind == "velocity")
         self.hold_ned_m = None
         self.counters["setpoint_accepted"] += 1
 
@@ -433,89 +374,7 @@ class SimAutopilot:
                 self._next_send_s[msg_id] = max(due + interval, now)
 
     def heartbeat(self):
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.mode in (4, 5, 6, 16, 17):
-            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-        if self.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = mavlink.MAV_STATE_ACTIVE if self.flying else mavlink.MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
-        )
+        return heartbeat(self)
 
     def _message(self, msg_id: int):
-        s = self.vehicle.state
-        t_ms = int(self.now_s * 1000) & 0xFFFFFFFF
-        h = self.home_ned_m
-        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return self.heartbeat()
-        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            p, q, r = s.rates_body_rad_s
-            return self.mav.attitude_encode(t_ms, s.roll_rad, s.pitch_rad, s.yaw_rad, p, q, r)
-        if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            if not self.ready:
-                return None  # no position estimate yet
-            (n, e, d), (vn, ve, vd) = s.position_ned_m, s.velocity_ned_m_s
-            return self.mav.local_position_ned_encode(
-                t_ms, n - h[0], e - h[1], d - h[2], vn, ve, vd
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            if not self.ready:
-                return None
-            vn, ve, vd = s.velocity_ned_m_s
-            hdg = int(math.degrees(s.yaw_rad) % 360 * 100)
-            return self.mav.global_position_int_encode(
-                t_ms,
-                int(s.lat_deg * 1e7),
-                int(s.lon_deg * 1e7),
-                int((584.0 + s.height_m) * 1000),
-                int(s.height_m * 1000),
-                int(vn * 100),
-                int(ve * 100),
-                int(vd * 100),
-                hdg,
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = (
-                mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-                | mavlink.MAV_SYS_STATUS_AHRS
-            )
-            health = sensors if self.ready else sensors & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
-            return self.mav.sys_status_encode(
-                sensors,
-                sensors,
-                health,
-                250,
-                12600,
-                1000,
-                90,
-                0,
-                self.counters["bad_data"] & 0xFFFF,
-                0,
-                0,
-                0,
-                0,
-            )
-        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            caps = (
-                mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            )
-            return self.mav.autopilot_version_encode(
-                caps,
-                (4 << 24) | (7 << 16) | (0 << 8) | 255,
-                0,
-                0,
-                0,
-                [0] * 8,
-                [0] * 8,
-                [0] * 8,
-                0,
-                0,
-                self.system_id,
-                [0] * 18,
-            )
-        return None
+        return encode_message(self, msg_id)

@@ -13,16 +13,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-
-def _port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from sitl.ports import free_port
 
 
 def run(world: str = "straight_corridor", seconds: float = 20.0) -> dict:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    udp, cam = _port(socket.SOCK_DGRAM), _port(socket.SOCK_STREAM)
+    udp, cam = free_port(), free_port(socket.SOCK_STREAM)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sitl = subprocess.Popen(

@@ -23,15 +23,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sitl.config import SimulationConfig  # noqa: E402
+from sitl.ports import free_port  # noqa: E402
 from sitl.sim import config_text  # noqa: E402
 from sitl.world_file import load_world  # noqa: E402
 from sitl.world_map import draw_world  # noqa: E402
-
-
-def _port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) -> tuple[Path, dict]:
@@ -42,7 +37,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(config_text(cfg))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    udp, cam = _port(socket.SOCK_DGRAM), _port(socket.SOCK_STREAM)
+    udp, cam = free_port(), free_port(socket.SOCK_STREAM)
     cli = [sys.executable, "-m", "companion.cli"]
     sitl = subprocess.Popen(
         cli

@@ -10,12 +10,7 @@ import time
 from pathlib import Path
 
 from companion.mavlink import mavutil
-
-
-def free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from sitl.ports import free_port
 
 
 def beesight(*args, **kw) -> subprocess.Popen:

@@ -8,14 +8,9 @@ import pytest
 
 from companion.mavlink import mavlink, mavutil
 from sitl.config import load_sim_config
+from sitl.ports import free_port
 from sitl.runner import SitlRunner
 from sitl.world_file import load_world
-
-
-def free_port(kind=socket.SOCK_DGRAM):
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
