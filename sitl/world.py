@@ -84,6 +84,15 @@ class Motion:
         return float(p[0]), float(p[1])
 
 
+def _moved(
+    center_ne_m: tuple[float, float], motion: Motion | None, t_s: float
+) -> tuple[float, float]:
+    if motion is None:
+        return center_ne_m
+    dn, de = motion.offset_at(t_s)
+    return center_ne_m[0] + dn, center_ne_m[1] + de
+
+
 @dataclass(frozen=True)
 class Box:
     """An oriented box standing on (or above) the ground: centre (north, east), size (length
@@ -98,10 +107,7 @@ class Box:
     label: str = ""
 
     def center_at(self, t_s: float) -> tuple[float, float]:
-        if self.motion is None:
-            return self.center_ne_m
-        dn, de = self.motion.offset_at(t_s)
-        return self.center_ne_m[0] + dn, self.center_ne_m[1] + de
+        return _moved(self.center_ne_m, self.motion, t_s)
 
 
 @dataclass(frozen=True)
@@ -117,10 +123,7 @@ class Cylinder:
     label: str = ""
 
     def center_at(self, t_s: float) -> tuple[float, float]:
-        if self.motion is None:
-            return self.center_ne_m
-        dn, de = self.motion.offset_at(t_s)
-        return self.center_ne_m[0] + dn, self.center_ne_m[1] + de
+        return _moved(self.center_ne_m, self.motion, t_s)
 
 
 def wall_box(
