@@ -22,7 +22,9 @@ class VirtualCamera:
         self.intrinsics = camera.intrinsics()
         self.sim = sim
         self.rng = rng
-        self.renderer = Renderer(world, self.intrinsics, sim.near_m, sim.far_m, sim.anisotropy)
+        self.renderer = Renderer(
+            world, self.intrinsics, sim.near_m, sim.far_m, sim.anisotropy, sim.llvmpipe_threads
+        )
         self._index = 0
 
     def render(

@@ -17,6 +17,9 @@ class SimCameraConfig(Section):
     near_m: float = setting(0.05, gt=0.0, le=10.0)
     far_m: float = setting(300.0, gt=1.0, le=10_000.0)
     anisotropy: float = setting(1.0, ge=1.0, le=16.0, help="texture filtering; 1 = trilinear")
+    llvmpipe_threads: int = setting(
+        0, ge=0, le=64, help="Mesa llvmpipe threads; 0 = on the calling thread"
+    )
     exposure_gain: float = setting(1.0, gt=0.0, le=10.0, help="pixel values times this")
     noise_std_grey: float = setting(0.0, ge=0.0, le=100.0, help="seeded Gaussian sensor noise")
 

@@ -37,6 +37,7 @@ from vision.types import BodyRates, Frame, RegionFlow
 
 log = logging.getLogger("beesight.sim")
 COMPANION = mavlink.MAVLink(None, 1, 191)
+CENTRING_EVERY = 5  # frames between centring probes (two sphere-traced rays each)
 CHECK_PERIOD_S = 0.05  # collision and goal checks (5 cm at 1 m/s; walls are 20 cm thick)
 
 
@@ -192,7 +193,8 @@ class LockstepFlight:
                         sp.yaw_rate_rad_s,
                     )
                 )
-                frames.append(FrameRecord(t - t0, rf, d, self._centring(s)))
+                centring = self._centring(s) if len(frames) % CENTRING_EVERY == 0 else None
+                frames.append(FrameRecord(t - t0, rf, d, centring))
                 if snapshot is None and rf is not None and t - t0 >= 0.4 * self.duration_s:
                     snapshot = {
                         "image": self.pipeline.last_preprocessed.enhanced.copy(),

@@ -9,6 +9,7 @@ the same pixels.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,10 +89,16 @@ class RendererError(BeesightError):
 _CONTEXT = None
 
 
-def shared_context():
-    """The process's headless GL context (created on first use)."""
+def shared_context(llvmpipe_threads: int = 0):
+    """The process's headless GL context (created on first use).
+
+    ``llvmpipe_threads``: Mesa's software rasteriser threads (LP_NUM_THREADS) unless the user
+    set that variable; 0 rasterises on the calling thread, which is fastest for a 320x200
+    frame here and leaves the other cores to parallel flights.
+    """
     global _CONTEXT
     if _CONTEXT is None:
+        os.environ.setdefault("LP_NUM_THREADS", str(llvmpipe_threads))
         try:
             import moderngl
 
@@ -124,12 +131,13 @@ class Renderer:
         near_m: float = 0.05,
         far_m: float = 300.0,
         anisotropy: float = 1.0,
+        llvmpipe_threads: int = 0,
     ) -> None:
         import moderngl
 
         self.world = world
         self.intrinsics = intrinsics
-        ctx = self.ctx = shared_context()
+        ctx = self.ctx = shared_context(llvmpipe_threads)
         w, h = intrinsics.width_px, intrinsics.height_px
         self._size = (w, h)
         self._prog = ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
