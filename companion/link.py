@@ -19,6 +19,7 @@ from pathlib import Path
 
 from companion.mavlink import mavlink, mavutil
 from companion.settings import LinkConfig
+from companion.signing import SigningClock, enable_signing, load_key
 from companion.tlog import TlogWriter
 from control.types import VelocitySetpoint
 from vision.errors import BeesightError
@@ -129,6 +130,17 @@ class MavlinkLink:
         self.state = AutopilotState()
         self.counters: Counter[str] = Counter()
         self.tlog = TlogWriter(tlog_path, epoch_us=0) if tlog_path else None
+        self._signing_clock = None
+        if cfg.signing_key_file:
+            key = load_key(cfg.signing_key_file)
+            self._signing_clock = SigningClock(cfg.signing_key_file)
+            enable_signing(
+                self.conn.mav,
+                key,
+                self._signing_clock.initial(),
+                link_id=cfg.source_component,
+                require_signed=cfg.require_signed,
+            )
         self._acks: dict[int, int] = {}
         self._last_own_heartbeat = -math.inf
 
@@ -244,7 +256,7 @@ class MavlinkLink:
                 wait = first and block_s > 0
                 msg = self.conn.recv_match(blocking=wait, timeout=block_s if wait else None)
             except Exception as exc:  # pymavlink raises on some malformed input
-                self.counters["decode_error"] += 1
+                self.counters["bad_signature" if "signature" in str(exc) else "decode_error"] += 1
                 log.debug("decode error: %s", exc)
                 break
             first = False
@@ -257,7 +269,8 @@ class MavlinkLink:
     def _handle(self, msg) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.counters["bad_data"] += 1
+            reason = str(getattr(msg, "reason", ""))
+            self.counters["bad_signature" if "signature" in reason else "bad_data"] += 1
             return
         if self.tlog is not None:
             self.tlog.write(time.time(), msg.get_msgbuf())
@@ -326,6 +339,8 @@ class MavlinkLink:
         return self.clock() - self.state.last_position_s <= max_age_s
 
     def close(self) -> None:
+        if self._signing_clock is not None:
+            self._signing_clock.persist(self.conn.mav.signing.timestamp)
         self.conn.close()
         if self.tlog is not None:
             self.tlog.close()

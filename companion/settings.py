@@ -22,6 +22,8 @@ class LinkConfig(Section):
     connect_timeout_s: float = setting(30.0, gt=0.0, le=600.0)
     attitude_rate_hz: float = setting(50.0, gt=0.0, le=400.0)
     position_rate_hz: float = setting(20.0, gt=0.0, le=400.0)
+    signing_key_file: str = setting("", help="MAVLink 2 signing key (file); '' = no signing")
+    require_signed: bool = setting(False, help="with a key: also reject unsigned input")
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,8 @@ class SitlConfig(Section):
     )
     mavlink_udp: str = setting("udpin:127.0.0.1:14550", help="'' to disable")
     mavlink_tcp: str = setting("tcpin:127.0.0.1:5760", help="'' to disable")
+    signing_key_file: str = setting("", help="MAVLink 2 signing key file; '' = none")
+    require_signing: bool = setting(False, help="reject unsigned and wrong-key messages")
     camera: SimCameraConfig = setting(SimCameraConfig())
     wind: WindConfig = setting(WindConfig())
 

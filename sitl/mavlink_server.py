@@ -17,6 +17,7 @@ from collections import Counter
 from pathlib import Path
 
 from companion.mavlink import mavlink, mavutil
+from companion.signing import SigningClock, enable_signing, load_key
 from companion.tlog import TlogWriter
 from sitl.autopilot import SimAutopilot
 
@@ -28,7 +29,14 @@ PEER_TIMEOUT_S = 10.0
 class UdpServerLink:
     """A UDP server endpoint with one MAVLink parser per peer."""
 
-    def __init__(self, host: str, port: int, system_id: int, component_id: int) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        system_id: int,
+        component_id: int,
+        configure_parser=lambda mav: None,
+    ) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((host, port))
@@ -36,6 +44,7 @@ class UdpServerLink:
         self.address = f"udpin:{host}:{port}"
         self.mav = mavlink.MAVLink(None, system_id, component_id)
         self._parsers: dict[tuple, mavlink.MAVLink] = {}
+        self.configure_parser = configure_parser
         self._alive: dict[tuple, float] = {}
         self._pending: list = []
 
@@ -53,6 +62,7 @@ class UdpServerLink:
             if parser is None:
                 parser = mavlink.MAVLink(None, 0, 0)
                 parser.robust_parsing = True
+                self.configure_parser(parser)
             msgs = parser.parse_buffer(data) or []
             good = [m for m in msgs if m.get_type() != "BAD_DATA"]
             if good:
@@ -79,10 +89,11 @@ class UdpServerLink:
         self.sock.close()
 
 
-def open_link(url: str, system_id: int, component_id: int):
+def open_link(url: str, system_id: int, component_id: int, configure_parser=lambda mav: None):
+    """``configure_parser(mav)`` is applied to every per-peer parser (signing)."""
     if url.startswith("udpin:"):
         host, port = url[len("udpin:") :].rsplit(":", 1)
-        return UdpServerLink(host, int(port), system_id, component_id)
+        return UdpServerLink(host, int(port), system_id, component_id, configure_parser)
     conn = mavutil.mavlink_connection(
         url, source_system=system_id, source_component=component_id, input=url.startswith("tcpin")
     )
@@ -92,14 +103,32 @@ def open_link(url: str, system_id: int, component_id: int):
 
 class MavlinkServer:
     def __init__(
-        self, autopilot: SimAutopilot, urls: list[str], tlog_path: Path | None = None
+        self,
+        autopilot: SimAutopilot,
+        urls: list[str],
+        tlog_path: Path | None = None,
+        signing_key_file: str = "",
+        require_signing: bool = False,
     ) -> None:
         self.autopilot = autopilot
         self.counters: Counter[str] = Counter()
         self.links = []
+        self._signing = None
+        if signing_key_file:
+            key = load_key(signing_key_file)
+            clock = SigningClock(signing_key_file)
+            self._signing = (key, clock, clock.initial(), require_signing)
         for url in urls:
-            self.links.append(open_link(url, autopilot.system_id, autopilot.component_id))
+            link = open_link(url, autopilot.system_id, autopilot.component_id, self._sign)
+            self._sign(link.mav)
+            self.links.append(link)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
+
+    def _sign(self, mav) -> None:
+        """Sign what goes out and check what comes in (when a key is configured)."""
+        if self._signing is not None:
+            key, _clock, ts, require = self._signing
+            enable_signing(mav, key, ts, link_id=0, require_signed=require)
 
     def poll(self) -> int:
         """Read everything waiting on every socket into the autopilot; returns messages."""
@@ -117,7 +146,8 @@ class MavlinkServer:
                 if msg is None:
                     break
                 if msg.get_type() == "BAD_DATA":
-                    self.counters["bad_data"] += 1
+                    bad_sig = "signature" in str(getattr(msg, "reason", ""))
+                    self.counters["bad_signature" if bad_sig else "bad_data"] += 1
                     ap.counters["bad_data"] += 1
                     continue
                 n += 1
@@ -148,6 +178,8 @@ class MavlinkServer:
             self.counters["sent"] += 1
 
     def close(self) -> None:
+        if self._signing is not None and self.links:
+            self._signing[1].persist(max(link.mav.signing.timestamp for link in self.links))
         for conn in self.links:
             conn.close()
         if self.tlog is not None:

@@ -58,7 +58,9 @@ class SitlRunner:
         self.autopilot = SimAutopilot(self.vehicle, ready_after_s=cfg.sitl.ready_after_s)
         if urls is None:
             urls = [u for u in (cfg.sitl.mavlink_udp, cfg.sitl.mavlink_tcp) if u]
-        self.server = MavlinkServer(self.autopilot, urls, tlog_path)
+        self.server = MavlinkServer(
+            self.autopilot, urls, tlog_path, cfg.sitl.signing_key_file, cfg.sitl.require_signing
+        )
         self.tick_s = 1.0 / cfg.sitl.autopilot_hz
         self.geometry = WorldGeometry(world)
         self.min_clearance_m = math.inf

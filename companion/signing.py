@@ -1,0 +1,65 @@
+"""MAVLink 2 message signing: the key from a file, never from the command line, and a
+signing timestamp persisted beside it so that a restart never reuses one.
+
+Key file: either 64 hex digits (the 32-byte key) or a passphrase, whose SHA-256 is the key:
+the same derivation as MAVProxy's ``signing setup PASSPHRASE``, which also installs the key on
+an ArduPilot autopilot.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import time
+from pathlib import Path
+
+from vision.errors import ConfigError
+
+SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01T00:00:00Z; MAVLink timestamps count 10 us from it
+
+
+def load_key(path: str | Path) -> bytes:
+    path = Path(path)
+    try:
+        text = path.read_text().strip()
+    except OSError as exc:
+        raise ConfigError(f"cannot read signing key: {exc.strerror}", source=str(path)) from None
+    if not text:
+        raise ConfigError("signing key file is empty", source=str(path))
+    if re.fullmatch(r"[0-9a-fA-F]{64}", text):
+        return bytes.fromhex(text)
+    return hashlib.sha256(text.encode()).digest()
+
+
+class SigningClock:
+    """Signing timestamps (10 us units since 2015) that only ever increase, across restarts:
+    the last one used is kept in ``KEYFILE.timestamp``."""
+
+    def __init__(self, key_path: str | Path) -> None:
+        self.path = Path(f"{key_path}.timestamp")
+
+    def initial(self) -> int:
+        now = int((time.time() - SIGNING_EPOCH_S) * 1e5)
+        try:
+            last = int(self.path.read_text().strip())
+        except (OSError, ValueError):
+            last = 0
+        return max(now, last + 1)
+
+    def persist(self, timestamp: int) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(str(int(timestamp)))
+        tmp.replace(self.path)
+
+
+def enable_signing(
+    mav, key: bytes, timestamp: int, link_id: int = 0, require_signed: bool = True
+) -> None:
+    """Sign everything ``mav`` (a pymavlink MAVLink object) sends; reject unsigned input
+    unless ``require_signed`` is False. Wrong-key and replayed packets are always rejected
+    (pymavlink counts them in ``mav.signing``)."""
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = timestamp
+    mav.signing.allow_unsigned_callback = None if require_signed else (lambda _m, _id: True)

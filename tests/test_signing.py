@@ -1,0 +1,88 @@
+"""MAVLink 2 signing between the companion and the simulated autopilot, over real UDP."""
+
+import dataclasses
+import hashlib
+import threading
+import time
+
+import pytest
+
+from companion.link import LinkError, MavlinkLink
+from companion.mavlink import mavlink, mavutil
+from companion.settings import LinkConfig
+from companion.signing import SigningClock, load_key
+from sitl.config import load_sim_config
+from sitl.ports import free_port
+from sitl.runner import SitlRunner
+from sitl.world_file import load_world
+from vision.errors import ConfigError
+
+
+def test_key_file_is_hex_or_a_passphrase(tmp_path):
+    hexkey = tmp_path / "hex.key"
+    hexkey.write_text("ab" * 32 + "\n")
+    assert load_key(hexkey) == bytes.fromhex("ab" * 32)
+    phrase = tmp_path / "phrase.key"
+    phrase.write_text("bees like flowers\n")
+    assert load_key(phrase) == hashlib.sha256(b"bees like flowers").digest()
+    empty = tmp_path / "empty.key"
+    empty.write_text("")
+    with pytest.raises(ConfigError, match="empty.key"):
+        load_key(empty)
+    with pytest.raises(ConfigError, match="missing.key"):
+        load_key(tmp_path / "missing.key")
+
+
+def test_signing_timestamps_never_repeat_across_restarts(tmp_path):
+    clock = SigningClock(tmp_path / "k")
+    first = clock.initial()
+    clock.persist(first + 10**9)  # a previous run that got far ahead of the wall clock
+    assert SigningClock(tmp_path / "k").initial() == first + 10**9 + 1
+
+
+@pytest.fixture
+def signed_sitl(tmp_path):
+    key = tmp_path / "sitl.key"
+    key.write_text("correct horse battery staple")
+    cfg = load_sim_config()
+    cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(
+        cfg.sitl, signing_key_file=str(key), require_signing=True))
+    udp = free_port()
+    runner = SitlRunner(load_world("straight_corridor"), cfg, None, [f"udpin:127.0.0.1:{udp}"])
+    stop = threading.Event()
+    t = threading.Thread(target=runner.run, kwargs={"speedup": 4.0, "should_stop": stop.is_set})
+    t.start()
+    yield runner, udp, key
+    stop.set()
+    t.join(timeout=10)
+    runner.close()
+
+
+def _link(udp, key_file, tmp_path):
+    cfg = LinkConfig(signing_key_file=str(key_file) if key_file else "", connect_timeout_s=3.0)
+    return MavlinkLink(f"udpout:127.0.0.1:{udp}", cfg)
+
+
+def test_the_autopilot_obeys_only_signed_messages(signed_sitl, tmp_path):
+    runner, udp, key = signed_sitl
+    good = _link(udp, key, tmp_path)
+    good.wait_heartbeat()
+    assert good.set_mode("GUIDED") == mavlink.MAV_RESULT_ACCEPTED
+    good.close()
+    assert (tmp_path / "sitl.key.timestamp").is_file(), "timestamp persisted on close"
+
+    unsigned = mavutil.mavlink_connection(f"udpout:127.0.0.1:{udp}", source_system=255)
+    wrong = tmp_path / "wrong.key"
+    wrong.write_text("not the key")
+    impostor = _link(udp, wrong, tmp_path)
+    before = runner.server.counters["bad_signature"]
+    for _ in range(5):
+        unsigned.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 9, 0, 0, 0, 0, 0)
+        impostor.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 9)
+        time.sleep(0.05)
+    time.sleep(0.5)
+    assert runner.autopilot.mode == 4, "neither unsigned nor wrong-key commands were obeyed"
+    assert runner.server.counters["bad_signature"] - before >= 10
+    with pytest.raises(LinkError):
+        impostor.wait_heartbeat(timeout_s=1.0)  # its checks reject the autopilot's signature
+    impostor.close()
