@@ -26,6 +26,13 @@ log = logging.getLogger("beesight.sitl.mavlink")
 PEER_TIMEOUT_S = 10.0
 
 
+def _reset_buffer(parser) -> None:
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
 class UdpServerLink:
     """A UDP server endpoint with one MAVLink parser per peer."""
 
@@ -63,16 +70,29 @@ class UdpServerLink:
                 parser = mavlink.MAVLink(None, 0, 0)
                 parser.robust_parsing = True
                 self.configure_parser(parser)
-            msgs = parser.parse_buffer(data) or []
-            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+            try:
+                msgs = parser.parse_buffer(data) or []
+            except Exception as exc:  # pymavlink raises on some malformed frames
+                msgs = [mavlink.MAVLink_bad_data(data, str(exc))]
+            _reset_buffer(parser)  # a datagram is whole: never carry a fragment to the next
+            # unknown message ids pass pymavlink's checks unverified (no CRC extra): not a peer
+            good = [
+                m
+                for m in msgs
+                if m.get_type() != "BAD_DATA" and not m.get_type().startswith("UNKNOWN")
+            ]
             if good:
                 self._parsers[addr] = parser
                 self._alive[addr] = time.monotonic()
-            if msgs:
-                self._pending.extend(msgs)
-                return self._pending.pop(0)
-            if addr not in self._parsers:
-                self._pending.append(mavlink.MAVLink_bad_data(data, "not MAVLink"))
+                self._pending.extend(good)
+            bad = [
+                m for m in msgs if m.get_type() == "BAD_DATA" or m.get_type().startswith("UNKNOWN")
+            ]
+            if bad or not msgs:  # one BAD_DATA per datagram, whatever pymavlink split it into
+                reasons = [str(getattr(m, "reason", "")) for m in bad]
+                reason = next((r for r in reasons if "signature" in r), "not MAVLink")
+                self._pending.append(mavlink.MAVLink_bad_data(data[:64], reason))
+            if self._pending:
                 return self._pending.pop(0)
 
     def write(self, packet: bytes) -> None:

@@ -234,7 +234,9 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
     world_dir = world_dir or Path(source).parent
     materials: dict[str, Material] = {"default": Material("default")}
     if top.has("materials"):
-        mats = _Reader(table["materials"], "materials", source, set(table["materials"]))
+        raw_mats = table["materials"]
+        names = set(raw_mats) if isinstance(raw_mats, dict) else set()
+        mats = _Reader(raw_mats, "materials", source, names)
         for name in mats.table:
             mr = mats.sub(name, {"texture", "color_rgb", "texture_scale_m", "seed", "file"})
             materials[name] = _material(name, mr, world_dir)

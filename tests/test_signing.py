@@ -45,8 +45,9 @@ def signed_sitl(tmp_path):
     key = tmp_path / "sitl.key"
     key.write_text("correct horse battery staple")
     cfg = load_sim_config()
-    cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(
-        cfg.sitl, signing_key_file=str(key), require_signing=True))
+    cfg = dataclasses.replace(
+        cfg, sitl=dataclasses.replace(cfg.sitl, signing_key_file=str(key), require_signing=True)
+    )
     udp = free_port()
     runner = SitlRunner(load_world("straight_corridor"), cfg, None, [f"udpin:127.0.0.1:{udp}"])
     stop = threading.Event()
