@@ -70,6 +70,16 @@ def _bench_flights(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_faults(args: argparse.Namespace) -> int:
+    import time
+
+    from sitl import bench_faults
+
+    out = Path(args.out or f"runs/bench-faults-{time.strftime('%Y%m%d-%H%M%S')}")
+    bench_faults.run(args.worlds, args.faults, args.duration, out)
+    return 0
+
+
 def _world_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -305,6 +315,12 @@ def build_parser() -> argparse.ArgumentParser:
     bf.add_argument("--config", help="TOML file overriding config/default.toml")
     bf.add_argument("--out", help="output folder (default runs/bench-flights-TIMESTAMP)")
     bf.set_defaults(func=_bench_flights)
+    bfa = bench_sub.add_parser("faults", help="fault matrix: each fault, separate processes")
+    bfa.add_argument("--worlds", nargs="+", default=["straight_corridor"])
+    bfa.add_argument("--faults", nargs="+", help="subset of fault names (default: all)")
+    bfa.add_argument("--duration", type=float, default=18.0, help="avoidance seconds per cell")
+    bfa.add_argument("--out", help="output folder (default runs/bench-faults-TIMESTAMP)")
+    bfa.set_defaults(func=_bench_faults)
 
     sm = sub.add_parser("sim", help="a whole SITL flight, written to a run folder with report")
     sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")

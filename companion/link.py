@@ -178,15 +178,27 @@ class MavlinkLink:
             )
         )
 
-    def command_ack(self, command: int, *params: float, timeout_s: float = 3.0) -> int:
-        """Send a command and wait for its COMMAND_ACK; the MAV_RESULT."""
-        self.command(command, *params)
-        deadline = self.clock() + timeout_s
-        while self.clock() < deadline:
-            self.poll(block_s=0.05)
-            if command in self._acks:
-                return self._acks.pop(command)
-        raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
+    def command_ack(
+        self, command: int, *params: float, timeout_s: float = 3.0, attempts: int = 3
+    ) -> int:
+        """Send a command and wait for its COMMAND_ACK, resending (with the MAVLink
+        confirmation count) when a lossy link ate it or its ACK; the MAV_RESULT."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for confirmation in range(attempts):
+            self._acks.pop(command, None)
+            self._send(
+                self.conn.mav.command_long_encode(
+                    self.cfg.target_system, self.cfg.target_component, command, confirmation, *p
+                )
+            )
+            deadline = self.clock() + timeout_s / attempts
+            while self.clock() < deadline:
+                self.poll(block_s=0.05)
+                if command in self._acks:
+                    return self._acks.pop(command)
+        raise LinkError(
+            f"no COMMAND_ACK for command {command} after {attempts} tries in {timeout_s:g} s"
+        )
 
     def request_streams(self) -> None:
         for msg_id, rate in (
