@@ -80,6 +80,13 @@ def _bench_faults(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_soak(args: argparse.Namespace) -> int:
+    from sitl import bench_soak
+
+    bench_soak.run(args.world, args.minutes)
+    return 0
+
+
 def _world_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -321,6 +328,14 @@ def build_parser() -> argparse.ArgumentParser:
     bfa.add_argument("--duration", type=float, default=18.0, help="avoidance seconds per cell")
     bfa.add_argument("--out", help="output folder (default runs/bench-faults-TIMESTAMP)")
     bfa.set_defaults(func=_bench_faults)
+    bso = bench_sub.add_parser("soak", help="a long lockstep flight, memory and time sampled")
+    bso.add_argument(
+        "--world",
+        default="dark_room",
+        help="a world the vehicle can stay in for long (default dark_room)",
+    )
+    bso.add_argument("--minutes", type=float, default=30.0, help="simulated minutes")
+    bso.set_defaults(func=_bench_soak)
 
     sm = sub.add_parser("sim", help="a whole SITL flight, written to a run folder with report")
     sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")

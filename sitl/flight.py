@@ -15,6 +15,7 @@ import logging
 import math
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -102,6 +103,9 @@ class LockstepFlight:
         self.video_path = video_path
         self.progress = progress
         self._tick_s = 1.0 / cfg.sitl.autopilot_hz
+        self.frame_ms: list[float] = []  # vision + control per frame (wall ms)
+        self.on_frame = None  # optional callback(t_s) after each frame (soak sampling)
+        self.keep_frames: int | None = None  # keep only the newest N frame records (soak)
 
     # ------------------------------------------------------------------ plumbing
     def _send(self, msg) -> None:
@@ -145,7 +149,8 @@ class LockstepFlight:
     def run(self) -> FlightResult:
         wall0 = time.perf_counter()
         samples: list[Sample] = []
-        frames: list[FrameRecord] = []
+        frames = deque(maxlen=self.keep_frames)
+        samples = deque(maxlen=None if self.keep_frames is None else 10 * self.keep_frames)
         snapshot = None
         writer = None
         if not self._take_off():
@@ -155,6 +160,7 @@ class LockstepFlight:
         frame_period = 1.0 / self.cfg.camera.fps
         next_frame = t0
         next_sample = next_check = t0
+        n_frames = 0
         wall_avoid0 = time.perf_counter()
         end = FlightEnd.TIMEOUT
         collision = None
@@ -166,12 +172,19 @@ class LockstepFlight:
                 rendered = self.camera.render(
                     s.position_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, t
                 )
-                frame = Frame(rendered.bgr, t, len(frames))
+                frame = Frame(rendered.bgr, t, n_frames)
+                n_frames += 1
+                tf0 = time.perf_counter()
                 vb = s.rotation().T @ np.asarray(s.velocity_ned_m_s)  # as the link estimates
                 rf = self.pipeline.process(
                     frame, BodyRates(*s.rates_body_rad_s), CameraVelocity(vb[0], vb[1], vb[2])
                 )
                 d = self.controller.step(rf, t, s.height_m - (-self.ap.home_ned_m[2]))
+                self.frame_ms.append(1e3 * (time.perf_counter() - tf0))
+                if self.keep_frames is not None:
+                    del self.frame_ms[: -10 * self.keep_frames]
+                if self.on_frame is not None:
+                    self.on_frame(t - t0)
                 sp = d.setpoint
                 self._send(
                     COMPANION.set_position_target_local_ned_encode(
@@ -193,7 +206,7 @@ class LockstepFlight:
                         sp.yaw_rate_rad_s,
                     )
                 )
-                centring = self._centring(s) if len(frames) % CENTRING_EVERY == 0 else None
+                centring = self._centring(s) if n_frames % CENTRING_EVERY == 0 else None
                 frames.append(FrameRecord(t - t0, rf, d, centring))
                 if snapshot is None and rf is not None and t - t0 >= 0.4 * self.duration_s:
                     snapshot = {
