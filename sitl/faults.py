@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import select
 import socket
 import threading
 import time
@@ -49,7 +50,7 @@ class UdpFaultProxy:
         self.upstream = upstream
         self.client: tuple | None = None
         for s in (self.front, self.back):
-            s.settimeout(0.005)
+            s.setblocking(False)
         self._queue: list = []
         self._seq = itertools.count()
         self._stop = threading.Event()
@@ -84,16 +85,22 @@ class UdpFaultProxy:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            for sock, inbound in ((self.front, True), (self.back, False)):
-                try:
-                    data, addr = sock.recvfrom(65535)
-                except (TimeoutError, BlockingIOError, ConnectionRefusedError):
-                    continue
-                if inbound:
-                    self.client = addr
-                    self._schedule(data, self.back, self.upstream)
-                else:
-                    self._schedule(data, self.front, self.client)
+            wait = 0.005
+            if self._queue:
+                wait = max(0.0, min(wait, self._queue[0][0] - time.monotonic()))
+            ready, _, _ = select.select([self.front, self.back], [], [], wait)
+            for sock in ready:
+                inbound = sock is self.front
+                while True:  # drain: a burst must not back up in the kernel
+                    try:
+                        data, addr = sock.recvfrom(65535)
+                    except (BlockingIOError, ConnectionRefusedError):
+                        break
+                    if inbound:
+                        self.client = addr
+                        self._schedule(data, self.back, self.upstream)
+                    else:
+                        self._schedule(data, self.front, self.client)
             now = time.monotonic()
             while self._queue and self._queue[0][0] <= now:
                 _, _, data, sock, dest = heapq.heappop(self._queue)
