@@ -214,3 +214,30 @@ def test_bad_frames_mid_stream(bad):
     with pytest.raises(BeesightError):
         pipe.process(Frame(bad, 0.1))
     assert pipe.process(Frame(good, 0.2)) is not None
+
+
+def test_companion_link_ignores_foreign_ids_and_survives_garbage():
+    from companion.link import MavlinkLink
+    from companion.settings import LinkConfig
+    from sitl.ports import free_port
+
+    port = free_port()
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}", LinkConfig())
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other = mavlink.MAVLink(None, 7, 1)  # not the configured autopilot (system 1)
+    tx.sendto(other.heartbeat_encode(2, 3, 0x81, 4, 4).pack(other), ("127.0.0.1", port))
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        tx.sendto(
+            rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes(),
+            ("127.0.0.1", port),
+        )
+    ours = mavlink.MAVLink(None, 1, 1)
+    tx.sendto(ours.heartbeat_encode(2, 3, 0x81, 4, 4).pack(ours), ("127.0.0.1", port))
+    time.sleep(0.1)
+    for _ in range(50):
+        link.poll()
+    assert link.counters["foreign"] >= 1
+    assert link.state.mode == "GUIDED" and link.state.armed, "ours was understood"
+    tx.close()
+    link.close()
