@@ -51,6 +51,7 @@ FAULTS = (
     Fault("black_frames_3s", camera=CameraFaults(black_start_s=FAULT_AT_S, black_s=FAULT_FOR_S)),
     Fault("noise_burst_3s", camera=CameraFaults(noise_start_s=FAULT_AT_S, noise_s=FAULT_FOR_S)),
     Fault("camera_disconnect", camera=CameraFaults(disconnect_at_s=FAULT_AT_S), transient=False),
+    Fault("autopilot_restart", transient=False),  # SIGKILL, reboot: disarmed on ground
 )
 DEGRADED = ("stale_frame", "link_lost", "camera_lost")
 _STATE = re.compile(r"^(\S+ \S+) \S+ beesight.companion: state (\S+) -> (\S+)")
@@ -70,24 +71,20 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cli = [sys.executable, "-m", "companion.cli"]
     udp, cam = free_port(), free_port(socket.SOCK_STREAM)
+    sitl_cmd = cli + [
+        "sitl",
+        "--world",
+        world,
+        "--udp",
+        f"udpin:127.0.0.1:{udp}",
+        "--tcp",
+        "",
+        "--camera-port",
+        str(cam),
+        "--out",
+    ]
     sitl = subprocess.Popen(
-        cli
-        + [
-            "sitl",
-            "--world",
-            world,
-            "--udp",
-            f"udpin:127.0.0.1:{udp}",
-            "--tcp",
-            "",
-            "--camera-port",
-            str(cam),
-            "--out",
-            str(tmp / "sitl"),
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        text=True,
+        sitl_cmd + [str(tmp / "sitl")], env=env, stdout=subprocess.PIPE, text=True
     )
     link_proxy = cam_proxy = None
     try:
@@ -103,35 +100,65 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         if fault.camera is not None:
             cam_proxy = CameraFaultProxy(camera, fault.camera, seed=2)
             camera = cam_proxy.url
-        fly = subprocess.run(
-            cli
-            + [
-                "fly",
-                "--connect",
-                connect,
-                "--camera",
-                camera,
-                "--takeoff",
-                "1.5",
-                "--duration",
-                str(duration_s),
-                "--log-dir",
-                str(tmp / "fly"),
-            ],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=duration_s + 120,
-        )
+        fly_cmd = cli + [
+            "fly",
+            "--connect",
+            connect,
+            "--camera",
+            camera,
+            "--takeoff",
+            "1.5",
+            "--duration",
+            str(duration_s),
+            "--log-dir",
+            str(tmp / "fly"),
+        ]
+        restarted = None
+        if fault.name == "autopilot_restart":
+            fly_proc = subprocess.Popen(
+                fly_cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+            )
+            time.sleep(max(0.0, started + FAULT_AT_S - time.time()))
+            sitl.kill()  # the autopilot dies mid-flight ...
+            sitl.wait()
+            sitl = subprocess.Popen(
+                sitl_cmd + [str(tmp / "sitl2")], env=env, stdout=subprocess.PIPE, text=True
+            )  # ... and boots again
+            sitl.stdout.readline()
+            restarted = tmp / "sitl2"
+            out, _ = fly_proc.communicate(timeout=duration_s + 120)
+            fly = subprocess.CompletedProcess(fly_cmd, fly_proc.returncode, out, "")
+        else:
+            fly = subprocess.run(
+                fly_cmd, env=env, capture_output=True, text=True, timeout=duration_s + 120
+            )
     finally:
         for p in (link_proxy, cam_proxy):
             if p is not None:
                 p.close()
         sitl.send_signal(signal.SIGINT)
         sitl.wait(timeout=30)
-    summary = json.loads((tmp / "sitl" / "sitl_summary.json").read_text())
-    with open(tmp / "sitl" / "trajectory.csv") as fh:
-        traj = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    first = tmp / "sitl" / "sitl_summary.json"  # absent when the autopilot was killed
+    summary = (
+        json.loads(first.read_text())
+        if first.exists()
+        else {"collisions": [], "min_clearance_m": None}
+    )
+    after_restart = None
+    if restarted is not None:
+        second = json.loads((restarted / "sitl_summary.json").read_text())
+        summary["collisions"] = summary["collisions"] + second["collisions"]
+        ap = second["autopilot"]
+        # setpoints that reached the rebooted, disarmed autopilot: the companion must not
+        # command a vehicle it did not see armed and in GUIDED
+        after_restart = sum(
+            ap.get(k, 0)
+            for k in ("setpoint_accepted", "setpoint_not_flying", "setpoint_not_guided")
+        )
+    traj = []
+    if (tmp / "sitl" / "trajectory.csv").exists():
+        with open(tmp / "sitl" / "trajectory.csv") as fh:
+            traj = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
     log = tmp / "fly" / "companion.log"
     trans = _transitions(log) if log.exists() else []
     fault_t = started + FAULT_AT_S
@@ -174,6 +201,7 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         "time_to_safe_s": round(safe, 2) if safe is not None else None,
         "recovered": recovered if fault.transient else None,
         "exit": "ok" if fly.returncode == 0 else f"rc {fly.returncode}",
+        "setpoints_after_restart": after_restart,
     }
 
 

@@ -48,3 +48,11 @@ def test_fault_cells_end_safe_and_recover(tmp_path, name):
     limit = 3.0 + 0.5 if name.startswith("link") else 0.5  # heartbeat timeout / next frame
     assert row["time_to_safe_s"] <= limit, row
     assert row["recovered"] is True, row
+
+
+def test_autopilot_restart_is_never_commanded_while_disarmed(tmp_path):
+    fault = next(f for f in FAULTS if f.name == "autopilot_restart")
+    row = run_cell(fault, "straight_corridor", 14.0, tmp_path)
+    assert row["exit"] == "ok" and row["collided"] is False, row
+    assert row["setpoints_after_restart"] == 0, row
+    assert row["time_to_safe_s"] is not None and row["time_to_safe_s"] <= 3.5
