@@ -179,7 +179,7 @@ class MavlinkLink:
         )
 
     def command_ack(
-        self, command: int, *params: float, timeout_s: float = 3.0, attempts: int = 3
+        self, command: int, *params: float, timeout_s: float = 5.0, attempts: int = 5
     ) -> int:
         """Send a command and wait for its COMMAND_ACK, resending (with the MAVLink
         confirmation count) when a lossy link ate it or its ACK; the MAV_RESULT."""
