@@ -323,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     bf.add_argument("--out", help="output folder (default runs/bench-flights-TIMESTAMP)")
     bf.set_defaults(func=_bench_flights)
     bfa = bench_sub.add_parser("faults", help="fault matrix: each fault, separate processes")
-    bfa.add_argument("--worlds", nargs="+", default=["straight_corridor"])
+    bfa.add_argument("--worlds", nargs="+", default=["straight_corridor", "pillars"])
     bfa.add_argument("--faults", nargs="+", help="subset of fault names (default: all)")
     bfa.add_argument("--duration", type=float, default=18.0, help="avoidance seconds per cell")
     bfa.add_argument("--out", help="output folder (default runs/bench-faults-TIMESTAMP)")
