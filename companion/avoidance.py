@@ -151,7 +151,12 @@ class AvoidanceLoop:
                 a.reason.value,
                 a.action.value,
             )
-            if a.reason in (Reason.CAMERA_LOST, Reason.STALE_FRAME, Reason.LINK_LOST):
+            if a.reason in (
+                Reason.CAMERA_LOST,
+                Reason.STALE_FRAME,
+                Reason.LINK_LOST,
+                Reason.LINK_DEGRADED,
+            ):
                 self._try_statustext(a.reason.value)
         self.assessment = a
         sp = None

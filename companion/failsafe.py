@@ -1,8 +1,9 @@
 """The companion's failsafe rules: small pure functions of the link, camera and mode state.
 
 Order matters and is the order of :func:`assess`: a lost link silences us before anything
-else; without arming or GUIDED/OFFBOARD we never command (never fight the pilot); a camera
-lost for too long hands the vehicle to the autopilot's own mode; a stale frame holds.
+else; without arming or GUIDED/OFFBOARD we never command (never fight the pilot); late
+heartbeats hold (so the last command a dying link carried is a stop); a camera lost for too
+long hands the vehicle to the autopilot's own mode; a stale frame holds.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from companion.settings import FailsafeConfig
 
 class Reason(enum.Enum):
     ENGAGED = "engaged"
+    LINK_DEGRADED = "link_degraded"
     LINK_LOST = "link_lost"
     NOT_ARMED = "not_armed"
     NOT_GUIDED = "not_guided"
@@ -62,6 +64,10 @@ def assess(
         return Assessment(Reason.NOT_GUIDED, Action.SILENT)
     if locked_out:
         return Assessment(Reason.PILOT_TOOK_OVER, Action.SILENT)
+    if x.heartbeat_age_s > cfg.link_degraded_s:
+        # heartbeats are late: make zero velocity the last thing the autopilot heard, so
+        # that if the link now dies it holds instead of flying the last command on
+        return Assessment(Reason.LINK_DEGRADED, Action.SEND_STOP)
     camera_lost = (not x.camera_alive) or (x.seen_frame and x.frame_age_s > cfg.camera_lost_s)
     if camera_lost:
         return Assessment(

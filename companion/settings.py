@@ -36,6 +36,12 @@ class FailsafeConfig(Section):
     )
     camera_lost_action: Literal["BRAKE", "LOITER", "LAND"] = setting("BRAKE")
     reengage: bool = setting(True, help="resume when the mode returns to GUIDED/OFFBOARD")
+    link_degraded_s: float = setting(
+        1.5,
+        gt=0.0,
+        le=30.0,
+        help="heartbeat this late: hold (zero velocity) while the link may still carry it",
+    )
 
 
 @dataclass(frozen=True)

@@ -53,7 +53,7 @@ FAULTS = (
     Fault("camera_disconnect", camera=CameraFaults(disconnect_at_s=FAULT_AT_S), transient=False),
     Fault("autopilot_restart", transient=False),  # SIGKILL, reboot: disarmed on ground
 )
-DEGRADED = ("stale_frame", "link_lost", "camera_lost")
+DEGRADED = ("stale_frame", "link_degraded", "link_lost", "camera_lost")
 _STATE = re.compile(r"^(\S+ \S+) \S+ beesight.companion: state (\S+) -> (\S+)")
 
 

@@ -181,7 +181,10 @@ def test_lost_heartbeat_stops_the_commands(tmp_path):
     silent = [t for t, _ in _sent(log_dir, SETPOINT) if last_beat + 3.0 + 0.15 < t < stopped + 5]
     assert silent == [], "no setpoints while the link is lost"
     log = (log_dir / "companion.log").read_text()
-    assert "engaged -> link_lost" in log and "link_lost -> engaged" in log
+    assert "engaged -> link_degraded" in log and "link_degraded -> link_lost" in log
+    assert "link_lost -> engaged" in log
+    late = [m for t, m in _sent(log_dir, SETPOINT) if last_beat + 1.5 + 0.15 < t < stopped + 5]
+    assert all(m.vx == 0.0 and m.vy == 0.0 for m in late), "held while heartbeats were late"
 
 
 def test_sigterm_sends_zero_velocity_before_exit(tmp_path):

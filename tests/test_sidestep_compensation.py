@@ -26,8 +26,7 @@ def test_sidestep_flow_is_removed_leaving_the_forward_flow():
     out = forward_only_flow(_field(sidestepping, inv_depth, pts), K, sidestepping)
     keep = out.valid
     assert keep.mean() > 0.8
-    np.testing.assert_allclose(out.flow_px_s[keep], straight.flow_px_s[keep], rtol=1e-3,
-                               atol=0.05)
+    np.testing.assert_allclose(out.flow_px_s[keep], straight.flow_px_s[keep], rtol=1e-3, atol=0.05)
 
 
 def test_without_forward_motion_the_field_is_left_alone():
