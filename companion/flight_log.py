@@ -6,16 +6,12 @@ import csv
 import os
 from pathlib import Path
 
+FLOW_COLUMNS = ("left", "middle", "right", "conf_left", "conf_middle", "conf_right")
 FRAME_COLUMNS = (
     "time_s",
     "frame",
     "capture_s",
-    "left",
-    "middle",
-    "right",
-    "conf_left",
-    "conf_middle",
-    "conf_right",
+    *FLOW_COLUMNS,
     "angle",
     "speed",
     "guard",

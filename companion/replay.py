@@ -8,23 +8,11 @@ from pathlib import Path
 
 from companion.camera import open_camera
 from companion.config import BeesightConfig
-from companion.flight_log import flow_columns
+from companion.flight_log import FLOW_COLUMNS, flow_columns
 from control.controller import AvoidanceController, build_evaluator
 from vision.pipeline import VisionPipeline
 
-COLUMNS = (
-    "frame",
-    "time_s",
-    "left",
-    "middle",
-    "right",
-    "conf_left",
-    "conf_middle",
-    "conf_right",
-    "guard",
-    "forward_m_s",
-    "right_m_s",
-)
+COLUMNS = ("frame", "time_s", *FLOW_COLUMNS, "guard", "forward_m_s", "right_m_s")
 
 
 def replay(video: str, cfg: BeesightConfig, out_csv: Path | None = None) -> list[dict]:

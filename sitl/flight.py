@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.flight_log import FLOW_COLUMNS, flow_columns
 from companion.mavlink import mavlink
 from companion.tlog import TlogWriter
 from control.controller import AvoidanceController, build_evaluator
@@ -373,12 +374,7 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
         w.writerow(
             [
                 "t_s",
-                "left",
-                "middle",
-                "right",
-                "conf_left",
-                "conf_middle",
-                "conf_right",
+                *FLOW_COLUMNS,
                 "angle",
                 "speed",
                 "guard",
@@ -388,25 +384,13 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
             ]
         )
         for f in result.frames:
-            rf, d = f.rf, f.decision
-            flow = (
-                [
-                    rf.left.scaled,
-                    rf.middle.scaled,
-                    rf.right.scaled,
-                    rf.left.confidence,
-                    rf.middle.confidence,
-                    rf.right.confidence,
-                ]
-                if rf
-                else [""] * 6
-            )
+            d, sp = f.decision, f.decision.setpoint
+            flow = flow_columns(f.rf)
             fz = [d.fuzzy.angle, d.fuzzy.speed] if d.fuzzy else ["", ""]
-            sp = d.setpoint
             w.writerow(
                 [
                     f"{f.t_s:.2f}",
-                    *(f"{v:.4f}" if v != "" else "" for v in flow),
+                    *(f"{flow[c]:.4f}" if c in flow else "" for c in FLOW_COLUMNS),
                     *(f"{v:.4f}" if v != "" else "" for v in fz),
                     d.guard.value,
                     f"{sp.forward_m_s:.4f}",
