@@ -14,7 +14,6 @@ import re
 import signal
 import socket
 import subprocess
-import sys
 import tempfile
 from dataclasses import dataclass
 from datetime import datetime
@@ -22,6 +21,7 @@ from pathlib import Path
 
 from sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from sitl.ports import free_port
+from sitl.processes import fly_command, sitl_command
 
 FAULT_AT_S = 9.0  # after the proxies start: the vehicle is up and avoiding by then
 FAULT_FOR_S = 3.0
@@ -69,22 +69,9 @@ def _transitions(log_path: Path) -> list[tuple[float, str, str]]:
 
 def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    cli = [sys.executable, "-m", "companion.cli"]
     udp, cam = free_port(), free_port(socket.SOCK_STREAM)
-    sitl_cmd = cli + [
-        "sitl",
-        "--world",
-        world,
-        "--udp",
-        f"udpin:127.0.0.1:{udp}",
-        "--tcp",
-        "",
-        "--camera-port",
-        str(cam),
-        "--out",
-    ]
     sitl = subprocess.Popen(
-        sitl_cmd + [str(tmp / "sitl")], env=env, stdout=subprocess.PIPE, text=True
+        sitl_command(world, udp, cam, tmp / "sitl"), env=env, stdout=subprocess.PIPE, text=True
     )
     link_proxy = cam_proxy = None
     try:
@@ -100,19 +87,7 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         if fault.camera is not None:
             cam_proxy = CameraFaultProxy(camera, fault.camera, seed=2)
             camera = cam_proxy.url
-        fly_cmd = cli + [
-            "fly",
-            "--connect",
-            connect,
-            "--camera",
-            camera,
-            "--takeoff",
-            "1.5",
-            "--duration",
-            str(duration_s),
-            "--log-dir",
-            str(tmp / "fly"),
-        ]
+        fly_cmd = fly_command(connect, camera, tmp / "fly", duration_s)
         restarted = None
         if fault.name == "autopilot_restart":
             fly_proc = subprocess.Popen(
@@ -122,7 +97,10 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
             sitl.kill()  # the autopilot dies mid-flight ...
             sitl.wait()
             sitl = subprocess.Popen(
-                sitl_cmd + [str(tmp / "sitl2")], env=env, stdout=subprocess.PIPE, text=True
+                sitl_command(world, udp, cam, tmp / "sitl2"),
+                env=env,
+                stdout=subprocess.PIPE,
+                text=True,
             )  # ... and boots again
             sitl.stdout.readline()
             restarted = tmp / "sitl2"

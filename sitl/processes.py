@@ -28,6 +28,53 @@ from sitl.sim import config_text  # noqa: E402
 from sitl.world_file import load_world  # noqa: E402
 from sitl.world_map import draw_world  # noqa: E402
 
+CLI = [sys.executable, "-m", "companion.cli"]
+
+
+def sitl_command(
+    world: str, udp: int, camera_port: int, out: Path, config: Path | None = None
+) -> list[str]:
+    """``beesight sitl`` on loopback ports, for a child process."""
+    cmd = CLI + [
+        "sitl",
+        "--world",
+        world,
+        "--udp",
+        f"udpin:127.0.0.1:{udp}",
+        "--tcp",
+        "",
+        "--camera-port",
+        str(camera_port),
+        "--out",
+        str(out),
+    ]
+    return cmd + (["--config", str(config)] if config else [])
+
+
+def fly_command(
+    connect: str,
+    camera: str,
+    log_dir: Path,
+    duration_s: float,
+    config: Path | None = None,
+    takeoff_m: float = 1.5,
+) -> list[str]:
+    """``beesight fly`` that takes off and avoids for ``duration_s``."""
+    cmd = CLI + [
+        "fly",
+        "--connect",
+        connect,
+        "--camera",
+        camera,
+        "--takeoff",
+        str(takeoff_m),
+        "--duration",
+        str(duration_s),
+        "--log-dir",
+        str(log_dir),
+    ]
+    return cmd + (["--config", str(config)] if config else [])
+
 
 def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) -> tuple[Path, dict]:
     world = load_world(cfg.sitl.world)
@@ -38,24 +85,9 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     (out / "config.toml").write_text(config_text(cfg))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     udp, cam = free_port(), free_port(socket.SOCK_STREAM)
-    cli = [sys.executable, "-m", "companion.cli"]
+    config = out / "config.toml"
     sitl = subprocess.Popen(
-        cli
-        + [
-            "sitl",
-            "--world",
-            cfg.sitl.world,
-            "--config",
-            str(out / "config.toml"),
-            "--udp",
-            f"udpin:127.0.0.1:{udp}",
-            "--tcp",
-            "",
-            "--camera-port",
-            str(cam),
-            "--out",
-            str(out / "sitl"),
-        ],
+        sitl_command(cfg.sitl.world, udp, cam, out / "sitl", config),
         env=env,
         stdout=subprocess.PIPE,
         text=True,
@@ -63,22 +95,14 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     try:
         sitl.stdout.readline()
         fly = subprocess.run(
-            cli
-            + [
-                "fly",
-                "--connect",
+            fly_command(
                 f"udpout:127.0.0.1:{udp}",
-                "--camera",
                 f"http://127.0.0.1:{cam}/stream.mjpg",
-                "--config",
-                str(out / "config.toml"),
-                "--takeoff",
-                str(cfg.control.altitude.target_height_m),
-                "--duration",
-                str(duration_s),
-                "--log-dir",
-                str(out / "fly"),
-            ],
+                out / "fly",
+                duration_s,
+                config,
+                takeoff_m=cfg.control.altitude.target_height_m,
+            ),
             env=env,
             capture_output=True,
             text=True,
