@@ -43,45 +43,18 @@ def box_triangles(box: Box, scale_m: float) -> np.ndarray:
 
     k = 1.0 / scale_m
     faces = []
-    # four sides: (axis sign, normal, horizontal extent)
-    for i_sign, j_from, j_to, normal, extent in (
-        (1, -1, 1, ax, width),
-        (-1, 1, -1, -ax, width),
-    ):
-        p0, p1 = corner(i_sign, j_from, d0), corner(i_sign, j_to, d0)
-        p2, p3 = corner(i_sign, j_to, d1), corner(i_sign, j_from, d1)
-        faces.append(
-            _quad(
-                p0,
-                p1,
-                p2,
-                p3,
-                normal,
-                (0, 0),
-                (extent * k, 0),
-                (extent * k, height * k),
-                (0, height * k),
-            )
-        )
-    for j_sign, i_from, i_to, normal, extent in (
-        (1, 1, -1, ay, length),
-        (-1, -1, 1, -ay, length),
-    ):
-        p0, p1 = corner(i_from, j_sign, d0), corner(i_to, j_sign, d0)
-        p2, p3 = corner(i_to, j_sign, d1), corner(i_from, j_sign, d1)
-        faces.append(
-            _quad(
-                p0,
-                p1,
-                p2,
-                p3,
-                normal,
-                (0, 0),
-                (extent * k, 0),
-                (extent * k, height * k),
-                (0, height * k),
-            )
-        )
+    # four sides, each from its bottom edge (i, j) -> (i, j): outward normal and width
+    sides = (
+        ((1, -1), (1, 1), ax, width),
+        ((-1, 1), (-1, -1), -ax, width),
+        ((1, 1), (-1, 1), ay, length),
+        ((-1, -1), (1, -1), -ay, length),
+    )
+    for (ia, ja), (ib, jb), normal, extent in sides:
+        p0, p1 = corner(ia, ja, d0), corner(ib, jb, d0)
+        p2, p3 = corner(ib, jb, d1), corner(ia, ja, d1)
+        uv = ((0, 0), (extent * k, 0), (extent * k, height * k), (0, height * k))
+        faces.append(_quad(p0, p1, p2, p3, normal, *uv))
     for down, normal in ((d1, (0.0, 0.0, -1.0)), (d0, (0.0, 0.0, 1.0))):
         p = [corner(-1, -1, down), corner(1, -1, down), corner(1, 1, down), corner(-1, 1, down)]
         uv = [((q[0]) * k, (q[1]) * k) for q in p]
