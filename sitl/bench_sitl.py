@@ -1,9 +1,13 @@
 """``beesight bench sitl``: simulated seconds per wall second of the vehicle + autopilot,
-physics only and with the camera rendering at its frame rate."""
+physics only and with the camera rendering at its frame rate, and of a whole lockstep flight
+(camera at its frame rate and the configured vision pipeline and controller) on one core,
+with where its wall time goes."""
 
 from __future__ import annotations
 
+import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -100,3 +104,48 @@ def run(cfg: SimulationConfig, seconds: float = 30.0) -> None:
         ("velocity tracking + camera", True, True),
     ):
         print(f"{label:<30}{_measure(world, cfg, seconds, sidestep, camera):>11.1f}x")
+    flight = _flight(world, cfg, seconds)
+    print(f"{'lockstep flight, one core':<30}{flight.real_time_factor:>11.1f}x")
+    print(
+        f"  ms per simulated s: render {flight.render_ms:.1f}, vision + control "
+        f"{flight.vision_control_ms:.1f}, physics + autopilot {flight.physics_ms:.1f}, "
+        f"checks + logging {flight.other_ms:.1f}"
+    )
+
+
+@dataclass(frozen=True)
+class FlightTiming:
+    real_time_factor: float
+    render_ms: float
+    vision_control_ms: float
+    physics_ms: float
+    other_ms: float
+
+
+def one_core() -> None:
+    """Pin this process to one CPU, with OpenCV and llvmpipe single-threaded: the figure then
+    means one core of the companion-class machine this runs on."""
+    import cv2
+
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    cv2.setNumThreads(1)
+
+
+def _flight(world, cfg, seconds: float) -> FlightTiming:
+    """A lockstep flight (the main job's inner loop) for ``seconds`` of avoidance."""
+    from sitl.flight import LockstepFlight
+
+    one_core()
+    flight = LockstepFlight(cfg, world, seconds)
+    result = flight.run()
+    flown_s = result.metrics.flight_time_s
+    ms = {k: 1e3 * v / flown_s for k, v in flight.stage_wall_s.items()}
+    total_ms = 1e3 / result.metrics.real_time_factor
+    return FlightTiming(
+        result.metrics.real_time_factor,
+        ms["render"],
+        ms["vision_control"],
+        ms["physics_autopilot"],
+        total_ms - sum(ms.values()),
+    )

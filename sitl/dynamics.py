@@ -123,7 +123,36 @@ class QuadDynamics:
         self._lon0 = math.radians(HOME_LON_DEG)
         self._cos_lat0 = math.cos(self._lat0)
         self._thrust_n = [0.0, 0.0, 0.0, 0.0]
-        self._props = [f"external_reactions/rotor{i + 1}/magnitude" for i in range(4)]
+        # property nodes, not path strings: the per-step hot path (about 3 us a step less)
+        pm = fdm.get_property_manager()
+        self._rotor_nodes = [
+            pm.get_node(f"external_reactions/rotor{i + 1}/magnitude", False) for i in range(4)
+        ]
+        self._torque_node = pm.get_node("external_reactions/rotor_torque/magnitude-lbsft", False)
+        self._state_nodes = [
+            pm.get_node(name, False)
+            for name in (
+                "position/lat-geod-rad",
+                "position/long-gc-rad",
+                "position/h-agl-ft",
+                "velocities/v-north-fps",
+                "velocities/v-east-fps",
+                "velocities/v-down-fps",
+                "attitude/phi-rad",
+                "attitude/theta-rad",
+                "attitude/psi-rad",
+                "velocities/p-rad_sec",
+                "velocities/q-rad_sec",
+                "velocities/r-rad_sec",
+                "accelerations/a-pilot-x-ft_sec2",
+                "accelerations/a-pilot-y-ft_sec2",
+                "accelerations/a-pilot-z-ft_sec2",
+            )
+        ]
+        if any(n is None for n in (*self._rotor_nodes, self._torque_node, *self._state_nodes)):
+            raise RuntimeError("the beesight_quad JSBSim model lacks an expected property")
+        self._motor_alpha = self.dt_s / (params.motor_time_constant_s + self.dt_s)
+        self._yaw_per_thrust = [m[2] * params.yaw_torque_per_thrust_m for m in MOTOR_LAYOUT]
         self._time_s = 0.0
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
         self._settle()
@@ -146,19 +175,19 @@ class QuadDynamics:
         self.fdm["atmosphere/wind-down-fps"] = wind_ned_m_s[2] / FT
 
     def step(self, thrust_cmd: tuple[float, float, float, float]) -> None:
-        p = self.params
-        alpha = self.dt_s / (p.motor_time_constant_s + self.dt_s)
-        fdm = self.fdm
+        alpha = self._motor_alpha
+        tmax = self.params.max_thrust_per_motor_n
+        thrust = self._thrust_n
         torque = 0.0
         for i in range(4):
             c = thrust_cmd[i]
             c = 0.0 if c < 0.0 else 1.0 if c > 1.0 else c
-            t = self._thrust_n[i] + alpha * (c * p.max_thrust_per_motor_n - self._thrust_n[i])
-            self._thrust_n[i] = t
-            fdm[self._props[i]] = t * N_TO_LBF
-            torque += MOTOR_LAYOUT[i][2] * p.yaw_torque_per_thrust_m * t
-        fdm["external_reactions/rotor_torque/magnitude-lbsft"] = torque * NM_TO_LBFFT
-        fdm.run()
+            t = thrust[i] + alpha * (c * tmax - thrust[i])
+            thrust[i] = t
+            self._rotor_nodes[i].set_double_value(t * N_TO_LBF)
+            torque += self._yaw_per_thrust[i] * t
+        self._torque_node.set_double_value(torque * NM_TO_LBFFT)
+        self.fdm.run()
         self._time_s += self.dt_s
 
     @property
@@ -166,35 +195,23 @@ class QuadDynamics:
         return tuple(self._thrust_n)
 
     def state(self) -> RigidBodyState:
-        fdm = self.fdm
-        lat = fdm["position/lat-geod-rad"]
-        lon = fdm["position/long-gc-rad"]
-        north = (lat - self._lat0) * EARTH_RADIUS_M
-        east = (lon - self._lon0) * EARTH_RADIUS_M * self._cos_lat0
-        h = fdm["position/h-agl-ft"] * FT
+        lat, lon, h_ft, vn, ve, vd, phi, theta, psi, p, q, r, ax, ay, az = (
+            n.get_double_value() for n in self._state_nodes
+        )
+        h = h_ft * FT
         return RigidBodyState(
             time_s=self._time_s,
-            position_ned_m=(north, east, -h),
-            velocity_ned_m_s=(
-                fdm["velocities/v-north-fps"] * FT,
-                fdm["velocities/v-east-fps"] * FT,
-                fdm["velocities/v-down-fps"] * FT,
+            position_ned_m=(
+                (lat - self._lat0) * EARTH_RADIUS_M,
+                (lon - self._lon0) * EARTH_RADIUS_M * self._cos_lat0,
+                -h,
             ),
-            roll_rad=fdm["attitude/phi-rad"],
-            pitch_rad=fdm["attitude/theta-rad"],
-            yaw_rad=math.atan2(
-                math.sin(fdm["attitude/psi-rad"]), math.cos(fdm["attitude/psi-rad"])
-            ),
-            rates_body_rad_s=(
-                fdm["velocities/p-rad_sec"],
-                fdm["velocities/q-rad_sec"],
-                fdm["velocities/r-rad_sec"],
-            ),
-            accel_body_m_s2=(
-                fdm["accelerations/a-pilot-x-ft_sec2"] * FT,
-                fdm["accelerations/a-pilot-y-ft_sec2"] * FT,
-                fdm["accelerations/a-pilot-z-ft_sec2"] * FT,
-            ),
+            velocity_ned_m_s=(vn * FT, ve * FT, vd * FT),
+            roll_rad=phi,
+            pitch_rad=theta,
+            yaw_rad=math.atan2(math.sin(psi), math.cos(psi)),
+            rates_body_rad_s=(p, q, r),
+            accel_body_m_s2=(ax * FT, ay * FT, az * FT),
             on_ground=h < 0.1,
             lat_deg=math.degrees(lat),
             lon_deg=math.degrees(lon),

@@ -107,6 +107,8 @@ class LockstepFlight:
         self.frame_ms: list[float] = []  # vision + control per frame (wall ms)
         self.on_frame = None  # optional callback(t_s) after each frame (soak sampling)
         self.keep_frames: int | None = None  # keep only the newest N frame records (soak)
+        # wall seconds per stage of the avoidance phase (bench sitl prints them)
+        self.stage_wall_s = dict.fromkeys(("render", "vision_control", "physics_autopilot"), 0.0)
 
     # ------------------------------------------------------------------ plumbing
     def _send(self, msg) -> None:
@@ -163,6 +165,7 @@ class LockstepFlight:
         next_sample = next_check = t0
         n_frames = 0
         wall_avoid0 = time.perf_counter()
+        stage = self.stage_wall_s
         end = FlightEnd.TIMEOUT
         collision = None
         while self.vehicle.time_s - t0 < self.duration_s:
@@ -170,18 +173,22 @@ class LockstepFlight:
             t = self.vehicle.time_s
             if t + 1e-9 >= next_frame:
                 next_frame += frame_period
+                tr0 = time.perf_counter()
                 rendered = self.camera.render(
                     s.position_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, t
                 )
                 frame = Frame(rendered.bgr, t, n_frames)
                 n_frames += 1
                 tf0 = time.perf_counter()
+                stage["render"] += tf0 - tr0
                 vb = s.rotation().T @ np.asarray(s.velocity_ned_m_s)  # as the link estimates
                 rf = self.pipeline.process(
                     frame, BodyRates(*s.rates_body_rad_s), CameraVelocity(vb[0], vb[1], vb[2])
                 )
                 d = self.controller.step(rf, t, s.height_m - (-self.ap.home_ned_m[2]))
-                self.frame_ms.append(1e3 * (time.perf_counter() - tf0))
+                tf1 = time.perf_counter()
+                stage["vision_control"] += tf1 - tf0
+                self.frame_ms.append(1e3 * (tf1 - tf0))
                 if self.keep_frames is not None:
                     del self.frame_ms[: -10 * self.keep_frames]
                 if self.on_frame is not None:
@@ -218,7 +225,9 @@ class LockstepFlight:
                     }
                 if self.video_path is not None and rf is not None:
                     writer = self._write_video(writer, frame.image, rf)
+            tp0 = time.perf_counter()
             self._tick()
+            stage["physics_autopilot"] += time.perf_counter() - tp0
             if self.vehicle.time_s + 1e-9 < next_check:
                 continue
             next_check += CHECK_PERIOD_S

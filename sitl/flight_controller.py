@@ -67,6 +67,10 @@ class FlightController:
         self.p = params
         self.g = gains
         self.j = inertia_kg_m2
+        # the X-frame mix as per-motor coefficients of roll, pitch and yaw torque
+        a2 = 4.0 * MOTOR_LAYOUT[0][0] ** 2  # the motors sit at +-arm on both body axes
+        self._mix_xy = [(-y / a2, x / a2) for x, y, _ in MOTOR_LAYOUT]
+        self._mix_yaw = [spin / (4.0 * params.yaw_torque_per_thrust_m) for *_, spin in MOTOR_LAYOUT]
         self.reset()
 
     def reset(self) -> None:
@@ -160,18 +164,18 @@ class FlightController:
     ) -> tuple[float, float, float, float]:
         """Motor commands for a collective thrust and body torques (X frame); yaw gives way
         first when motors saturate."""
-        km = self.p.yaw_torque_per_thrust_m
-        a2 = 4.0 * 0.12 * 0.12
+        quarter = thrust_n / 4.0
+        base = [quarter + cx * tx + cy * ty for cx, cy in self._mix_xy]
+        yaw = [k * tz for k in self._mix_yaw]
+        lo, hi = min(base), max(base)
         tmax = self.p.max_thrust_per_motor_n
-        base = []
-        for x, y, _ in MOTOR_LAYOUT:
-            base.append(thrust_n / 4.0 - y * tx / a2 + x * ty / a2)
-        yaw = [spin * tz / (4.0 * km) for _, _, spin in MOTOR_LAYOUT]
-        lo = min(b for b in base)
-        hi = max(b for b in base)
         headroom = min(lo, tmax - hi)
-        worst = max(abs(v) for v in yaw)
+        worst = abs(yaw[0])  # every motor's yaw share has the same magnitude
         if worst > 0 and headroom < worst:
             scale = max(0.0, headroom) / worst
             yaw = [v * scale for v in yaw]
-        return tuple(min(1.0, max(0.0, (b + v) / tmax)) for b, v in zip(base, yaw, strict=True))
+        out = []
+        for b, v in zip(base, yaw, strict=True):
+            c = (b + v) / tmax
+            out.append(0.0 if c < 0.0 else 1.0 if c > 1.0 else c)
+        return tuple(out)

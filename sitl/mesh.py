@@ -7,6 +7,7 @@ mesh around its placed position (the renderer adds its offset at time t).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -20,8 +21,8 @@ GROUND_MARGIN_M = 60.0
 
 
 def _quad(p0, p1, p2, p3, normal, uv0, uv1, uv2, uv3) -> np.ndarray:
-    """Two triangles (6 vertices) of a planar quad p0 p1 p2 p3 (counter-clockwise seen from
-    the normal side... winding is not used: culling is off)."""
+    """Two triangles (6 vertices) of a planar quad p0 p1 p2 p3 (any winding: ``build_mesh``
+    makes every triangle counter-clockwise seen from its normal side)."""
     verts = []
     for p, uv in ((p0, uv0), (p1, uv1), (p2, uv2), (p0, uv0), (p2, uv2), (p3, uv3)):
         verts.append([*p, *normal, *uv])
@@ -159,4 +160,19 @@ def build_mesh(world: World) -> WorldMesh:
         static.setdefault(world.ceiling_material, []).append(
             plane_triangles(world, -world.ceiling_height_m, 1.0, scale(world.ceiling_material))
         )
-    return WorldMesh({m: np.vstack(v) for m, v in static.items()}, tuple(moving))
+    return WorldMesh(
+        {m: wind_to_normal(np.vstack(v)) for m, v in static.items()},
+        tuple(dataclasses.replace(m, vertices=wind_to_normal(m.vertices)) for m in moving),
+    )
+
+
+def wind_to_normal(vertices: np.ndarray) -> np.ndarray:
+    """The triangles reordered to be counter-clockwise seen from the side their normal points
+    to (right-handed NED), so that the renderer can cull back faces: half the fragments of a
+    closed solid, about a third of the frame time on llvmpipe."""
+    t = vertices.reshape(-1, 3, FLOATS_PER_VERTEX).copy()
+    a, b, c = t[:, 0, :3], t[:, 1, :3], t[:, 2, :3]
+    facing = np.einsum("ij,ij->i", np.cross(b - a, c - a), t[:, 0, 3:6])
+    flip = facing < 0.0
+    t[flip, 1], t[flip, 2] = t[flip, 2].copy(), t[flip, 1].copy()
+    return t.reshape(-1, FLOATS_PER_VERTEX)

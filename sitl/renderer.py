@@ -33,37 +33,49 @@ _VERTEX = """
 uniform mat4 u_view;
 uniform mat4 u_proj;
 uniform vec3 u_offset;
+uniform float u_ambient;
+uniform float u_directional;
+uniform vec3 u_light_dir;
 in vec3 in_pos;
 in vec3 in_normal;
 in vec2 in_uv;
 out vec2 v_uv;
-out vec3 v_normal;
+out float v_shade;
 out float v_depth;
 void main() {
     vec4 eye = u_view * vec4(in_pos + u_offset, 1.0);
     v_depth = -eye.z;
     v_uv = in_uv;
-    v_normal = in_normal;
+    // Lambert per vertex: the faces are flat (and cylinders finely enough faceted), so this
+    // equals per-pixel shading and saves llvmpipe a normalize per fragment
+    v_shade = u_ambient + u_directional * max(dot(normalize(in_normal), -u_light_dir), 0.0);
     gl_Position = u_proj * eye;
 }
 """
 
-_FRAGMENT = """
+_FRAGMENT_DEPTH = """
 #version 330
 uniform sampler2D u_tex;
-uniform float u_ambient;
-uniform float u_directional;
-uniform vec3 u_light_dir;
 in vec2 v_uv;
-in vec3 v_normal;
+in float v_shade;
 in float v_depth;
 layout(location = 0) out vec4 f_color;
 layout(location = 1) out float f_depth;
 void main() {
-    float lambert = max(dot(normalize(v_normal), -u_light_dir), 0.0);
-    vec3 rgb = texture(u_tex, v_uv).rgb * (u_ambient + u_directional * lambert);
-    f_color = vec4(min(rgb.bgr, vec3(1.0)), 1.0);  // BGR, as OpenCV wants
+    f_color = vec4(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0)), 1.0);  // BGR for OpenCV
     f_depth = v_depth;
+}
+"""
+
+# colour only: most frames need no depth, and a second render target costs llvmpipe ~15%
+_FRAGMENT = """
+#version 330
+uniform sampler2D u_tex;
+in vec2 v_uv;
+in float v_shade;
+layout(location = 0) out vec4 f_color;
+void main() {
+    f_color = vec4(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0)), 1.0);  // BGR for OpenCV
 }
 """
 
@@ -140,16 +152,24 @@ class Renderer:
         ctx = self.ctx = shared_context(llvmpipe_threads)
         w, h = intrinsics.width_px, intrinsics.height_px
         self._size = (w, h)
-        self._prog = ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
+        # two programs over the same vertex buffers: colour only, and colour + depth
+        self._progs = {
+            False: ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT),
+            True: ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT_DEPTH),
+        }
         self._sky_prog = ctx.program(vertex_shader=_SKY_VERTEX, fragment_shader=_SKY_FRAGMENT)
         self._sky_vao = ctx.vertex_array(
             self._sky_prog,
             [(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], np.float32).tobytes()), "2f", "in_xy")],
         )
+        self._sky_bgr = tuple(c / 255.0 for c in reversed(world.lighting.sky_rgb))
         self._color = ctx.texture((w, h), 3, dtype="f1")
         self._depth_tex = ctx.texture((w, h), 1, dtype="f4")
         self._zbuf = ctx.depth_renderbuffer((w, h))
-        self._fbo = ctx.framebuffer([self._color, self._depth_tex], self._zbuf)
+        self._fbos = {
+            False: ctx.framebuffer([self._color], self._zbuf),
+            True: ctx.framebuffer([self._color, self._depth_tex], self._zbuf),
+        }
         # rendered upside down, so that OpenGL's bottom-up read-back is top row first
         self._proj = np.diag([1.0, -1.0, 1.0, 1.0]) @ projection_matrix_gl(
             intrinsics.fx_px,
@@ -174,22 +194,28 @@ class Renderer:
             self._textures[name] = tex
         mesh = build_mesh(world)
         self.triangle_count = mesh.triangle_count
-        self._static = [(name, self._vao(v)) for name, v in mesh.static_by_material.items()]
-        self._moving = [(m.obstacle, m.material, self._vao(m.vertices)) for m in mesh.moving]
+        static = [(name, self._buffer(v)) for name, v in mesh.static_by_material.items()]
+        moving = [(m.obstacle, m.material, self._buffer(m.vertices)) for m in mesh.moving]
+        self._buffers = [b for _, b in static] + [b for *_, b in moving]
+        self._static = {d: [(n, self._vao(d, b)) for n, b in static] for d in (False, True)}
+        self._moving = {d: [(o, n, self._vao(d, b)) for o, n, b in moving] for d in (False, True)}
         light = np.asarray(world.lighting.direction_ned, np.float64)
-        self._prog["u_light_dir"].value = tuple(light / np.linalg.norm(light))
-        self._prog["u_ambient"].value = world.lighting.ambient
-        self._prog["u_directional"].value = world.lighting.directional
-        self._prog["u_proj"].write(self._proj.T.astype("f4").tobytes())
+        for prog in self._progs.values():
+            prog["u_light_dir"].value = tuple(light / np.linalg.norm(light))
+            prog["u_ambient"].value = world.lighting.ambient
+            prog["u_directional"].value = world.lighting.directional
+            prog["u_proj"].write(self._proj.T.astype("f4").tobytes())
         self._sky_prog["u_sky"].value = tuple(c / 255.0 for c in world.lighting.sky_rgb)
         self._bgr = np.empty((h, w, 3), np.uint8)
         self._depth = np.empty((h, w), np.float32)
 
-    def _vao(self, vertices: np.ndarray):
+    def _buffer(self, vertices: np.ndarray):
         assert vertices.shape[1] == FLOATS_PER_VERTEX
-        buf = self.ctx.buffer(np.ascontiguousarray(vertices, np.float32).tobytes())
+        return self.ctx.buffer(np.ascontiguousarray(vertices, np.float32).tobytes())
+
+    def _vao(self, depth: bool, buf):
         return self.ctx.vertex_array(
-            self._prog, [(buf, "3f 3f 2f", "in_pos", "in_normal", "in_uv")]
+            self._progs[depth], [(buf, "3f 3f 2f", "in_pos", "in_normal", "in_uv")]
         )
 
     def render(
@@ -199,49 +225,58 @@ class Renderer:
         import moderngl
 
         ctx = self.ctx
-        self._fbo.use()
+        prog = self._progs[depth]
+        fbo = self._fbos[depth]
+        fbo.use()
         ctx.disable(moderngl.CULL_FACE)
-        ctx.disable(moderngl.DEPTH_TEST)
-        self._fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-        self._sky_vao.render(moderngl.TRIANGLES)
+        if depth:  # the sky pass also writes depth 0 (= nothing seen) to the depth target
+            ctx.disable(moderngl.DEPTH_TEST)
+            fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            self._sky_vao.render(moderngl.TRIANGLES)
+        else:  # the sky is the clear colour: no full-screen pass
+            fbo.clear(*self._sky_bgr, 1.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
+        # back faces are culled (the mesh winds every triangle to its normal); the projection's
+        # y flip turns counter-clockwise into clockwise on screen
+        ctx.front_face = "cw"
+        ctx.enable(moderngl.CULL_FACE)
         view = view_matrix_gl(np.asarray(position_ned_m, np.float64), r_world_from_body)
-        self._prog["u_view"].write(view.T.astype("f4").tobytes())
-        self._prog["u_offset"].value = (0.0, 0.0, 0.0)
-        for name, vao in self._static:
+        prog["u_view"].write(view.T.astype("f4").tobytes())
+        prog["u_offset"].value = (0.0, 0.0, 0.0)
+        for name, vao in self._static[depth]:
             self._textures[name].use(0)
             vao.render(moderngl.TRIANGLES)
-        for obstacle, name, vao in self._moving:
+        for obstacle, name, vao in self._moving[depth]:
             n, e = obstacle.center_at(t_s)
-            self._prog["u_offset"].value = (
+            prog["u_offset"].value = (
                 n - obstacle.center_ne_m[0],
                 e - obstacle.center_ne_m[1],
                 0.0,
             )
             self._textures[name].use(0)
             vao.render(moderngl.TRIANGLES)
-        self._fbo.read_into(self._bgr, components=3, attachment=0)
+        fbo.read_into(self._bgr, components=3, attachment=0)
         depth_m = None
         if depth:
-            self._fbo.read_into(self._depth, components=1, attachment=1, dtype="f4")
+            fbo.read_into(self._depth, components=1, attachment=1, dtype="f4")
             depth_m = self._depth.copy()
             depth_m[depth_m <= 0.0] = math.inf
         return Rendered(self._bgr.copy(), depth_m)
 
     def release(self) -> None:
-        for _, vao in self._static:
-            vao.release()
-        for *_, vao in self._moving:
-            vao.release()
-        for tex in self._textures.values():
-            tex.release()
+        for d in (False, True):
+            for _, vao in self._static[d]:
+                vao.release()
+            for *_, vao in self._moving[d]:
+                vao.release()
+        for obj in (*self._buffers, *self._textures.values(), *self._fbos.values()):
+            obj.release()
         for obj in (
-            self._fbo,
             self._color,
             self._depth_tex,
             self._zbuf,
             self._sky_vao,
-            self._prog,
+            *self._progs.values(),
             self._sky_prog,
         ):
             obj.release()
