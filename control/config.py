@@ -37,6 +37,22 @@ class AltitudeConfig(Section):
 
 
 @dataclass(frozen=True)
+class NearnessConfig(Section):
+    """The ``near_left`` / ``near_middle`` / ``near_right`` model inputs.
+
+    Optical flow is speed times nearness, so a slowed vehicle reads a close wall as far. The
+    near_* inputs are the region flows scaled to what ``reference_forward_m_s`` would give:
+    flow x reference / max(forward speed, ``min_forward_m_s``), saturated to 0-10. At the
+    reference speed they equal left / middle / right; slowed down (in a bend, in a crawl) a
+    close wall still reads high. Without the vehicle's velocity (LOCAL_POSITION_NED) they pass
+    the flows unscaled.
+    """
+
+    reference_forward_m_s: float = setting(0.9, gt=0.0, le=10.0)
+    min_forward_m_s: float = setting(0.3, gt=0.0, le=10.0)
+
+
+@dataclass(frozen=True)
 class LowConfidenceConfig(Section):
     """What to do when vision cannot see (no texture, dark): never read it as "far away".
 
@@ -66,6 +82,7 @@ class ControlConfig(Section):
     setpoint: SetpointConfig = setting(SetpointConfig())
     altitude: AltitudeConfig = setting(AltitudeConfig())
     low_confidence: LowConfidenceConfig = setting(LowConfidenceConfig())
+    nearness: NearnessConfig = setting(NearnessConfig())
 
     def validate(self) -> None:
         if not self.model.strip():

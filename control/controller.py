@@ -47,7 +47,7 @@ class AvoidanceController:
     def __init__(self, cfg: ControlConfig, evaluator: FuzzyEvaluator) -> None:
         self.cfg = cfg
         self.evaluator = evaluator
-        self._features = feature_vector(evaluator.model.input_names)
+        self._features = feature_vector(evaluator.model.input_names, cfg.nearness)
         self._forward_m_s = 0.0
         self._right_m_s = 0.0
         self._last_t_s: float | None = None

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from control.features import FEATURES
+from control.features import FEATURE_NAMES
 from control.membership import MEMBERSHIP_KINDS, evaluate
 from vision.errors import ConfigError
 from vision.schema import CONFIG_DIR, read_toml
@@ -267,9 +267,9 @@ def parse_model(table: dict, source: str) -> FuzzyModel:
     name = table.get("name")
     if not isinstance(name, str) or not _NAME.match(name):
         raise _err(f"must be an identifier; got {name!r}", "name", source)
-    inputs_spec = _check_keys(table.get("inputs", {}), set(FEATURES), "inputs", source)
+    inputs_spec = _check_keys(table.get("inputs", {}), set(FEATURE_NAMES), "inputs", source)
     if not inputs_spec:
-        raise _err(f"needs at least one input; choose from {', '.join(FEATURES)}", "inputs", source)
+        raise _err(f"needs at least one input; choose from {', '.join(FEATURE_NAMES)}", "inputs", source)
     outputs_spec = _check_keys(table.get("outputs", {}), set(OUTPUT_NAMES), "outputs", source)
     if "angle" not in outputs_spec:
         raise _err("a model must define the output 'angle'", "outputs", source)

@@ -13,7 +13,10 @@ import skimage.data
 
 from vision.errors import BeesightError
 
-PROCEDURAL_SIZE_PX = 256
+# 1024 px: a texture spans texture_scale_m (typically 2-3 m), so a wall keeps its fine grain
+# (about 2-3 mm a texel) down to ~0.3 m from a 90-degree 320 px camera; at 256 px the wall
+# went blurry inside ~1.2 m and read as textureless exactly where seeing it matters most
+PROCEDURAL_SIZE_PX = 1024
 PHOTO_TEXTURES = ("brick", "grass", "gravel")
 
 
@@ -21,15 +24,18 @@ class TextureError(BeesightError):
     """A texture cannot be made or read."""
 
 
-def _tileable_noise(rng: np.random.Generator, size: int, octaves: tuple[int, ...]) -> np.ndarray:
-    """(size, size) float32 in [0, 1]: value noise summed over octaves, wrapped at the edges."""
+def _tileable_noise(
+    rng: np.random.Generator, size: int, octaves: tuple[int, ...], falloff: float = 0.5
+) -> np.ndarray:
+    """(size, size) float32 in [0, 1]: value noise summed over octaves (weight
+    cells**-falloff), wrapped at the edges."""
     out = np.zeros((size, size), np.float32)
     total = 0.0
     for cells in octaves:
         grid = rng.random((cells, cells)).astype(np.float32)
         tiled = np.tile(grid, (3, 3))
         up = cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)
-        weight = 1.0 / cells**0.5
+        weight = 1.0 / cells**falloff
         out += weight * up[size : 2 * size, size : 2 * size]
         total += weight
     out /= total
@@ -38,7 +44,12 @@ def _tileable_noise(rng: np.random.Generator, size: int, octaves: tuple[int, ...
 
 
 def noise(rng: np.random.Generator, size: int = PROCEDURAL_SIZE_PX) -> np.ndarray:
-    return _tileable_noise(rng, size, (4, 8, 16, 32, 64))
+    return _tileable_noise(rng, size, _octaves(size, (4, 8, 16, 32, 64, 128, 256)))
+
+
+def _octaves(size: int, cells: tuple[int, ...]) -> tuple[int, ...]:
+    """The octaves with cells of at least 4 px at this size."""
+    return tuple(c for c in cells if size // c >= 4)
 
 
 def checker(size: int = PROCEDURAL_SIZE_PX, squares: int = 8) -> np.ndarray:
@@ -61,9 +72,12 @@ def bricks(
     shift = (row % 2) * (w // 2)
     col = ((x + shift) // w) % per_row
     img[:] = shades[row, col]
-    mortar = ((y % h) < 3) | (((x + shift) % w) < 3)
+    joint = max(3, size // 85)  # mortar ~1.2% of the tile, as at 256 px
+    mortar = ((y % h) < joint) | (((x + shift) % w) < joint)
     img[np.broadcast_to(mortar, img.shape)] = 0.9
-    img += 0.15 * (_tileable_noise(rng, size, (32, 64)) - 0.5)
+    # the grain (equal weight down to 4 px) is what a close wall is seen by
+    grain = _tileable_noise(rng, size, _octaves(size, (32, 64, 128, 256)), falloff=0.0)
+    img += 0.3 * (grain - 0.5)
     return np.clip(img, 0, 1)
 
 

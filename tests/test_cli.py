@@ -134,7 +134,10 @@ def test_bench_sitl_prints_real_time_factors():
         timeout=180,
         check=True,
     ).stdout
-    assert "hover, physics only" in out and "x" in out.splitlines()[-1]
+    assert "hover, physics only" in out
+    flight = next(line for line in out.splitlines() if line.startswith("lockstep flight"))
+    assert float(flight.split()[-1].rstrip("x")) > 0
+    assert "vision + control" in out.splitlines()[-1]
 
 
 def test_bench_companion_prints_latency():

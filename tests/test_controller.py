@@ -4,8 +4,9 @@ from dataclasses import replace
 
 import pytest
 
-from control.config import ControlConfig, LowConfidenceConfig, SetpointConfig
+from control.config import ControlConfig, LowConfidenceConfig, NearnessConfig, SetpointConfig
 from control.controller import AvoidanceController, build_evaluator
+from control.features import feature_vector
 from control.shaping import altitude_down_m_s, slew
 from control.types import Guard
 from vision.types import RegionFlow, RegionStats
@@ -159,3 +160,17 @@ def test_slew_helper():
     assert slew(0.0, 1.0, 2.0, 0.1) == pytest.approx(0.2)
     assert slew(0.0, -1.0, 2.0, 0.1) == pytest.approx(-0.2)
     assert slew(0.0, 0.1, 2.0, 0.1) == pytest.approx(0.1)
+
+
+def test_near_inputs_read_flow_at_the_reference_speed():
+    """Flow is speed x nearness: near_* keep a close wall 'high' when the vehicle has slowed."""
+    def region(scaled):
+        return RegionStats(scaled * 20, scaled, 0.0, 1.0, 10.0, 1.0, 40)
+
+    near = feature_vector(("left", "near_left"), NearnessConfig(0.9, 0.3))
+    at_cruise = RegionFlow(region(6.0), region(1.0), region(1.0), 0.0, 0.1, True, 0.9)
+    slowed = RegionFlow(region(2.0), region(0.3), region(0.3), 0.0, 0.1, True, 0.3)
+    unknown = RegionFlow(region(2.0), region(0.3), region(0.3), 0.0, 0.1, True, None)
+    assert near(at_cruise) == (6.0, 6.0)
+    assert near(slowed) == pytest.approx((2.0, 6.0))
+    assert near(unknown) == (2.0, 2.0)

@@ -58,10 +58,13 @@ def test_turn_at_threshold_flies_the_complex_path_without_collision():
     assert r.metrics.goal_reached and not r.metrics.collided
 
 
-def test_turn_at_threshold_meets_the_steep_turn_without_collision():
-    r = fly("turn_corridor", "turn_at_threshold", duration_s=25.0)
-    assert not r.metrics.collided
-    assert r.metrics.min_clearance_m > 0.3
+def test_turn_at_threshold_gets_through_the_steep_turn():
+    r = fly("turn_corridor", "turn_at_threshold", duration_s=40.0)
+    m = r.metrics
+    assert m.goal_reached and not m.collided, m
+    assert m.min_clearance_m > 0.6, "rounds the bend, does not scrape the outer wall"
+    in_leg_two = [s for s in r.samples if s.pos[0] > 14.0]
+    assert in_leg_two and max(s.vel[1] for s in in_leg_two) > 0.4, "sidesteps along leg two"
 
 
 def test_center_flying_evades_the_moving_obstacles():

@@ -22,6 +22,7 @@ def models():
 
 def _inputs(model, left, right):
     values = {"left": left, "right": right, "L_minus_R": left - right, "L_plus_R": left + right}
+    values |= {"near_left": left, "near_right": right}  # at the reference speed
     return tuple(values[n] for n in model.input_names)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -130,4 +131,7 @@ class VisionPipeline:
             )
         self.last_field = field
         profile = texture_profile(pre.gray, self.config.regions.rows)
-        return self.splitter(field, profile, derotated=derotated)
+        rf = self.splitter(field, profile, derotated=derotated)
+        if velocity is not None:
+            rf = replace(rf, forward_m_s=float(velocity.forward_m_s))
+        return rf

@@ -116,6 +116,8 @@ class RegionFlow:
     timestamp_s: float
     dt_s: float
     derotated: bool
+    # the camera's forward speed the flow was measured at (m/s), when the velocity was given
+    forward_m_s: float | None = None
 
     @property
     def confidence(self) -> float:
