@@ -100,7 +100,7 @@ class AvoidanceLoop:
         st = self.link.state
         try:
             velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
-            rf = self.pipeline.process(frame, st.rates, velocity)
+            rf = self.pipeline.process(frame, st.take_mean_rates(), velocity)
         except BeesightError as exc:
             self.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)

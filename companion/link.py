@@ -64,11 +64,35 @@ class AutopilotState:
     height_m: float | None = None
     position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rates: BodyRates | None = None
+    rates: BodyRates | None = None  # the latest ATTITUDE's
+    # sums of the ATTITUDE rates since the last take_mean_rates(): derotation wants the mean
+    # rotation over a frame interval, not the rate at its end
+    rates_sum: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rates_count: int = 0
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
     statustexts: list[str] = field(default_factory=list)
+
+    def add_rates(self, rates: BodyRates) -> None:
+        """An ATTITUDE message's rates: the latest, and one more in the running mean."""
+        self.rates = rates
+        self.rates_sum = (
+            self.rates_sum[0] + rates.roll_rad_s,
+            self.rates_sum[1] + rates.pitch_rad_s,
+            self.rates_sum[2] + rates.yaw_rad_s,
+        )
+        self.rates_count += 1
+
+    def take_mean_rates(self) -> BodyRates | None:
+        """The mean body rates since the last call (the latest when no ATTITUDE came since,
+        None before the first); restarts the mean."""
+        if self.rates_count == 0:
+            return self.rates
+        n = self.rates_count
+        mean = BodyRates(*(v / n for v in self.rates_sum))
+        self.rates_sum, self.rates_count = (0.0, 0.0, 0.0), 0
+        return mean
 
     def body_velocity_m_s(self) -> tuple[float, float, float]:
         """The NED velocity estimate in the body frame (FRD), from the latest attitude."""
@@ -308,7 +332,7 @@ class MavlinkLink:
         elif kind == "ATTITUDE":
             vals = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
             if all(math.isfinite(v) for v in vals):
-                st.rates = BodyRates(*vals)
+                st.add_rates(BodyRates(*vals))
                 st.roll_rad, st.pitch_rad, st.yaw_rad = msg.roll, msg.pitch, msg.yaw
             else:
                 self.counters["nan_attitude"] += 1

@@ -53,6 +53,29 @@ class NearnessConfig(Section):
 
 
 @dataclass(frozen=True)
+class FrontalConfig(Section):
+    """A surface straight ahead: brake so as to stop ``stop_distance_m`` short of it.
+
+    The vision stage measures the time to contact of what the middle region sees; times the
+    forward speed it is the distance ahead (measured only while moving at least
+    ``min_forward_m_s``; in between it is dead-reckoned from the commanded speed). The
+    forward command is capped at the speed from which ``reaction_time_s`` (a frame, the
+    autopilot's response) and then braking at ``braking_m_s2`` stop at the stop distance; at the
+    stop distance the vehicle holds its forward position ("blocked_ahead") until it has
+    sidestepped ``release_sidestep_m`` or the controller is reset (a new engagement). The
+    paper's models have no rule for a wall straight ahead; this is the bound that keeps them
+    off it.
+    """
+
+    enabled: bool = setting(True)
+    stop_distance_m: float = setting(1.0, gt=0.0, le=20.0)
+    braking_m_s2: float = setting(1.0, gt=0.0, le=10.0)
+    reaction_time_s: float = setting(0.5, ge=0.0, le=5.0)
+    min_forward_m_s: float = setting(0.3, gt=0.0, le=5.0)
+    release_sidestep_m: float = setting(1.0, gt=0.0, le=20.0)
+
+
+@dataclass(frozen=True)
 class LowConfidenceConfig(Section):
     """What to do when vision cannot see (no texture, dark): never read it as "far away".
 
@@ -83,6 +106,7 @@ class ControlConfig(Section):
     altitude: AltitudeConfig = setting(AltitudeConfig())
     low_confidence: LowConfidenceConfig = setting(LowConfidenceConfig())
     nearness: NearnessConfig = setting(NearnessConfig())
+    frontal: FrontalConfig = setting(FrontalConfig())
 
     def validate(self) -> None:
         if not self.model.strip():

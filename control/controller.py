@@ -10,6 +10,7 @@ from control.config import ControlConfig
 from control.features import feature_vector
 from control.model import FuzzyModel, load_model
 from control.shaping import (
+    FrontalBrake,
     altitude_down_m_s,
     apply_guard,
     clamp,
@@ -51,10 +52,12 @@ class AvoidanceController:
         self._forward_m_s = 0.0
         self._right_m_s = 0.0
         self._last_t_s: float | None = None
+        self.frontal = FrontalBrake(cfg.frontal)
 
     def reset(self) -> None:
         self._forward_m_s = self._right_m_s = 0.0
         self._last_t_s = None
+        self.frontal.reset()
 
     def step(
         self, rf: RegionFlow | None, timestamp_s: float, height_m: float | None = None
@@ -70,6 +73,16 @@ class AvoidanceController:
         forward, right = apply_guard(forward, right, guard, cfg.low_confidence)
 
         dt_s = 0.0 if self._last_t_s is None else max(0.0, timestamp_s - self._last_t_s)
+        if cfg.frontal.enabled:
+            frontal = self.frontal
+            if math.isfinite(dt_s):
+                frontal.advance(self._forward_m_s, self._right_m_s, dt_s)
+            frontal.update(rf, rf is not None and rf.middle.confidence >= cfg.low_confidence.threshold)
+            cap = frontal.cap_m_s()
+            if forward > cap:
+                forward = cap
+                if guard is Guard.NORMAL:
+                    guard = Guard.BLOCKED_AHEAD if frontal.blocked else Guard.BRAKING_AHEAD
         sp = cfg.setpoint
         if math.isfinite(dt_s) and dt_s > 0.0:
             forward = lowpass(self._forward_m_s, forward, sp.lowpass_time_constant_s, dt_s)

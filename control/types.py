@@ -47,6 +47,8 @@ class Guard(enum.Enum):
     BLIND_AHEAD = "blind_ahead"
     BLIND_SIDES = "blind_sides"  # both sides: the both-blind action
     BLIND_FRAME = "blind_frame"  # the whole frame: hold
+    BRAKING_AHEAD = "braking_ahead"  # a surface ahead: forward speed capped to stop short
+    BLOCKED_AHEAD = "blocked_ahead"  # stopped short of it: no forward motion
 
 
 @dataclass(frozen=True)

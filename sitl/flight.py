@@ -166,6 +166,7 @@ class LockstepFlight:
         n_frames = 0
         wall_avoid0 = time.perf_counter()
         stage = self.stage_wall_s
+        rate_sum, rate_n = np.zeros(3), 0
         end = FlightEnd.TIMEOUT
         collision = None
         while self.vehicle.time_s - t0 < self.duration_s:
@@ -182,9 +183,11 @@ class LockstepFlight:
                 tf0 = time.perf_counter()
                 stage["render"] += tf0 - tr0
                 vb = s.rotation().T @ np.asarray(s.velocity_ned_m_s)  # as the link estimates
-                rf = self.pipeline.process(
-                    frame, BodyRates(*s.rates_body_rad_s), CameraVelocity(vb[0], vb[1], vb[2])
-                )
+                # the mean body rates over the frame interval, as the companion averages the
+                # ATTITUDE messages between frames
+                rates = BodyRates(*(rate_sum / rate_n if rate_n else s.rates_body_rad_s))
+                rate_sum, rate_n = np.zeros(3), 0
+                rf = self.pipeline.process(frame, rates, CameraVelocity(vb[0], vb[1], vb[2]))
                 d = self.controller.step(rf, t, s.height_m - (-self.ap.home_ned_m[2]))
                 tf1 = time.perf_counter()
                 stage["vision_control"] += tf1 - tf0
@@ -227,6 +230,8 @@ class LockstepFlight:
                     writer = self._write_video(writer, frame.image, rf)
             tp0 = time.perf_counter()
             self._tick()
+            rate_sum += self.vehicle.state.rates_body_rad_s
+            rate_n += 1
             stage["physics_autopilot"] += time.perf_counter() - tp0
             if self.vehicle.time_s + 1e-9 < next_check:
                 continue

@@ -1,10 +1,17 @@
 """From RegionFlow to a bounded, shaped body-frame velocity setpoint."""
 
+import math
 from dataclasses import replace
 
 import pytest
 
-from control.config import ControlConfig, LowConfidenceConfig, NearnessConfig, SetpointConfig
+from control.config import (
+    ControlConfig,
+    FrontalConfig,
+    LowConfidenceConfig,
+    NearnessConfig,
+    SetpointConfig,
+)
 from control.controller import AvoidanceController, build_evaluator
 from control.features import feature_vector
 from control.shaping import altitude_down_m_s, slew
@@ -174,3 +181,68 @@ def test_near_inputs_read_flow_at_the_reference_speed():
     assert near(at_cruise) == (6.0, 6.0)
     assert near(slowed) == pytest.approx((2.0, 6.0))
     assert near(unknown) == (2.0, 2.0)
+
+
+def approaching(t, ahead_m, speed_m_s, left=2.0, right=2.0):
+    """A frame seen at ``speed_m_s`` with a surface ``ahead_m`` straight ahead."""
+    return replace(
+        flow(left, right, t=t), forward_m_s=speed_m_s, ahead_time_to_contact_s=ahead_m / speed_m_s
+    )
+
+
+def test_frontal_brake_caps_the_speed_and_stops_short_of_the_wall():
+    cfg = ControlConfig(model="turn_at_threshold")
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    free = c.step(approaching(0.0, 20.0, 1.0), 0.0)
+    assert free.guard is Guard.NORMAL
+    ahead, speed, t, commands = 6.0, 1.0, 0.0, []
+    while ahead > 0.5 and t < 30.0:
+        t += 0.1
+        d = c.step(approaching(t, ahead, max(speed, 0.01)), t)
+        commands.append((ahead, d))
+        speed = d.setpoint.forward_m_s  # the vehicle does as commanded
+        ahead -= speed * 0.1
+        if speed == 0.0:
+            break
+    assert d.guard is Guard.BLOCKED_AHEAD and d.setpoint.forward_m_s == 0.0
+    assert ahead > 0.8, "stopped about the stop distance (1 m) short"
+    assert any(x.guard is Guard.BRAKING_AHEAD for _, x in commands)
+    # slowing with distance: no faster than reacting 0.5 s then braking at 1 m/s2 allows,
+    # with the distance the median of the last three frames (0.15 m behind at most here)
+    def cap(a):
+        return -0.5 + math.sqrt(0.25 + 2.0 * max(0.0, a + 0.15 - 1.0))
+
+    assert all(x.setpoint.forward_m_s <= cap(a) + 1e-6 for a, x in commands)
+    assert cap(2.0 - 0.15) == pytest.approx(1.0)
+
+
+def test_blocked_holds_until_sidestepped_clear_or_reset():
+    cfg = ControlConfig(model="center_flying")
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    c.step(approaching(0.0, 0.9, 0.5), 0.0)
+    d = c.step(flow(2.0, 2.0, t=0.1), 0.1)  # stopped: no measurement any more
+    assert d.guard is Guard.BLOCKED_AHEAD and d.setpoint.forward_m_s == 0.0
+    t = 0.1
+    for _ in range(30):  # lots of flow on the left: it sidesteps right while it holds
+        t += 0.1
+        d = c.step(replace(flow(9.0, 0.0, t=t), forward_m_s=0.0), t)
+    assert d.setpoint.right_m_s > 0.0 and d.guard is not Guard.BLOCKED_AHEAD
+    c.step(approaching(t + 0.1, 0.8, 0.5), t + 0.1)
+    c.reset()
+    assert c.step(flow(2.0, 2.0, t=0.0), 0.0).guard is Guard.NORMAL
+
+
+def test_one_noisy_distance_neither_stops_nor_releases():
+    cfg = ControlConfig(model="center_flying")
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    for i, ahead in enumerate((8.0, 8.0, 0.3, 8.0)):  # one outlier at 0.3 m
+        d = c.step(approaching(0.1 * i, ahead, 0.9), 0.1 * i)
+    assert d.guard is Guard.NORMAL and d.setpoint.forward_m_s > 0.5
+
+
+def test_frontal_brake_can_be_switched_off():
+    cfg = replace(ControlConfig(model="center_flying"), frontal=FrontalConfig(enabled=False))
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    for i in range(3):
+        d = c.step(approaching(0.1 * i, 0.5, 0.9), 0.1 * i)
+    assert d.guard is Guard.NORMAL and d.setpoint.forward_m_s > 0.0

@@ -58,3 +58,16 @@ def test_pilot_takeover_locks_out_unless_reengage():
     again = Engagement(reengage=True)
     again.update(True, True)
     assert again.update(True, False) and not again.locked_out
+
+
+def test_derotation_gets_the_mean_rates_since_the_last_frame():
+    from companion.link import AutopilotState
+    from vision.types import BodyRates
+
+    st = AutopilotState()
+    assert st.take_mean_rates() is None
+    for p in (0.0, 0.2, 0.4):  # three ATTITUDE messages between two frames
+        st.add_rates(BodyRates(p, -p, 0.1))
+    mean = st.take_mean_rates()
+    assert (mean.roll_rad_s, mean.pitch_rad_s) == pytest.approx((0.2, -0.2))
+    assert st.take_mean_rates() == st.rates, "none since: the latest"

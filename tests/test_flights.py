@@ -67,9 +67,21 @@ def test_turn_at_threshold_gets_through_the_steep_turn():
     assert in_leg_two and max(s.vel[1] for s in in_leg_two) > 0.4, "sidesteps along leg two"
 
 
+def test_turn_at_threshold_stops_short_of_the_wall_at_a_blind_corner():
+    """A 90-degree corner cannot be flown with a fixed heading: the frontal brake stops the
+    vehicle about its stop distance (1 m) short of the far wall (surface at north 16.9 m)."""
+    r = fly("corner", "turn_at_threshold", duration_s=25.0)
+    assert not r.metrics.collided and r.metrics.min_clearance_m > 0.6, r.metrics
+    guards = [f.decision.guard.value for f in r.frames]
+    assert "braking_ahead" in guards and guards[-1] == "blocked_ahead"
+    last = r.samples[-1]
+    assert 16.9 - last.pos[0] > 0.7 and abs(last.vel[0]) < 0.05, last
+
+
 def test_center_flying_evades_the_moving_obstacles():
-    r = fly("dynamic", "center_flying")
+    r = fly("dynamic", "center_flying", duration_s=60.0)
     assert r.metrics.goal_reached and not r.metrics.collided, r.metrics
+    assert r.metrics.min_clearance_m > 0.3, "passes the crate and the sliding wall with room"
 
 
 @pytest.mark.parametrize("world", ["textureless_corridor", "dark_room"])

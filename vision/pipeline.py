@@ -13,7 +13,13 @@ from vision.errors import FrameError
 from vision.flow import FlowMethod, make_flow_method
 from vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
 from vision.regions import RegionSplitter
-from vision.translation import CameraVelocity, check_velocity, forward_only_flow
+from vision.translation import (
+    MIN_FORWARD_M_S,
+    CameraVelocity,
+    check_velocity,
+    forward_only_flow,
+    time_to_contact_s,
+)
 from vision.types import BodyRates, CameraIntrinsics, FlowField, Frame, RegionFlow
 
 
@@ -125,6 +131,12 @@ class VisionPipeline:
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
             field = self._derotator_for(field.image_size_hw)(field, rates)
+        forward_only = (
+            derotated
+            and self.config.sidestep_compensation.enabled
+            and velocity is not None
+            and velocity.forward_m_s >= MIN_FORWARD_M_S
+        )
         if self.config.sidestep_compensation.enabled and velocity is not None:
             field = forward_only_flow(
                 field, self._derotator_for(field.image_size_hw).intrinsics, velocity
@@ -133,5 +145,13 @@ class VisionPipeline:
         profile = texture_profile(pre.gray, self.config.regions.rows)
         rf = self.splitter(field, profile, derotated=derotated)
         if velocity is not None:
-            rf = replace(rf, forward_m_s=float(velocity.forward_m_s))
+            ttc = math.inf
+            if forward_only:
+                ttc = time_to_contact_s(
+                    field,
+                    self._derotator_for(field.image_size_hw).intrinsics,
+                    self.splitter.in_region(field, 1),
+                    self.config.regions.trim_count,
+                )
+            rf = replace(rf, forward_m_s=float(velocity.forward_m_s), ahead_time_to_contact_s=ttc)
         return rf

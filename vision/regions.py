@@ -88,6 +88,12 @@ class RegionSplitter:
         self._column_edges = np.rint(edges).astype(np.intp)
         self._points, self._size_hw = points_xy_px, size_hw
 
+    def in_region(self, field: FlowField, region: int) -> np.ndarray:
+        """(N,) bool: which samples of ``field`` fall in region 0 (left), 1 or 2."""
+        if field.points_xy_px is not self._points or field.image_size_hw != self._size_hw:
+            self._assign(field.points_xy_px, field.image_size_hw)
+        return self._region_of == region
+
     def __call__(
         self, field: FlowField, texture_profile: np.ndarray, *, derotated: bool
     ) -> RegionFlow:

@@ -65,3 +65,30 @@ def forward_only_flow(
     # near the focus of expansion the translational flow is tiny and rho meaningless
     valid = field.valid & (norm2 > np.float32((0.05 * intrinsics.fx_px * tz) ** 2))
     return replace(field, flow_px_s=out, valid=valid)
+
+
+def time_to_contact_s(
+    field: FlowField, intrinsics: CameraIntrinsics, use: np.ndarray, trim_count: int
+) -> float:
+    """Time until the camera reaches what the ``use`` samples see, from forward-only flow.
+
+    For forward translation each vector is rho * Tz * (dx, dy) (offset from the principal
+    point), so its radial part over its radius squared is 1 / time to contact at that point.
+    Only samples above the principal point count: below it a level camera sees the ground
+    it flies over, which is close but never ahead. The paper's trimmed mean (``trim_count`` largest and smallest dropped) of the upper half
+    of those values: the nearer part of what is ahead decides. Samples within 10% of the
+    focal length of the principal point carry too little flow to use. ``inf`` when nothing
+    usable is seen or nothing is approaching.
+    """
+    p = field.points_xy_px
+    dx = p[:, 0] - np.float32(intrinsics.cx_px)
+    dy = p[:, 1] - np.float32(intrinsics.cy_px)
+    r2 = dx * dx + dy * dy
+    ok = use & field.valid & (dy < 0.0) & (r2 > np.float32((0.1 * intrinsics.fx_px) ** 2))
+    f = field.flow_px_s[ok]
+    inverse = np.sort((f[:, 0] * dx[ok] + f[:, 1] * dy[ok]) / r2[ok])
+    if inverse.size <= 2 * trim_count + 4:
+        return math.inf
+    kept = inverse[trim_count : inverse.size - trim_count]
+    rate = float(kept[kept.size // 2 :].mean())
+    return 1.0 / rate if rate > 1e-3 else math.inf
