@@ -79,7 +79,8 @@ class FrontalConfig(Section):
 class LowConfidenceConfig(Section):
     """What to do when vision cannot see (no texture, dark): never read it as "far away".
 
-    One region blind: crawl forward, and never sidestep towards a blind side.
+    One side blind: crawl forward, never sidestep towards it and ease away from it at least
+    at the crawl speed. The middle blind: crawl.
     Both sides blind: ``both_sides_action``. The whole frame blind: hold.
     """
 

@@ -42,7 +42,7 @@ class Guard(enum.Enum):
 
     NORMAL = "normal"
     NO_FLOW_YET = "no_flow_yet"
-    BLIND_LEFT = "blind_left"  # no texture on the left: crawl, never sidestep left
+    BLIND_LEFT = "blind_left"  # no texture on the left: crawl, ease away to the right
     BLIND_RIGHT = "blind_right"
     BLIND_AHEAD = "blind_ahead"
     BLIND_SIDES = "blind_sides"  # both sides: the both-blind action
