@@ -25,7 +25,7 @@ from companion.flight_log import FLOW_COLUMNS, flow_columns
 from companion.mavlink import mavlink
 from companion.tlog import TlogWriter
 from control.controller import AvoidanceController, build_evaluator
-from control.types import ControlDecision
+from control.types import ControlDecision, Guard
 from sitl.autopilot import SimAutopilot
 from sitl.camera import VirtualCamera
 from sitl.config import SimulationConfig
@@ -40,6 +40,7 @@ from vision.types import BodyRates, Frame, RegionFlow
 log = logging.getLogger("beesight.sim")
 COMPANION = mavlink.MAVLink(None, 1, 191)
 CENTRING_EVERY = 5  # frames between centring probes (two sphere-traced rays each)
+BLOCKED_END_S = 5.0  # a frontal hold this long ends the flight (the controller holds for good)
 CHECK_PERIOD_S = 0.05  # collision and goal checks (5 cm at 1 m/s; walls are 20 cm thick)
 
 
@@ -48,6 +49,7 @@ class FlightEnd(enum.Enum):
     COLLISION = "collision"
     TIMEOUT = "timeout"
     TAKEOFF_FAILED = "takeoff_failed"
+    BLOCKED = "blocked"  # held short of a surface ahead for BLOCKED_END_S: it will not move on
 
 
 @dataclass
@@ -167,6 +169,7 @@ class LockstepFlight:
         wall_avoid0 = time.perf_counter()
         stage = self.stage_wall_s
         rate_sum, rate_n = np.zeros(3), 0
+        blocked_since = None
         end = FlightEnd.TIMEOUT
         collision = None
         while self.vehicle.time_s - t0 < self.duration_s:
@@ -219,6 +222,13 @@ class LockstepFlight:
                 )
                 centring = self._centring(s) if n_frames % CENTRING_EVERY == 0 else None
                 frames.append(FrameRecord(t - t0, rf, d, centring))
+                if d.guard is not Guard.BLOCKED_AHEAD:
+                    blocked_since = None
+                elif blocked_since is None:
+                    blocked_since = t
+                elif t - blocked_since >= BLOCKED_END_S:
+                    end = FlightEnd.BLOCKED
+                    break
                 if snapshot is None and rf is not None and t - t0 >= 0.4 * self.duration_s:
                     snapshot = {
                         "image": self.pipeline.last_preprocessed.enhanced.copy(),
@@ -250,6 +260,8 @@ class LockstepFlight:
                         clearance.distance_m,
                     )
                 )
+                if self.progress and len(samples) % 50 == 0:
+                    self._progress(t - t0)
             if clearance.distance_m < VEHICLE_RADIUS_M:
                 end = FlightEnd.COLLISION
                 collision = (t - t0, clearance.label, (s.position_ned_m[0], s.position_ned_m[1]))
@@ -265,8 +277,6 @@ class LockstepFlight:
             ):
                 end = FlightEnd.GOAL_REACHED
                 break
-            if self.progress and len(samples) % 50 == 0:
-                self._progress(t - t0)
         if self.progress:
             sys.stderr.write("\n")
         if writer is not None:

@@ -72,6 +72,7 @@ def test_turn_at_threshold_stops_short_of_the_wall_at_a_blind_corner():
     vehicle about its stop distance (1 m) short of the far wall (surface at north 16.9 m)."""
     r = fly("corner", "turn_at_threshold", duration_s=25.0)
     assert not r.metrics.collided and r.metrics.min_clearance_m > 0.6, r.metrics
+    assert r.metrics.exit_reason == "blocked", "held 5 s short of the wall: the flight ends"
     guards = [f.decision.guard.value for f in r.frames]
     assert "braking_ahead" in guards and guards[-1] == "blocked_ahead"
     last = r.samples[-1]
@@ -102,4 +103,4 @@ def test_a_flight_repeats_exactly_from_its_seed():
 
 
 def test_exit_reasons_are_named():
-    assert {e.value for e in FlightEnd} >= {"goal_reached", "collision", "timeout"}
+    assert {e.value for e in FlightEnd} >= {"goal_reached", "collision", "timeout", "blocked"}
