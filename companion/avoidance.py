@@ -131,9 +131,13 @@ class AvoidanceLoop:
         link.poll()
         link.heartbeat()
         st = link.state
+        was_engaged = self.engagement.was_engaged
         if self.engagement.update(st.armed, st.engaged_mode):
             log.warning("pilot took over: mode %s; commands stopped", st.mode)
             link.statustext(f"stopped: pilot set {st.mode}")
+        if self.engagement.was_engaged and not was_engaged:
+            # a new engagement starts from rest and forgets what was ahead (a frontal hold)
+            self.controller.reset()
         now = self.clock()
         a = assess(
             self._inputs(now),
