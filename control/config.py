@@ -64,10 +64,12 @@ class FrontalConfig(Section):
     stop distance the vehicle holds its forward position ("blocked_ahead") until it has
     sidestepped ``release_sidestep_m`` or the controller is reset (a new engagement). The
     paper's models have no rule for a wall straight ahead; this is the bound that keeps them
-    off it.
+    off it. Off by default: stopped, monocular flow cannot re-measure, so a hold in front of
+    a pillar can end a mission's progress for good (it is the safe state, but it is not yet
+    the behaviour a mission expects).
     """
 
-    enabled: bool = setting(True)
+    enabled: bool = setting(False)
     stop_distance_m: float = setting(1.0, gt=0.0, le=20.0)
     braking_m_s2: float = setting(1.0, gt=0.0, le=10.0)
     reaction_time_s: float = setting(0.5, ge=0.0, le=5.0)

@@ -190,8 +190,11 @@ def approaching(t, ahead_m, speed_m_s, left=2.0, right=2.0):
     )
 
 
+FRONTAL_ON = FrontalConfig(enabled=True)
+
+
 def test_frontal_brake_caps_the_speed_and_stops_short_of_the_wall():
-    cfg = ControlConfig(model="turn_at_threshold")
+    cfg = ControlConfig(model="turn_at_threshold", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
     free = c.step(approaching(0.0, 20.0, 1.0), 0.0)
     assert free.guard is Guard.NORMAL
@@ -217,7 +220,7 @@ def test_frontal_brake_caps_the_speed_and_stops_short_of_the_wall():
 
 
 def test_blocked_holds_until_sidestepped_clear_or_reset():
-    cfg = ControlConfig(model="center_flying")
+    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
     c.step(approaching(0.0, 0.9, 0.5), 0.0)
     d = c.step(flow(2.0, 2.0, t=0.1), 0.1)  # stopped: no measurement any more
@@ -233,7 +236,7 @@ def test_blocked_holds_until_sidestepped_clear_or_reset():
 
 
 def test_one_noisy_distance_neither_stops_nor_releases():
-    cfg = ControlConfig(model="center_flying")
+    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
     for i, ahead in enumerate((8.0, 8.0, 0.3, 8.0)):  # one outlier at 0.3 m
         d = c.step(approaching(0.1 * i, ahead, 0.9), 0.1 * i)

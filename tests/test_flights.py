@@ -5,14 +5,18 @@ import dataclasses
 import numpy as np
 import pytest
 
+from control.config import FrontalConfig
 from sitl.flight import FlightEnd, LockstepFlight
 from sitl.sim import configure
 from sitl.world import Start
 from sitl.world_file import load_world
 
 
-def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0):
+def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0, frontal=False):
     cfg = configure(None, world_name, model, None, seed)
+    if frontal:
+        control = dataclasses.replace(cfg.control, frontal=FrontalConfig(enabled=True))
+        cfg = dataclasses.replace(cfg, control=control)
     world = load_world(world_name)
     if start_east_m is not None:
         n, _, d = world.start.position_ned_m
@@ -70,7 +74,7 @@ def test_turn_at_threshold_gets_through_the_steep_turn():
 def test_turn_at_threshold_stops_short_of_the_wall_at_a_blind_corner():
     """A 90-degree corner cannot be flown with a fixed heading: the frontal brake stops the
     vehicle about its stop distance (1 m) short of the far wall (surface at north 16.9 m)."""
-    r = fly("corner", "turn_at_threshold", duration_s=25.0)
+    r = fly("corner", "turn_at_threshold", duration_s=25.0, frontal=True)
     assert not r.metrics.collided and r.metrics.min_clearance_m > 0.6, r.metrics
     assert r.metrics.exit_reason == "blocked", "held 5 s short of the wall: the flight ends"
     guards = [f.decision.guard.value for f in r.frames]
