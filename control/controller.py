@@ -77,7 +77,7 @@ class AvoidanceController:
             frontal = self.frontal
             if math.isfinite(dt_s):
                 frontal.advance(self._forward_m_s, self._right_m_s, dt_s)
-            frontal.update(rf, rf is not None and rf.middle.confidence >= cfg.low_confidence.threshold)
+            frontal.update(rf, cfg.low_confidence.threshold)
             cap = frontal.cap_m_s()
             if forward > cap:
                 forward = cap

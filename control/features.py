@@ -9,9 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from control.config import NearnessConfig
+from vision.regions import FUZZY_UNIVERSE_MAX
 from vision.types import RegionFlow
-
-UNIVERSE_MAX = 10.0
 
 FEATURES: dict[str, Callable[[RegionFlow], float]] = {
     "left": lambda rf: rf.left.scaled,
@@ -35,13 +34,13 @@ def speed_gain(rf: RegionFlow, cfg: NearnessConfig) -> float:
 
 def _near(region: str, cfg: NearnessConfig) -> Callable[[RegionFlow], float]:
     def get(rf: RegionFlow) -> float:
-        return min(UNIVERSE_MAX, getattr(rf, region).scaled * speed_gain(rf, cfg))
+        return min(FUZZY_UNIVERSE_MAX, getattr(rf, region).scaled * speed_gain(rf, cfg))
 
     return get
 
 
 def feature_vector(
-    names: tuple[str, ...], nearness: NearnessConfig = NearnessConfig()
+    names: tuple[str, ...], nearness: NearnessConfig
 ) -> Callable[[RegionFlow], tuple[float, ...]]:
     """A function giving the named features of a RegionFlow, in order."""
     getters = tuple(
@@ -49,4 +48,3 @@ def feature_vector(
         for n in names
     )
     return lambda rf: tuple(g(rf) for g in getters)
-

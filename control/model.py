@@ -269,7 +269,8 @@ def parse_model(table: dict, source: str) -> FuzzyModel:
         raise _err(f"must be an identifier; got {name!r}", "name", source)
     inputs_spec = _check_keys(table.get("inputs", {}), set(FEATURE_NAMES), "inputs", source)
     if not inputs_spec:
-        raise _err(f"needs at least one input; choose from {', '.join(FEATURE_NAMES)}", "inputs", source)
+        choices = ", ".join(FEATURE_NAMES)
+        raise _err(f"needs at least one input; choose from {choices}", "inputs", source)
     outputs_spec = _check_keys(table.get("outputs", {}), set(OUTPUT_NAMES), "outputs", source)
     if "angle" not in outputs_spec:
         raise _err("a model must define the output 'angle'", "outputs", source)

@@ -108,20 +108,18 @@ class FrontalBrake:
         r = sorted(self._recent_m)
         return r[len(r) // 2] if r else math.inf
 
-    def update(self, rf: RegionFlow | None, confident_ahead: bool) -> None:
-        """Take this frame's measurement, if it has one."""
-        cfg = self.cfg
+    def update(self, rf: RegionFlow | None, min_confidence: float) -> None:
+        """Take this frame's measurement, if it has one (the middle region seen at least
+        ``min_confidence``, moving forward at least ``min_forward_m_s``)."""
         if (
             rf is None
-            or not confident_ahead
+            or rf.middle.confidence < min_confidence
             or rf.forward_m_s is None
-            or rf.forward_m_s < cfg.min_forward_m_s
+            or rf.forward_m_s < self.cfg.min_forward_m_s
         ):
             return
         self._recent_m = [*self._recent_m[-2:], rf.ahead_time_to_contact_s * rf.forward_m_s]
         self._sidestep_m = 0.0
-        if self.ahead_m <= cfg.stop_distance_m:
-            self.blocked = True
 
     def advance(self, forward_m_s: float, right_m_s: float, dt_s: float) -> None:
         """Dead-reckon the last command over ``dt_s``."""

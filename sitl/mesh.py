@@ -7,7 +7,6 @@ mesh around its placed position (the renderer adds its offset at time t).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -144,7 +143,7 @@ def build_mesh(world: World) -> WorldMesh:
 
     for obstacle in (*world.boxes, *world.cylinders):
         s = scale(obstacle.material)
-        tris = (
+        tris = wind_to_normal(
             box_triangles(obstacle, s)
             if isinstance(obstacle, Box)
             else cylinder_triangles(obstacle, s)
@@ -154,16 +153,14 @@ def build_mesh(world: World) -> WorldMesh:
         else:
             moving.append(MovingMesh(obstacle, obstacle.material, tris))
     static.setdefault(world.ground_material, []).append(
-        plane_triangles(world, 0.0, -1.0, scale(world.ground_material))
+        wind_to_normal(plane_triangles(world, 0.0, -1.0, scale(world.ground_material)))
     )
     if world.ceiling_height_m is not None and world.ceiling_material is not None:
-        static.setdefault(world.ceiling_material, []).append(
-            plane_triangles(world, -world.ceiling_height_m, 1.0, scale(world.ceiling_material))
+        ceiling = plane_triangles(
+            world, -world.ceiling_height_m, 1.0, scale(world.ceiling_material)
         )
-    return WorldMesh(
-        {m: wind_to_normal(np.vstack(v)) for m, v in static.items()},
-        tuple(dataclasses.replace(m, vertices=wind_to_normal(m.vertices)) for m in moving),
-    )
+        static.setdefault(world.ceiling_material, []).append(wind_to_normal(ceiling))
+    return WorldMesh({m: np.vstack(v) for m, v in static.items()}, tuple(moving))
 
 
 def wind_to_normal(vertices: np.ndarray) -> np.ndarray:

@@ -53,29 +53,22 @@ void main() {
 }
 """
 
-_FRAGMENT_DEPTH = """
-#version 330
-uniform sampler2D u_tex;
-in vec2 v_uv;
-in float v_shade;
-in float v_depth;
-layout(location = 0) out vec4 f_color;
-layout(location = 1) out float f_depth;
-void main() {
-    f_color = vec4(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0)), 1.0);  // BGR for OpenCV
-    f_depth = v_depth;
-}
-"""
-
-# colour only: most frames need no depth, and a second render target costs llvmpipe ~15%
+# one fragment shader, compiled twice: colour only (most frames need no depth, and a second
+# render target costs llvmpipe ~15%) and colour + metric depth
 _FRAGMENT = """
-#version 330
 uniform sampler2D u_tex;
 in vec2 v_uv;
 in float v_shade;
 layout(location = 0) out vec4 f_color;
+#ifdef WITH_DEPTH
+in float v_depth;
+layout(location = 1) out float f_depth;
+#endif
 void main() {
     f_color = vec4(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0)), 1.0);  // BGR for OpenCV
+#ifdef WITH_DEPTH
+    f_depth = v_depth;
+#endif
 }
 """
 
@@ -154,8 +147,11 @@ class Renderer:
         self._size = (w, h)
         # two programs over the same vertex buffers: colour only, and colour + depth
         self._progs = {
-            False: ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT),
-            True: ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT_DEPTH),
+            False: ctx.program(vertex_shader=_VERTEX, fragment_shader="#version 330\n" + _FRAGMENT),
+            True: ctx.program(
+                vertex_shader=_VERTEX,
+                fragment_shader="#version 330\n#define WITH_DEPTH\n" + _FRAGMENT,
+            ),
         }
         self._sky_prog = ctx.program(vertex_shader=_SKY_VERTEX, fragment_shader=_SKY_FRAGMENT)
         self._sky_vao = ctx.vertex_array(
@@ -228,9 +224,8 @@ class Renderer:
         prog = self._progs[depth]
         fbo = self._fbos[depth]
         fbo.use()
-        ctx.disable(moderngl.CULL_FACE)
         if depth:  # the sky pass also writes depth 0 (= nothing seen) to the depth target
-            ctx.disable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
             self._sky_vao.render(moderngl.TRIANGLES)
         else:  # the sky is the clear colour: no full-screen pass

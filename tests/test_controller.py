@@ -171,9 +171,6 @@ def test_slew_helper():
 
 def test_near_inputs_read_flow_at_the_reference_speed():
     """Flow is speed x nearness: near_* keep a close wall 'high' when the vehicle has slowed."""
-    def region(scaled):
-        return RegionStats(scaled * 20, scaled, 0.0, 1.0, 10.0, 1.0, 40)
-
     near = feature_vector(("left", "near_left"), NearnessConfig(0.9, 0.3))
     at_cruise = RegionFlow(region(6.0), region(1.0), region(1.0), 0.0, 0.1, True, 0.9)
     slowed = RegionFlow(region(2.0), region(0.3), region(0.3), 0.0, 0.1, True, 0.3)
@@ -210,6 +207,7 @@ def test_frontal_brake_caps_the_speed_and_stops_short_of_the_wall():
     assert d.guard is Guard.BLOCKED_AHEAD and d.setpoint.forward_m_s == 0.0
     assert ahead > 0.8, "stopped about the stop distance (1 m) short"
     assert any(x.guard is Guard.BRAKING_AHEAD for _, x in commands)
+
     # slowing with distance: no faster than reacting 0.5 s then braking at 1 m/s2 allows,
     # with the distance the median of the last three frames (0.15 m behind at most here)
     def cap(a):

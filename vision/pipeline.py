@@ -128,30 +128,27 @@ class VisionPipeline:
         self.last_preprocessed = pre
         if field is None:
             return None
+        derotator = self._derotator_for(field.image_size_hw)
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
-            field = self._derotator_for(field.image_size_hw)(field, rates)
-        forward_only = (
-            derotated
-            and self.config.sidestep_compensation.enabled
-            and velocity is not None
-            and velocity.forward_m_s >= MIN_FORWARD_M_S
-        )
-        if self.config.sidestep_compensation.enabled and velocity is not None:
-            field = forward_only_flow(
-                field, self._derotator_for(field.image_size_hw).intrinsics, velocity
-            )
+            field = derotator(field, rates)
+        compensated = self.config.sidestep_compensation.enabled and velocity is not None
+        if compensated:
+            field = forward_only_flow(field, derotator.intrinsics, velocity)
         self.last_field = field
         profile = texture_profile(pre.gray, self.config.regions.rows)
         rf = self.splitter(field, profile, derotated=derotated)
         if velocity is not None:
-            ttc = math.inf
-            if forward_only:
-                ttc = time_to_contact_s(
+            # the flow is forward-only only when derotated, compensated and moving forward
+            ttc = (
+                time_to_contact_s(
                     field,
-                    self._derotator_for(field.image_size_hw).intrinsics,
+                    derotator.intrinsics,
                     self.splitter.in_region(field, 1),
                     self.config.regions.trim_count,
                 )
+                if derotated and compensated and velocity.forward_m_s >= MIN_FORWARD_M_S
+                else math.inf
+            )
             rf = replace(rf, forward_m_s=float(velocity.forward_m_s), ahead_time_to_contact_s=ttc)
         return rf

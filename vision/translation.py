@@ -75,10 +75,10 @@ def time_to_contact_s(
     For forward translation each vector is rho * Tz * (dx, dy) (offset from the principal
     point), so its radial part over its radius squared is 1 / time to contact at that point.
     Only samples above the principal point count: below it a level camera sees the ground
-    it flies over, which is close but never ahead. The paper's trimmed mean (``trim_count`` largest and smallest dropped) of the upper half
-    of those values: the nearer part of what is ahead decides. Samples within 10% of the
-    focal length of the principal point carry too little flow to use. ``inf`` when nothing
-    usable is seen or nothing is approaching.
+    it flies over, which is close but never ahead. The paper's trimmed mean (``trim_count``
+    largest and smallest dropped) of the upper half of those values: the nearer part of what
+    is ahead decides. Samples within 10% of the focal length of the principal point carry too
+    little flow to use. ``inf`` when nothing usable is seen or nothing is approaching.
     """
     p = field.points_xy_px
     dx = p[:, 0] - np.float32(intrinsics.cx_px)
