@@ -22,7 +22,7 @@ from pathlib import Path
 from companion.camera import Camera
 from companion.config import BeesightConfig
 from companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
-from companion.flight_log import FrameLog, flow_columns, rss_mb
+from companion.flight_log import FrameLog, decision_columns, flow_columns, rss_mb
 from companion.link import MavlinkLink
 from control.controller import AvoidanceController, build_evaluator
 from control.types import ControlDecision, VelocitySetpoint
@@ -189,24 +189,17 @@ class AvoidanceLoop:
             self.link.statustext(text)
 
     def _log_frame(self, frame, sp: VelocitySetpoint | None) -> None:
-        d, rf = self.decision, self.last_flow
-        fz = d.fuzzy
         row = {
             "time_s": self.clock(),
             "frame": frame.index,
             "capture_s": frame.timestamp_s,
-            "angle": fz.angle if fz else "",
-            "speed": fz.speed if fz else "",
-            "guard": d.guard.value,
             "mode": self.link.state.mode,
             "reason": self.assessment.reason.value,
-            "forward_m_s": sp.forward_m_s if sp else "",
-            "right_m_s": sp.right_m_s if sp else "",
-            "down_m_s": sp.down_m_s if sp else "",
             "latency_ms": self.latencies_ms[-1] if self.latencies_ms and sp else "",
             "process_ms": self.process_ms[-1] if self.process_ms else "",
+            **decision_columns(self.decision, sp),
+            **flow_columns(self.last_flow),
         }
-        row.update(flow_columns(rf))
         self.frame_log.row(row)
 
     # -------------------------------------------------------------- run

@@ -7,17 +7,13 @@ import os
 from pathlib import Path
 
 FLOW_COLUMNS = ("left", "middle", "right", "conf_left", "conf_middle", "conf_right")
+DECISION_COLUMNS = ("angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s")
 FRAME_COLUMNS = (
     "time_s",
     "frame",
     "capture_s",
     *FLOW_COLUMNS,
-    "angle",
-    "speed",
-    "guard",
-    "forward_m_s",
-    "right_m_s",
-    "down_m_s",
+    *DECISION_COLUMNS,
     "mode",
     "reason",
     "latency_ms",
@@ -39,6 +35,26 @@ def flow_columns(rf) -> dict:
     }
 
 
+def decision_columns(decision, setpoint) -> dict:
+    """The fuzzy outputs and guard of a ControlDecision and a setpoint (None: none sent), as
+    log columns."""
+    out = {"guard": decision.guard.value}
+    if decision.fuzzy is not None:
+        out |= {"angle": decision.fuzzy.angle, "speed": decision.fuzzy.speed}
+    if setpoint is not None:
+        out |= {
+            "forward_m_s": setpoint.forward_m_s,
+            "right_m_s": setpoint.right_m_s,
+            "down_m_s": setpoint.down_m_s,
+        }
+    return out
+
+
+def cells(values: dict, columns: tuple[str, ...]) -> list[str]:
+    """One CSV row: floats to 4 decimals, missing columns empty."""
+    return [_fmt(values.get(c, "")) for c in columns]
+
+
 class FrameLog:
     def __init__(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -48,7 +64,7 @@ class FrameLog:
         self.path = path
 
     def row(self, values: dict) -> None:
-        self._w.writerow([_fmt(values.get(c, "")) for c in FRAME_COLUMNS])
+        self._w.writerow(cells(values, FRAME_COLUMNS))
 
     def close(self) -> None:
         self._fh.close()

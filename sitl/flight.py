@@ -21,7 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.flight_log import FLOW_COLUMNS, flow_columns
+from companion.flight_log import (
+    DECISION_COLUMNS,
+    FLOW_COLUMNS,
+    cells,
+    decision_columns,
+    flow_columns,
+)
 from companion.mavlink import mavlink
 from companion.tlog import TlogWriter
 from control.controller import AvoidanceController, build_evaluator
@@ -395,30 +401,8 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
             )
     with open(out / "frames.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(
-            [
-                "t_s",
-                *FLOW_COLUMNS,
-                "angle",
-                "speed",
-                "guard",
-                "forward_m_s",
-                "right_m_s",
-                "down_m_s",
-            ]
-        )
+        columns = (*FLOW_COLUMNS, *DECISION_COLUMNS)
+        w.writerow(["t_s", *columns])
         for f in result.frames:
-            d, sp = f.decision, f.decision.setpoint
-            flow = flow_columns(f.rf)
-            fz = [d.fuzzy.angle, d.fuzzy.speed] if d.fuzzy else ["", ""]
-            w.writerow(
-                [
-                    f"{f.t_s:.2f}",
-                    *(f"{flow[c]:.4f}" if c in flow else "" for c in FLOW_COLUMNS),
-                    *(f"{v:.4f}" if v != "" else "" for v in fz),
-                    d.guard.value,
-                    f"{sp.forward_m_s:.4f}",
-                    f"{sp.right_m_s:.4f}",
-                    f"{sp.down_m_s:.4f}",
-                ]
-            )
+            values = {**flow_columns(f.rf), **decision_columns(f.decision, f.decision.setpoint)}
+            w.writerow([f"{f.t_s:.2f}", *cells(values, columns)])
