@@ -16,21 +16,32 @@ import logging
 import math
 import statistics
 import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from companion.camera import Camera
+from companion.clock import Clock, MonotonicClock
 from companion.config import BeesightConfig
 from companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
-from companion.flight_log import FrameLog, decision_columns, flow_columns, rss_mb
+from companion.flight_log import (
+    TIMING_COLUMNS,
+    FrameLog,
+    decision_columns,
+    flow_columns,
+    rss_mb,
+)
 from companion.link import MavlinkLink
 from control.controller import AvoidanceController, build_evaluator
 from control.types import ControlDecision, VelocitySetpoint
 from vision.errors import BeesightError
 from vision.pipeline import VisionPipeline
 from vision.translation import CameraVelocity
+from vision.types import BodyRates, Frame, RegionFlow
 
 log = logging.getLogger("beesight.companion")
+STATS_FRAMES = 10_000
 
 
 class ExitReason(enum.Enum):
@@ -41,26 +52,61 @@ class ExitReason(enum.Enum):
     LANDED = "landed"
 
 
+@dataclass(frozen=True)
+class FrameEvent:
+    """One processed frame as the loop saw it, for listeners (logs, the SITL's report).
+    ``setpoint`` is what went out for it (None: nothing was sent); ``sent_s`` and
+    ``capture_s`` are on the loop's clock."""
+
+    index: int
+    capture_s: float
+    sent_s: float
+    region_flow: RegionFlow | None
+    decision: ControlDecision
+    setpoint: VelocitySetpoint | None
+    reason: Reason
+    mode: str
+    latency_ms: float | None
+    process_ms: float
+
+
+FrameListener = Callable[[FrameEvent], None]
+
+
 class AvoidanceLoop:
+    """The one frame -> setpoint loop: a board runs it with a real clock, an OpenCV camera and
+    a socket or serial link; the lockstep SITL runs it unchanged with a simulated clock, its
+    virtual camera and an in-memory link."""
+
     def __init__(
         self,
         cfg: BeesightConfig,
         link: MavlinkLink,
         camera: Camera,
         log_dir: Path | None = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock | None = None,
         print_status: bool = True,
         record_path: Path | None = None,
+        listeners: tuple[FrameListener, ...] = (),
+        controller: AvoidanceController | None = None,
     ) -> None:
+        """``controller``: the control stage (default: the configured fuzzy controller);
+        anything with ``step(region_flow, t_s, height_m) -> ControlDecision`` and
+        ``reset()``, e.g. a mission's own wrapper around it."""
         self.cfg = cfg
         self.link = link
         self.camera = camera
-        self.clock = clock
+        self.clock = clock or link.clock or MonotonicClock()
         self.print_status = print_status
         self.pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
-        self.controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
+        self.controller = controller or AvoidanceController(
+            cfg.control, build_evaluator(cfg.control)
+        )
         self.engagement = Engagement(cfg.companion.failsafe.reengage)
+        self.listeners = list(listeners)
         self.frame_log = FrameLog(log_dir / "frames.csv") if log_dir else None
+        self.timing_log = FrameLog(log_dir / "timing.csv", TIMING_COLUMNS) if log_dir else None
+        self._prev_frame_boot_s: float | None = None  # autopilot time of the previous frame
         self.log_dir = log_dir
         self.decision: ControlDecision | None = None
         self.last_flow = None
@@ -68,8 +114,9 @@ class AvoidanceLoop:
         self.last_capture_s = -math.inf
         self.seen_frame = False
         self.camera_action_done = False
-        self.latencies_ms: list[float] = []
-        self.process_ms: list[float] = []
+        # bounded: a long flight's statistics cover its newest frames
+        self.latencies_ms: deque[float] = deque(maxlen=STATS_FRAMES)
+        self.process_ms: deque[float] = deque(maxlen=STATS_FRAMES)
         self.frames = 0
         self.bad_frames = 0
         self.stop_requested = False
@@ -93,26 +140,45 @@ class AvoidanceLoop:
         )
         self._recorder.write(img)
 
-    def _process(self, frame) -> None:
-        t0 = self.clock()
+    def _frame_rates(self, frame: Frame) -> BodyRates | None:
+        """The mean body rates over the interval this frame's flow measures: from the previous
+        frame the pipeline took to this one, both mapped to the autopilot's boot time, so the
+        ATTITUDE messages that count are those stamped in it (not those that happened to
+        arrive since the last frame)."""
+        st = self.link.state
+        t1 = self.link.to_boot_s(frame.timestamp_s)
+        if t1 is None:
+            return st.rates
+        t0 = self._prev_frame_boot_s
+        if t0 is None:
+            t0 = t1 - 1.0 / self.cfg.camera.fps
+        return st.mean_rates(t0, t1)
+
+    def _process(self, frame: Frame) -> None:
+        wall0 = time.perf_counter()
         if self.record_path is not None:
             self._record(frame)
+        self.link.poll()  # the telemetry of the frame interval first, then the rates over it
         st = self.link.state
         try:
             velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
-            rf = self.pipeline.process(frame, st.take_mean_rates(), velocity)
+            rf = self.pipeline.process(frame, self._frame_rates(frame), velocity)
         except BeesightError as exc:
             self.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)
             if "size changed" in str(exc):
                 self.pipeline.reset()
+                self._prev_frame_boot_s = None
             return
+        self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
         self.last_flow = rf
         self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
         self.last_capture_s = frame.timestamp_s
         self.seen_frame = True
         self.frames += 1
-        self.process_ms.append(1e3 * (self.clock() - t0))
+        compute_s = time.perf_counter() - wall0
+        self.process_ms.append(1e3 * compute_s)
+        self.clock.spent(compute_s)  # a simulated clock charges it (or a set latency)
 
     # -------------------------------------------------------------- per tick
     def _inputs(self, now: float) -> Inputs:
@@ -138,7 +204,7 @@ class AvoidanceLoop:
         if self.engagement.was_engaged and not was_engaged:
             # a new engagement starts from rest and forgets what was ahead (a frontal hold)
             self.controller.reset()
-        now = self.clock()
+        now = self.clock.now()
         a = assess(
             self._inputs(now),
             self.cfg.companion.failsafe,
@@ -176,31 +242,54 @@ class AvoidanceLoop:
             link.send_velocity(VelocitySetpoint.stop(now))
             link.set_mode(action, wait=False)
             self.camera_action_done = True
+        latency_ms = None
         if sp is not None:
             link.send_velocity(sp)
             self.setpoints_sent += 1
             if new_frame is not None:
-                self.latencies_ms.append(1e3 * (self.clock() - new_frame.timestamp_s))
-        if new_frame is not None and self.frame_log is not None and self.decision is not None:
-            self._log_frame(new_frame, sp)
+                latency_ms = 1e3 * (self.clock.now() - new_frame.timestamp_s)
+                self.latencies_ms.append(latency_ms)
+        if (
+            new_frame is not None
+            and self.decision is not None
+            and new_frame.timestamp_s == (self.last_capture_s)
+        ):
+            self._publish(new_frame, sp, latency_ms)
 
     def _try_statustext(self, text: str) -> None:
         with contextlib.suppress(OSError):
             self.link.statustext(text)
 
-    def _log_frame(self, frame, sp: VelocitySetpoint | None) -> None:
-        row = {
-            "time_s": self.clock(),
-            "frame": frame.index,
-            "capture_s": frame.timestamp_s,
-            "mode": self.link.state.mode,
-            "reason": self.assessment.reason.value,
-            "latency_ms": self.latencies_ms[-1] if self.latencies_ms and sp else "",
-            "process_ms": self.process_ms[-1] if self.process_ms else "",
-            **decision_columns(self.decision, sp),
-            **flow_columns(self.last_flow),
-        }
-        self.frame_log.row(row)
+    def _publish(self, frame: Frame, sp: VelocitySetpoint | None, latency_ms) -> None:
+        event = FrameEvent(
+            index=frame.index,
+            capture_s=frame.timestamp_s,
+            sent_s=self.clock.now(),
+            region_flow=self.last_flow,
+            decision=self.decision,
+            setpoint=sp,
+            reason=self.assessment.reason,
+            mode=self.link.state.mode,
+            latency_ms=latency_ms,
+            process_ms=self.process_ms[-1] if self.process_ms else 0.0,
+        )
+        if self.frame_log is not None:
+            self.frame_log.row(
+                {
+                    "time_s": event.sent_s,
+                    "frame": event.index,
+                    "capture_s": event.capture_s,
+                    "mode": event.mode,
+                    "reason": event.reason.value,
+                    "latency_ms": "" if latency_ms is None else latency_ms,
+                    **decision_columns(event.decision, sp),
+                    **flow_columns(event.region_flow),
+                }
+            )
+        if self.timing_log is not None:
+            self.timing_log.row({"frame": event.index, "process_ms": event.process_ms})
+        for listener in self.listeners:
+            listener(event)
 
     # -------------------------------------------------------------- run
     def run(
@@ -208,17 +297,17 @@ class AvoidanceLoop:
     ) -> ExitReason:
         period = 1.0 / self.cfg.companion.setpoint_rate_hz
         self._cpu0 = time.process_time()
-        start = self.clock()
+        start = self.clock.now()
         next_send = start
         next_status = start
         reason = None
         while reason is None:
-            now = self.clock()
+            now = self.clock.now()
             self.camera.wait(max(0.0, min(next_send - now, 0.02)))
             frame = self.camera.latest()
             if frame is not None:
                 self._process(frame)
-            now = self.clock()
+            now = self.clock.now()
             if frame is not None or now >= next_send:
                 self._tick(frame)
                 next_send = now + period
@@ -240,17 +329,18 @@ class AvoidanceLoop:
         st = self.link.state
         if st.armed and st.engaged_mode and not self.engagement.locked_out:
             for _ in range(3):
-                self.link.send_velocity(VelocitySetpoint.stop(self.clock()))
+                self.link.send_velocity(VelocitySetpoint.stop(self.clock.now()))
         log.info("avoidance ended: %s", reason.value)
         self._write_summary(reason)
-        if self.frame_log is not None:
-            self.frame_log.close()
+        for frame_log in (self.frame_log, self.timing_log):
+            if frame_log is not None:
+                frame_log.close()
         if self._recorder is not None:
             self._recorder.release()
 
     def summary(self, reason: ExitReason | None = None) -> dict:
-        lat = sorted(self.latencies_ms)
-        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None
+        lat = self.latencies_ms
+        p99 = _p99(lat)
         return {
             "exit_reason": reason.value if reason else None,
             "frames": self.frames,
@@ -259,13 +349,14 @@ class AvoidanceLoop:
             "latency_ms_median": statistics.median(lat) if lat else None,
             "latency_ms_p99": p99,
             "process_ms_median": statistics.median(self.process_ms) if self.process_ms else None,
+            "process_ms_p99": _p99(self.process_ms),
             "rss_mb_peak": round(self.peak_rss_mb, 1),
             "cpu_ms_per_frame": (
                 1e3 * (time.process_time() - self._cpu0) / self.frames
                 if self.frames and hasattr(self, "_cpu0")
                 else None
             ),
-            "link": dict(self.link.counters),
+            "link": self.link.figures(),
         }
 
     def _write_summary(self, reason: ExitReason) -> None:
@@ -286,3 +377,10 @@ class AvoidanceLoop:
             f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB"
         )
         print(line, flush=True)
+
+
+def _p99(values) -> float | None:
+    if not values:
+        return None
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]

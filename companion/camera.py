@@ -18,11 +18,12 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 import cv2
 
+from companion.clock import Clock, MonotonicClock
 from vision.errors import BeesightError
 from vision.types import Frame
 
@@ -56,12 +57,31 @@ def _open_capture(source: str) -> tuple[cv2.VideoCapture, str]:
     )
 
 
-class Camera:
-    """An opened source. ``latest()`` -> the newest Frame not yet returned, or None."""
+class Camera(Protocol):
+    """What the avoidance loop needs of a camera: the newest frame (stamped on the loop's
+    clock), a wait for the next one, and whether the source still lives. Implemented by
+    :class:`OpenCvCamera` on a board and by the SITL's virtual camera in lockstep."""
 
-    def __init__(self, source: str, clock: Callable[[], float] = time.monotonic) -> None:
+    alive: bool
+    reason: str
+
+    def latest(self) -> Frame | None:
+        """The newest Frame not yet returned, or None."""
+        ...
+
+    def wait(self, timeout_s: float) -> bool:
+        """Block until a new frame arrives or ``timeout_s`` passes."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class OpenCvCamera:
+    """An opened OpenCV source. ``latest()`` -> the newest Frame not yet returned, or None."""
+
+    def __init__(self, source: str, clock: Clock | None = None) -> None:
         self.source = source
-        self.clock = clock
+        self.clock = clock or MonotonicClock()
         cap, kind = _open_capture(source)
         if not cap.isOpened():
             cap.release()
@@ -87,7 +107,7 @@ class Camera:
             return None
         # replay: the file's own frame times; live: when the frame reached us
         file_t = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0 if self.kind == "file" else 0.0
-        t = file_t if self.kind == "file" else self.clock()
+        t = file_t if self.kind == "file" else self.clock.now()
         frame = Frame(image, t, self._index)
         self._index += 1
         return frame
@@ -138,5 +158,5 @@ class Camera:
         self._cap.release()
 
 
-def open_camera(source: str, clock: Callable[[], float] = time.monotonic) -> Camera:
-    return Camera(source, clock)
+def open_camera(source: str, clock: Clock | None = None) -> OpenCvCamera:
+    return OpenCvCamera(source, clock)

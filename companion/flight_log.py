@@ -17,8 +17,10 @@ FRAME_COLUMNS = (
     "mode",
     "reason",
     "latency_ms",
-    "process_ms",
 )
+# wall-clock compute per frame: apart from frames.csv, which in the lockstep SITL is a pure
+# function of the seed and config (a machine's timing is not)
+TIMING_COLUMNS = ("frame", "process_ms")
 
 
 def flow_columns(rf) -> dict:
@@ -56,15 +58,16 @@ def cells(values: dict, columns: tuple[str, ...]) -> list[str]:
 
 
 class FrameLog:
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, columns: tuple[str, ...] = FRAME_COLUMNS) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
         self._w = csv.writer(self._fh)
-        self._w.writerow(FRAME_COLUMNS)
+        self.columns = columns
+        self._w.writerow(columns)
         self.path = path
 
     def row(self, values: dict) -> None:
-        self._w.writerow(cells(values, FRAME_COLUMNS))
+        self._w.writerow(cells(values, self.columns))
 
     def close(self) -> None:
         self._fh.close()

@@ -1,9 +1,22 @@
-"""The MAVLink link to the autopilot (ArduPilot or PX4), with pymavlink over udp, tcp or
-serial. The only place that speaks MAVLink on the companion side.
+"""The MAVLink link to the autopilot (ArduPilot or PX4). The only place that speaks MAVLink
+on the companion side.
+
+The link encodes and parses MAVLink 2 itself (pymavlink's generated dialect) over a byte
+:class:`~companion.transport.Transport`: a udp / tcp / serial connection on a board, an
+in-memory pipe in the lockstep SITL; it cannot tell which. Every packet it sends advances
+the MAVLink sequence number, as ``MAVLink.send`` does (pymavlink's ``msg.pack`` alone does
+not), so a ground station's link-loss figures mean something.
 
 Non-blocking: ``poll()`` reads whatever arrived and updates :class:`AutopilotState`; the
 control loop decides what to send. Only messages from the configured autopilot system and
-component are acted on; others are counted.
+component are acted on; others are counted. Gaps in the autopilot's sequence numbers are
+counted as lost packets.
+
+Times: the autopilot stamps ATTITUDE with its ``time_boot_ms``. The link maps that onto its
+own clock (the offset is the smallest arrival-minus-boot time seen, i.e. the least-delayed
+message, allowed to drift 100 ppm; a boot time that goes back means the autopilot rebooted
+and restarts the mapping), so the loop can average the body rates over exactly the interval
+between two frames.
 """
 
 from __future__ import annotations
@@ -11,16 +24,16 @@ from __future__ import annotations
 import enum
 import logging
 import math
-import time
-from collections import Counter
-from collections.abc import Callable
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from companion.mavlink import mavlink, mavutil
+from companion.clock import Clock, MonotonicClock
+from companion.mavlink import mavlink
 from companion.settings import LinkConfig
 from companion.signing import SigningClock, enable_signing, load_key
 from companion.tlog import TlogWriter
+from companion.transport import Transport, open_transport
 from control.types import VelocitySetpoint
 from vision.errors import BeesightError
 from vision.types import BodyRates
@@ -41,6 +54,38 @@ ARDUCOPTER_MODES = {
 PX4_MAIN_MODES = {"POSCTL": 3, "AUTO": 4, "OFFBOARD": 6}
 PX4_AUTO_SUB = {"LOITER": 3, "LAND": 6}
 VELOCITY_YAW_RATE_MASK = 0x05C7
+RATE_HISTORY = 400  # ATTITUDE samples kept: 8 s at 50 Hz
+BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 100 ppm)
+
+
+def mean_over_interval(samples, t0: float, t1: float) -> tuple[float, float, float]:
+    """Time-mean of piecewise-linear samples ``(t, a, b, c)`` (ascending t) over [t0, t1],
+    holding the first and last values beyond the samples. Pure."""
+    pts = [(t0, *_value_at(samples, t0))]
+    pts += [p for p in samples if t0 < p[0] < t1]
+    pts.append((t1, *_value_at(samples, t1)))
+    acc = [0.0, 0.0, 0.0]
+    for (ta, *va), (tb, *vb) in zip(pts, pts[1:], strict=False):
+        dt = tb - ta
+        for i in range(3):
+            acc[i] += 0.5 * (va[i] + vb[i]) * dt
+    span = t1 - t0
+    return acc[0] / span, acc[1] / span, acc[2] / span
+
+
+def _value_at(samples, t: float) -> tuple[float, float, float]:
+    first, last = samples[0], samples[-1]
+    if t <= first[0]:
+        return first[1:]
+    if t >= last[0]:
+        return last[1:]
+    # samples are few (a frame interval is ~5 of them): walk back from the newest
+    for i in range(len(samples) - 1, 0, -1):
+        a, b = samples[i - 1], samples[i]
+        if a[0] <= t <= b[0]:
+            w = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 1.0
+            return tuple(a[k] + w * (b[k] - a[k]) for k in (1, 2, 3))
+    return last[1:]
 
 
 class LinkError(BeesightError):
@@ -65,34 +110,29 @@ class AutopilotState:
     position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rates: BodyRates | None = None  # the latest ATTITUDE's
-    # sums of the ATTITUDE rates since the last take_mean_rates(): derotation wants the mean
-    # rotation over a frame interval, not the rate at its end
-    rates_sum: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rates_count: int = 0
+    # ATTITUDE rates by autopilot boot time, for the mean over a frame interval
+    rate_history: deque = field(default_factory=lambda: deque(maxlen=RATE_HISTORY))
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
     statustexts: list[str] = field(default_factory=list)
 
-    def add_rates(self, rates: BodyRates) -> None:
-        """An ATTITUDE message's rates: the latest, and one more in the running mean."""
+    def add_rates(self, boot_s: float, rates: BodyRates) -> None:
+        """An ATTITUDE message's rates at autopilot time ``boot_s``."""
         self.rates = rates
-        self.rates_sum = (
-            self.rates_sum[0] + rates.roll_rad_s,
-            self.rates_sum[1] + rates.pitch_rad_s,
-            self.rates_sum[2] + rates.yaw_rad_s,
-        )
-        self.rates_count += 1
+        if self.rate_history and boot_s < self.rate_history[-1][0]:
+            self.rate_history.clear()  # the autopilot rebooted (or reordered): start afresh
+        self.rate_history.append((boot_s, rates.roll_rad_s, rates.pitch_rad_s, rates.yaw_rad_s))
 
-    def take_mean_rates(self) -> BodyRates | None:
-        """The mean body rates since the last call (the latest when no ATTITUDE came since,
-        None before the first); restarts the mean."""
-        if self.rates_count == 0:
+    def mean_rates(self, t0_boot_s: float, t1_boot_s: float) -> BodyRates | None:
+        """The mean body rates over the autopilot-time interval [t0, t1]: the time integral of
+        the ATTITUDE rates (linear between samples, held beyond the first and last) over its
+        length. The latest rates when the interval is empty; None before any ATTITUDE."""
+        if not self.rate_history:
             return self.rates
-        n = self.rates_count
-        mean = BodyRates(*(v / n for v in self.rates_sum))
-        self.rates_sum, self.rates_count = (0.0, 0.0, 0.0), 0
-        return mean
+        if t1_boot_s <= t0_boot_s:
+            return self.rates
+        return BodyRates(*mean_over_interval(self.rate_history, t0_boot_s, t1_boot_s))
 
     def body_velocity_m_s(self) -> tuple[float, float, float]:
         """The NED velocity estimate in the body frame (FRD), from the latest attitude."""
@@ -131,27 +171,48 @@ def _mode_name(kind: Autopilot, custom_mode: int) -> str:
     return f"MODE{custom_mode}"
 
 
+class BootTime:
+    """Maps the autopilot's boot time onto the local clock (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.offset_s: float | None = None  # local - boot
+        self._last_local_s = 0.0
+        self._last_boot_s = -math.inf
+        self.reboots = 0
+
+    def observe(self, boot_s: float, local_s: float) -> None:
+        if boot_s + 1.0 < self._last_boot_s:
+            self.offset_s = None
+            self.reboots += 1
+        offset = local_s - boot_s
+        if self.offset_s is None:
+            self.offset_s = offset
+        else:
+            drift = BOOT_DRIFT_PER_S * max(0.0, local_s - self._last_local_s)
+            self.offset_s = min(offset, self.offset_s + drift)
+        self._last_local_s, self._last_boot_s = local_s, boot_s
+
+    def to_boot_s(self, local_s: float) -> float | None:
+        return None if self.offset_s is None else local_s - self.offset_s
+
+
 class MavlinkLink:
     def __init__(
         self,
-        url: str,
+        transport: Transport,
         cfg: LinkConfig,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock | None = None,
         tlog_path: Path | None = None,
+        url: str = "",
     ) -> None:
         self.url = url
         self.cfg = cfg
-        self.clock = clock
-        try:
-            self.conn = mavutil.mavlink_connection(
-                url,
-                source_system=cfg.source_system,
-                source_component=cfg.source_component,
-                autoreconnect=True,
-            )
-        except Exception as exc:
-            raise LinkError(f"cannot open MAVLink link {url!r}: {exc}") from None
+        self.clock = clock or MonotonicClock()
+        self.transport = transport
+        self.mav = mavlink.MAVLink(None, cfg.source_system, cfg.source_component)
+        self.mav.robust_parsing = True
         self.state = AutopilotState()
+        self.boot_time = BootTime()
         self.counters: Counter[str] = Counter()
         self.tlog = TlogWriter(tlog_path, epoch_us=0) if tlog_path else None
         self._signing_clock = None
@@ -159,7 +220,7 @@ class MavlinkLink:
             key = load_key(cfg.signing_key_file)
             self._signing_clock = SigningClock(cfg.signing_key_file)
             enable_signing(
-                self.conn.mav,
+                self.mav,
                 key,
                 self._signing_clock.initial(),
                 link_id=cfg.source_component,
@@ -167,21 +228,41 @@ class MavlinkLink:
             )
         self._acks: dict[int, int] = {}
         self._last_own_heartbeat = -math.inf
+        self._rx_seq: int | None = None
+
+    @classmethod
+    def open(
+        cls,
+        url: str,
+        cfg: LinkConfig,
+        clock: Clock | None = None,
+        tlog_path: Path | None = None,
+    ) -> MavlinkLink:
+        """A link over the udp / tcp / serial connection that ``url`` names."""
+        try:
+            transport = open_transport(url, cfg.source_system, cfg.source_component)
+        except Exception as exc:
+            raise LinkError(f"cannot open MAVLink link {url!r}: {exc}") from None
+        return cls(transport, cfg, clock, tlog_path, url=url)
 
     # ------------------------------------------------------------ sending
     def _send(self, msg) -> None:
-        packet = msg.pack(self.conn.mav)
-        self.conn.write(packet)
+        """Encode with the next sequence number and send (pymavlink's ``MAVLink.send``
+        without its file)."""
+        packet = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.transport.write(packet)
+        self.counters["tx"] += 1
         if self.tlog is not None:
-            self.tlog.write(time.time(), packet)
+            self.tlog.write(self.clock.unix_s(), packet)
 
     def heartbeat(self, force: bool = False) -> None:
         """Our own HEARTBEAT, at most once a second unless forced."""
-        now = self.clock()
+        now = self.clock.now()
         if force or now - self._last_own_heartbeat >= 1.0:
             self._last_own_heartbeat = now
             self._send(
-                self.conn.mav.heartbeat_encode(
+                self.mav.heartbeat_encode(
                     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                     mavlink.MAV_AUTOPILOT_INVALID,
                     0,
@@ -191,13 +272,13 @@ class MavlinkLink:
             )
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
-        self._send(self.conn.mav.statustext_encode(severity, f"beesight: {text}"[:50].encode()))
+        self._send(self.mav.statustext_encode(severity, f"beesight: {text}"[:50].encode()))
 
     def command(self, command: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
         self._acks.pop(command, None)
         self._send(
-            self.conn.mav.command_long_encode(
+            self.mav.command_long_encode(
                 self.cfg.target_system, self.cfg.target_component, command, 0, *p
             )
         )
@@ -211,18 +292,24 @@ class MavlinkLink:
         for confirmation in range(attempts):
             self._acks.pop(command, None)
             self._send(
-                self.conn.mav.command_long_encode(
+                self.mav.command_long_encode(
                     self.cfg.target_system, self.cfg.target_component, command, confirmation, *p
                 )
             )
-            deadline = self.clock() + timeout_s / attempts
-            while self.clock() < deadline:
+            deadline = self.clock.now() + timeout_s / attempts
+            while self.clock.now() < deadline:
                 self.poll(block_s=0.05)
                 if command in self._acks:
                     return self._acks.pop(command)
         raise LinkError(
             f"no COMMAND_ACK for command {command} after {attempts} tries in {timeout_s:g} s"
         )
+
+    def request_heartbeat(self) -> None:
+        """Ask for a HEARTBEAT now (MAV_CMD_REQUEST_MESSAGE, id 0; ArduPilot and PX4 answer
+        it), so an accepted mode change or arming is confirmed in one round trip rather
+        than at the next 1 Hz heartbeat. Not acknowledged-waited: the 1 Hz one still comes."""
+        self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HEARTBEAT)
 
     def request_streams(self) -> None:
         for msg_id, rate in (
@@ -258,9 +345,9 @@ class MavlinkLink:
             if self.state.kind is Autopilot.PX4
             else mavlink.MAV_FRAME_BODY_OFFSET_NED
         )
-        boot_ms = int(self.clock() * 1000) & 0xFFFFFFFF
+        boot_ms = int(self.clock.now() * 1000) & 0xFFFFFFFF
         self._send(
-            self.conn.mav.set_position_target_local_ned_encode(
+            self.mav.set_position_target_local_ned_encode(
                 boot_ms,
                 self.cfg.target_system,
                 self.cfg.target_component,
@@ -283,41 +370,52 @@ class MavlinkLink:
 
     # ------------------------------------------------------------ receiving
     def poll(self, block_s: float = 0.0) -> int:
-        """Process everything waiting (waiting up to ``block_s`` for the first message)."""
+        """Process everything waiting (waiting up to ``block_s`` for something to arrive)."""
+        data = self.transport.read()
+        if not data and block_s > 0:
+            self.transport.wait(block_s)
+            data = self.transport.read()
+        if not data:
+            return 0
+        signing = self.mav.signing
+        rejected0 = signing.badsig_count + signing.reject_count
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed input even when robust
+            self.counters["decode_error"] += 1
+            log.debug("decode error: %s", exc)
+            msgs = []
+        bad_signatures = signing.badsig_count + signing.reject_count - rejected0
+        self.counters["bad_signature"] += bad_signatures
         n = 0
-        first = True
-        while True:
-            try:
-                # pymavlink's timeout=0 returns before reading anything: pass None instead
-                wait = first and block_s > 0
-                msg = self.conn.recv_match(blocking=wait, timeout=block_s if wait else None)
-            except Exception as exc:  # pymavlink raises on some malformed input
-                self.counters["bad_signature" if "signature" in str(exc) else "decode_error"] += 1
-                log.debug("decode error: %s", exc)
-                break
-            first = False
-            if msg is None:
-                break
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if bad_signatures > 0:  # counted above, from pymavlink's signing counters
+                    bad_signatures -= 1
+                else:
+                    self.counters["bad_data"] += 1
+                continue
             n += 1
             self._handle(msg)
         return n
 
     def _handle(self, msg) -> None:
         kind = msg.get_type()
-        if kind == "BAD_DATA":
-            reason = str(getattr(msg, "reason", ""))
-            self.counters["bad_signature" if "signature" in reason else "bad_data"] += 1
-            return
+        now = self.clock.now()
         if self.tlog is not None:
-            self.tlog.write(time.time(), msg.get_msgbuf())
+            self.tlog.write(self.clock.unix_s(), msg.get_msgbuf())
         if (msg.get_srcSystem(), msg.get_srcComponent()) != (
             self.cfg.target_system,
             self.cfg.target_component,
         ):
             self.counters["foreign"] += 1
             return
+        self.counters["rx"] += 1
+        seq = msg.get_seq()
+        if self._rx_seq is not None:
+            self.counters["rx_lost"] += (seq - self._rx_seq - 1) % 256
+        self._rx_seq = seq
         st = self.state
-        now = self.clock()
         if kind == "HEARTBEAT":
             if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                 return
@@ -332,7 +430,9 @@ class MavlinkLink:
         elif kind == "ATTITUDE":
             vals = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
             if all(math.isfinite(v) for v in vals):
-                st.add_rates(BodyRates(*vals))
+                boot_s = msg.time_boot_ms / 1000.0
+                self.boot_time.observe(boot_s, now)
+                st.add_rates(boot_s, BodyRates(*vals))
                 st.roll_rad, st.pitch_rad, st.yaw_rad = msg.roll, msg.pitch, msg.yaw
             else:
                 self.counters["nan_attitude"] += 1
@@ -351,8 +451,8 @@ class MavlinkLink:
     # ------------------------------------------------------------ waits
     def wait_heartbeat(self, timeout_s: float | None = None) -> AutopilotState:
         timeout_s = self.cfg.connect_timeout_s if timeout_s is None else timeout_s
-        deadline = self.clock() + timeout_s
-        while self.clock() < deadline:
+        deadline = self.clock.now() + timeout_s
+        while self.clock.now() < deadline:
             self.heartbeat()
             self.poll(block_s=0.1)
             if self.state.last_heartbeat_s > -math.inf:
@@ -369,14 +469,34 @@ class MavlinkLink:
         )
 
     def heartbeat_age_s(self) -> float:
-        return self.clock() - self.state.last_heartbeat_s
+        return self.clock.now() - self.state.last_heartbeat_s
 
     def position_ok(self, max_age_s: float = 1.0) -> bool:
-        return self.clock() - self.state.last_position_s <= max_age_s
+        return self.clock.now() - self.state.last_position_s <= max_age_s
+
+    def to_boot_s(self, local_s: float) -> float | None:
+        """A time on our clock as the autopilot's boot time (None before any ATTITUDE)."""
+        return self.boot_time.to_boot_s(local_s)
+
+    def figures(self) -> dict:
+        """Link figures for logs and reports: packets each way, lost (sequence gaps)."""
+        c = self.counters
+        received = c["rx"] + c["rx_lost"]
+        return {
+            "tx_packets": c["tx"],
+            "rx_packets": c["rx"],
+            "rx_lost": c["rx_lost"],
+            "rx_loss_percent": round(100.0 * c["rx_lost"] / received, 3) if received else 0.0,
+            "setpoints": c["setpoints"],
+            "foreign": c["foreign"],
+            "bad_data": c["bad_data"] + c["decode_error"],
+            "bad_signature": c["bad_signature"],
+            "autopilot_reboots": self.boot_time.reboots,
+        }
 
     def close(self) -> None:
         if self._signing_clock is not None:
-            self._signing_clock.persist(self.conn.mav.signing.timestamp)
-        self.conn.close()
+            self._signing_clock.persist(self.mav.signing.timestamp)
+        self.transport.close()
         if self.tlog is not None:
             self.tlog.close()

@@ -11,18 +11,24 @@
         m.land()
 
 Every wait has a timeout and raises :class:`MissionError` saying what did not happen.
+
+``connect`` and ``camera`` are connection strings on a board; the lockstep SITL hands in
+its own link (over an in-memory transport) and camera instead, and every wait then passes
+simulated time through the link's clock: the same mission code flies in both.
 """
 
 from __future__ import annotations
 
 import logging
 import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from companion.avoidance import AvoidanceLoop, ExitReason
+from companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
 from companion.camera import Camera, open_camera
+from companion.clock import Clock, MonotonicClock
 from companion.config import BeesightConfig, load_config
 from companion.link import Autopilot, LinkError, MavlinkLink
 from companion.mavlink import mavlink
@@ -39,25 +45,37 @@ class MissionError(BeesightError):
 class Mission:
     def __init__(
         self,
-        connect: str,
-        camera: str | None = None,
+        connect: str | MavlinkLink,
+        camera: str | Camera | None = None,
         config: str | Path | BeesightConfig | None = None,
         log_dir: Path | None = None,
         print_status: bool = True,
+        write_logs: bool = True,
+        clock: Clock | None = None,
     ) -> None:
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
-        self.log_dir = log_dir or Path(self.cfg.companion.log_dir) / time.strftime(
-            "fly-%Y%m%d-%H%M%S"
-        )
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        self._setup_logging()
-        self.link = MavlinkLink(
-            connect, self.cfg.companion.link, tlog_path=self.log_dir / "companion.tlog"
-        )
+        self.log_dir: Path | None = None
+        self._log_handler: logging.Handler | None = None
+        if write_logs:
+            self.log_dir = log_dir or Path(self.cfg.companion.log_dir) / time.strftime(
+                "fly-%Y%m%d-%H%M%S"
+            )
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self._setup_logging()
+        if isinstance(connect, MavlinkLink):
+            self.link = connect
+        else:
+            self.link = MavlinkLink.open(
+                connect,
+                self.cfg.companion.link,
+                clock=clock,
+                tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
+            )
+        self.clock: Clock = self.link.clock or MonotonicClock()
         self.link.wait_heartbeat()
         self.link.request_streams()
-        self.camera_source = camera
-        self.camera: Camera | None = None
+        self.camera_source = camera if isinstance(camera, str) or camera is None else None
+        self.camera: Camera | None = None if isinstance(camera, str) else camera
         self.print_status = print_status
         self.loop: AvoidanceLoop | None = None
         self._stop = False
@@ -69,14 +87,15 @@ class Mission:
         root = logging.getLogger("beesight")
         root.addHandler(handler)
         root.setLevel(logging.INFO)
+        self._log_handler = handler
 
     @property
     def state(self):
         return self.link.state
 
     def _wait(self, what: str, cond: Callable[[], bool], timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        deadline = self.clock.now() + timeout_s
+        while self.clock.now() < deadline:
             self.link.heartbeat()
             self.link.poll(block_s=0.05)
             if cond():
@@ -93,27 +112,29 @@ class Mission:
         result = self.link.set_mode(name)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise MissionError(f"set mode {name}: refused (MAV_RESULT {result})")
+        self.link.request_heartbeat()
         self._wait(f"mode {name}", lambda: self.state.mode == name, timeout_s)
 
     def _prestream_for_offboard(self) -> None:
         """PX4 enters OFFBOARD only with setpoints already streaming (> 2 Hz for > 1 s)."""
-        t_end = time.monotonic() + 1.3
-        while time.monotonic() < t_end:
-            self.link.send_velocity(VelocitySetpoint.stop(time.monotonic()))
+        t_end = self.clock.now() + 1.3
+        while self.clock.now() < t_end:
+            self.link.send_velocity(VelocitySetpoint.stop(self.clock.now()))
             self.link.poll(block_s=0.1)
 
     def arm(self, timeout_s: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout_s
+        deadline = self.clock.now() + timeout_s
         while True:
             result = self.link.command_ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 break
-            if time.monotonic() > deadline:
+            if self.clock.now() > deadline:
                 raise MissionError(
                     f"arm: refused (MAV_RESULT {result}); last messages: "
                     f"{self.state.statustexts[-3:]}"
                 )
-            time.sleep(0.5)
+            self.clock.sleep(0.5)
+        self.link.request_heartbeat()
         self._wait("armed", lambda: self.state.armed, 5.0)
 
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
@@ -131,20 +152,30 @@ class Mission:
         seconds: float | None = None,
         until: Callable[[], bool] | None = None,
         record: Path | None = None,
+        listeners: tuple[FrameListener, ...] = (),
+        controller=None,
     ) -> ExitReason:
-        """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints)."""
-        if self.camera_source is None:
-            raise MissionError("avoid: no camera source given")
+        """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints); ``listeners`` see
+        every processed frame; ``controller`` replaces the configured control stage."""
         if self.camera is None:
-            self.camera = open_camera(self.camera_source)
+            if self.camera_source is None:
+                raise MissionError("avoid: no camera source given")
+            self.camera = open_camera(self.camera_source, self.clock)
         self.loop = AvoidanceLoop(
             self.cfg,
             self.link,
             self.camera,
             self.log_dir,
+            clock=self.clock,
             print_status=self.print_status,
             record_path=record,
+            listeners=listeners,
+            controller=controller,
         )
+        if threading.current_thread() is not threading.main_thread():
+            reason = self.loop.run(seconds, until)  # signals reach the main thread only
+            self.last_summary = self.loop.summary(reason)
+            return reason
         previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
         def on_signal(signum, _frame):
@@ -177,6 +208,10 @@ class Mission:
         if self.camera is not None:
             self.camera.close()
         self.link.close()
+        if self._log_handler is not None:
+            logging.getLogger("beesight").removeHandler(self._log_handler)
+            self._log_handler.close()
+            self._log_handler = None
 
     def __enter__(self) -> Mission:
         return self

@@ -8,7 +8,7 @@ from typing import Protocol
 from control.compiled import CompiledModel
 from control.config import ControlConfig
 from control.features import feature_vector
-from control.model import FuzzyModel, load_model
+from control.model import FuzzyModel, load_model, model_path
 from control.shaping import (
     FrontalBrake,
     altitude_down_m_s,
@@ -29,7 +29,26 @@ class FuzzyEvaluator(Protocol):
     def evaluate(self, values: tuple[float, ...]) -> FuzzyOutput: ...
 
 
+_COMPILED: dict[tuple, CompiledModel] = {}  # compiled surfaces are read-only once built
+
+
 def build_evaluator(cfg: ControlConfig, model: FuzzyModel | None = None) -> FuzzyEvaluator:
+    """The configured evaluator. A compiled model file is compiled once per process (keyed
+    by its path, modification time and the compile settings): a second flight, a re-engaged
+    loop or a SITL calibration pass then costs nothing (~1 s each otherwise)."""
+    if model is None and cfg.evaluation == "compiled":
+        path = model_path(cfg.model)
+        try:
+            key = (str(path.resolve()), path.stat().st_mtime_ns, cfg.cruise_speed)
+        except OSError:
+            key = None  # load_model below names the missing file
+        if key is not None:
+            key += (cfg.compile_max_nodes,)
+            if key not in _COMPILED:
+                _COMPILED[key] = CompiledModel(
+                    load_model(cfg.model), cfg.cruise_speed, max_nodes=cfg.compile_max_nodes
+                )
+            return _COMPILED[key]
     model = model if model is not None else load_model(cfg.model)
     if cfg.evaluation == "exact":
         from control.exact import ExactModel  # scikit-fuzzy's control API: networkx, ~40 MB

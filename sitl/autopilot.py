@@ -304,6 +304,10 @@ class SimAutopilot:
         self.counters["setpoint_accepted"] += 1
 
     # ----------------------------------------------------------------- flight logic
+    def update_target(self) -> None:
+        """Hand the vehicle what it flies now (after messages changed it between ticks)."""
+        self.vehicle.target = self._flight_target(self.vehicle.state)
+
     def tick(self) -> None:
         """Run the flight logic at the vehicle's current time and queue due telemetry."""
         s = self.vehicle.state

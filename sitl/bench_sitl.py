@@ -108,8 +108,8 @@ def run(cfg: SimulationConfig, seconds: float = 30.0) -> None:
     print(f"{'lockstep flight, one core':<30}{flight.real_time_factor:>11.1f}x")
     print(
         f"  ms per simulated s: render {flight.render_ms:.1f}, vision + control "
-        f"{flight.vision_control_ms:.1f}, physics + autopilot {flight.physics_ms:.1f}, "
-        f"checks + logging {flight.other_ms:.1f}"
+        f"{flight.vision_control_ms:.1f}, physics + autopilot (with its MAVLink) "
+        f"{flight.physics_ms:.1f}, companion link + loop, checks, logging {flight.other_ms:.1f}"
     )
 
 
@@ -141,11 +141,12 @@ def _flight(world, cfg, seconds: float) -> FlightTiming:
     result = flight.run()
     flown_s = result.metrics.flight_time_s
     ms = {k: 1e3 * v / flown_s for k, v in flight.stage_wall_s.items()}
+    ms["vision_control"] = sum(f.process_ms for f in result.frames) / flown_s
     total_ms = 1e3 / result.metrics.real_time_factor
     return FlightTiming(
         result.metrics.real_time_factor,
         ms["render"],
         ms["vision_control"],
         ms["physics_autopilot"],
-        total_ms - sum(ms.values()),
+        total_ms - ms["render"] - ms["vision_control"] - ms["physics_autopilot"],
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from companion.config import BeesightConfig, load_config
 from vision.errors import ConfigError
@@ -49,6 +50,14 @@ class SitlConfig(Section):
     mavlink_tcp: str = setting("tcpin:127.0.0.1:5760", help="'' to disable")
     signing_key_file: str = setting("", help="MAVLink 2 signing key file; '' = none")
     require_signing: bool = setting(False, help="reject unsigned and wrong-key messages")
+    compute_latency: Literal["measured", "fixed", "off"] = setting(
+        "measured",
+        help="lockstep: charge the companion's per-frame compute to simulated time (measured"
+        " on this machine before the flight), a fixed latency, or nothing",
+    )
+    compute_latency_ms: float = setting(
+        50.0, ge=0.0, le=2000.0, help="frame-to-setpoint latency for compute_latency = fixed"
+    )
     camera: SimCameraConfig = setting(SimCameraConfig())
     wind: WindConfig = setting(WindConfig())
 

@@ -1,10 +1,14 @@
-"""The simulated autopilot's MAVLink endpoints: real UDP and TCP sockets, a .tlog of all
-traffic, and counting of everything malformed or hostile.
+"""The simulated autopilot's MAVLink endpoints: real UDP and TCP sockets, or an in-memory
+pipe for the lockstep SITL, a .tlog of all traffic, and counting of everything malformed or
+hostile.
 
 Connection strings as pymavlink's: ``udpin:127.0.0.1:14550`` (a UDP server: every peer that
 has sent a valid MAVLink packet in the last 10 s gets the telemetry; garbage never makes a
 peer, and a dead peer never blocks the others), ``tcpin:127.0.0.1:5760`` (one client at a
 time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS). Loopback by default.
+A :class:`~companion.transport.MemoryTransport` end given instead of a URL is served the same
+way (each write of the companion is one datagram). Every packet sent advances that
+endpoint's MAVLink sequence number.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import Path
 from companion.mavlink import mavlink, mavutil
 from companion.signing import SigningClock, enable_signing, load_key
 from companion.tlog import TlogWriter
+from companion.transport import MemoryTransport
 from sitl.autopilot import SimAutopilot
 
 log = logging.getLogger("beesight.sitl.mavlink")
@@ -31,6 +36,55 @@ def _reset_buffer(parser) -> None:
     parser.buf_index = 0
     parser.expected_length = mavlink.HEADER_LEN_V1 + 2
     parser.have_prefix_error = False
+
+
+def _parse_datagram(parser, data: bytes) -> list:
+    """The messages of one whole datagram; unknown ids and garbage as one BAD_DATA."""
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception as exc:  # pymavlink raises on some malformed frames
+        msgs = [mavlink.MAVLink_bad_data(data, str(exc))]
+    _reset_buffer(parser)  # a datagram is whole: never carry a fragment to the next
+    return msgs
+
+
+def _is_good(m) -> bool:
+    # unknown message ids pass pymavlink's checks unverified (no CRC extra): not a peer
+    return m.get_type() != "BAD_DATA" and not m.get_type().startswith("UNKNOWN")
+
+
+class MemoryLink:
+    """The autopilot's end of an in-memory pipe to the companion (lockstep SITL)."""
+
+    def __init__(
+        self, end: MemoryTransport, system_id: int, component_id: int, configure_parser
+    ) -> None:
+        self.end = end
+        self.address = "memory"
+        self.mav = mavlink.MAVLink(None, system_id, component_id)
+        self._parser = mavlink.MAVLink(None, 0, 0)
+        self._parser.robust_parsing = True
+        configure_parser(self._parser)
+        self._pending: list = []
+
+    def recv_msg(self):
+        while not self._pending:
+            data = self.end.read_datagram()
+            if not data:
+                return None
+            msgs = _parse_datagram(self._parser, data)
+            self._pending.extend(m for m in msgs if _is_good(m))
+            bad = [str(getattr(m, "reason", "")) for m in msgs if not _is_good(m)]
+            if bad or not msgs:
+                reason = next((r for r in bad if "signature" in r), "not MAVLink")
+                self._pending.append(mavlink.MAVLink_bad_data(data[:64], reason))
+        return self._pending.pop(0)
+
+    def write(self, packet: bytes) -> None:
+        self.end.write(packet)
+
+    def close(self) -> None:
+        self.end.close()
 
 
 class UdpServerLink:
@@ -70,24 +124,13 @@ class UdpServerLink:
                 parser = mavlink.MAVLink(None, 0, 0)
                 parser.robust_parsing = True
                 self.configure_parser(parser)
-            try:
-                msgs = parser.parse_buffer(data) or []
-            except Exception as exc:  # pymavlink raises on some malformed frames
-                msgs = [mavlink.MAVLink_bad_data(data, str(exc))]
-            _reset_buffer(parser)  # a datagram is whole: never carry a fragment to the next
-            # unknown message ids pass pymavlink's checks unverified (no CRC extra): not a peer
-            good = [
-                m
-                for m in msgs
-                if m.get_type() != "BAD_DATA" and not m.get_type().startswith("UNKNOWN")
-            ]
+            msgs = _parse_datagram(parser, data)
+            good = [m for m in msgs if _is_good(m)]
             if good:
                 self._parsers[addr] = parser
                 self._alive[addr] = time.monotonic()
                 self._pending.extend(good)
-            bad = [
-                m for m in msgs if m.get_type() == "BAD_DATA" or m.get_type().startswith("UNKNOWN")
-            ]
+            bad = [m for m in msgs if not _is_good(m)]
             if bad or not msgs:  # one BAD_DATA per datagram, whatever pymavlink split it into
                 reasons = [str(getattr(m, "reason", "")) for m in bad]
                 reason = next((r for r in reasons if "signature" in r), "not MAVLink")
@@ -109,8 +152,12 @@ class UdpServerLink:
         self.sock.close()
 
 
-def open_link(url: str, system_id: int, component_id: int, configure_parser=lambda mav: None):
+def open_link(
+    url: str | MemoryTransport, system_id: int, component_id: int, configure_parser=lambda mav: None
+):
     """``configure_parser(mav)`` is applied to every per-peer parser (signing)."""
+    if isinstance(url, MemoryTransport):
+        return MemoryLink(url, system_id, component_id, configure_parser)
     if url.startswith("udpin:"):
         host, port = url[len("udpin:") :].rsplit(":", 1)
         return UdpServerLink(host, int(port), system_id, component_id, configure_parser)
@@ -125,7 +172,7 @@ class MavlinkServer:
     def __init__(
         self,
         autopilot: SimAutopilot,
-        urls: list[str],
+        urls: list[str | MemoryTransport],
         tlog_path: Path | None = None,
         signing_key_file: str = "",
         require_signing: bool = False,
@@ -188,6 +235,7 @@ class MavlinkServer:
             packet = b""
             for conn in self.links:
                 packet = msg.pack(conn.mav)
+                conn.mav.seq = (conn.mav.seq + 1) % 256  # as MAVLink.send does
                 try:
                     conn.write(packet)
                 except OSError as exc:

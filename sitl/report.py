@@ -56,12 +56,9 @@ def _speed_plot(result: FlightResult, path: Path) -> None:
         vel = np.array([s.vel for s in result.samples])
         ax.plot(t, np.hypot(vel[:, 0], vel[:, 1]), label="ground speed")
     ft = [f.t_s for f in result.frames]
-    ax.plot(
-        ft, [f.decision.setpoint.forward_m_s for f in result.frames], "--", label="forward command"
-    )
-    ax.plot(
-        ft, [f.decision.setpoint.right_m_s for f in result.frames], ":", label="sidestep command"
-    )
+    sent = [f.sent for f in result.frames]  # what the companion sent (gaps: it was silent)
+    ax.plot(ft, [sp.forward_m_s if sp else np.nan for sp in sent], "--", label="forward setpoint")
+    ax.plot(ft, [sp.right_m_s if sp else np.nan for sp in sent], ":", label="sidestep setpoint")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("m/s")
     ax.grid(True, lw=0.3)
@@ -70,6 +67,37 @@ def _speed_plot(result: FlightResult, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _companion_plot(result: FlightResult, path: Path) -> None:
+    """The companion's failsafe state and frame-to-setpoint latency per frame."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 3.6), dpi=110, sharex=True)
+    t = [f.t_s for f in result.frames]
+    states = sorted({f.reason for f in result.frames})
+    a1.scatter(t, [states.index(f.reason) for f in result.frames], s=4)
+    a1.set_yticks(range(len(states)), states, fontsize=7)
+    a1.set_title("companion: failsafe state and frame-to-setpoint latency", fontsize=9)
+    a1.grid(True, lw=0.3)
+    lat = [f.latency_ms if f.latency_ms is not None else np.nan for f in result.frames]
+    a2.plot(t, lat, ".", ms=3)
+    a2.set_ylabel("latency (ms)")
+    a2.set_xlabel("time (s)")
+    a2.grid(True, lw=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _companion_rows(companion: dict) -> str:
+    flat = {}
+    for k, v in companion.items():
+        if isinstance(v, dict):
+            flat.update({f"{k}.{kk}": vv for kk, vv in v.items()})
+        else:
+            flat[k] = v
+    return "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>" for k, v in flat.items()
+    )
 
 
 def _flow_plot(result: FlightResult, path: Path) -> None:
@@ -101,12 +129,11 @@ def write_report(
     _path_plot(world, result, out / "path.png")
     _speed_plot(result, out / "speed.png")
     _flow_plot(result, out / "flow.png")
-    images = ["path.png", "speed.png", "flow.png"]
+    _companion_plot(result, out / "companion.png")
+    images = ["path.png", "speed.png", "flow.png", "companion.png"]
     snap = result.snapshot
     if snap is not None:
-        img = draw_flow(
-            snap["image"], snap["field"], regions, snap["rf"], arrow_scale_s=snap["rf"].dt_s * 3
-        )
+        img = draw_flow(snap.image, snap.field, regions, snap.rf, arrow_scale_s=snap.rf.dt_s * 3)
         cv2.imwrite(
             str(out / "flow_frame.png"),
             cv2.resize(img, (img.shape[1] * 2, img.shape[0] * 2), interpolation=cv2.INTER_NEAREST),
@@ -126,7 +153,10 @@ def write_report(
 <style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse}}
 td{{border:1px solid #ccc;padding:2px 8px;font-size:13px}} figure{{display:inline-block;
 margin:8px;vertical-align:top}} img{{max-width:640px}}</style></head><body>
-<h1>{html.escape(title)}</h1><table>{rows}</table>{video}{figs}
-<p>Files: config.toml, metrics.json, trajectory.csv, frames.csv, sim.tlog</p></body></html>"""
+<h1>{html.escape(title)}</h1><table>{rows}</table>
+<h2>What the companion knew</h2><table>{_companion_rows(result.companion)}</table>{video}{figs}
+<p>Files: config.toml, metrics.json, trajectory.csv (truth), and the companion's own logs as on
+a board: frames.csv, timing.csv, summary.json, companion.tlog, companion.log; sim.tlog (the
+autopilot's side)</p></body></html>"""
     (out / "report.html").write_text(page)
     return out / "report.html"

@@ -3,10 +3,14 @@ time (optionally scaled) or lockstep (as fast as the CPU allows)."""
 
 from __future__ import annotations
 
+import csv
+import enum
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,19 +42,62 @@ def build_vehicle(world: World, cfg: SimulationConfig) -> SimVehicle:
 
 
 VEHICLE_RADIUS_M = 0.25
+CHECK_PERIOD_S = 0.05  # collision and goal checks (5 cm at 1 m/s; walls are 20 cm thick)
+SAMPLE_PERIOD_S = 0.1  # trajectory samples
+
+
+class FlightEnd(enum.Enum):
+    GOAL_REACHED = "goal_reached"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    TAKEOFF_FAILED = "takeoff_failed"
+    BLOCKED = "blocked"  # held short of a surface ahead: it will not move on
+    COMPANION_ENDED = "companion_ended"  # the companion's loop stopped (its exit reason says why)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The true vehicle state at ``t_s`` (NED, m and m/s) and its clearance to the world."""
+
+    t_s: float
+    pos: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    yaw: float
+    clearance_m: float
+
+
+@dataclass(frozen=True)
+class Collision:
+    t_s: float
+    label: str
+    position_ned_m: tuple[float, float, float]
+
+
+FrameSink = Callable[[np.ndarray, float, object], None]  # (BGR image, t_s, vehicle state)
 
 
 class SitlRunner:
-    """``camera_port``: publish the virtual camera as MJPEG on http://127.0.0.1:PORT/stream.mjpg
-    (None: no camera; 0: any free port)."""
+    """World + vehicle + simulated autopilot, stepped one autopilot period at a time, served
+    over MAVLink on the given endpoints (sockets, or in-memory ends for the lockstep SITL).
+
+    ``camera_port``: publish the virtual camera as MJPEG on http://127.0.0.1:PORT/stream.mjpg
+    (None: no MJPEG; 0: any free port). ``frame_sink(image, t_s, state)`` also receives every
+    rendered frame (the lockstep SITL's virtual camera). ``stop_at_collision`` ends the run
+    (``end``) at the first collision; otherwise collisions are logged and it flies on.
+    ``on_goal`` is called once when the vehicle reaches the world's goal."""
 
     def __init__(
         self,
         world: World,
         cfg: SimulationConfig,
         tlog_path: Path | None = None,
-        urls: list[str] | None = None,
+        urls: list | None = None,
         camera_port: int | None = None,
+        frame_sink: FrameSink | None = None,
+        stop_at_collision: bool = False,
+        on_goal: Callable[[], None] | None = None,
+        max_samples: int | None = None,
+        with_camera: bool = False,
     ) -> None:
         self.world = world
         self.cfg = cfg
@@ -64,58 +111,103 @@ class SitlRunner:
         self.tick_s = 1.0 / cfg.sitl.autopilot_hz
         self.geometry = WorldGeometry(world)
         self.min_clearance_m = math.inf
-        self.collisions: list[dict] = []
-        self.trajectory: list[tuple] = []
+        self.collisions: list[Collision] = []
+        self.samples: deque[Sample] = deque(maxlen=max_samples)
+        self.stop_at_collision = stop_at_collision
+        self.on_goal = on_goal
+        self.end: FlightEnd | None = None
+        self.goal_reached_s: float | None = None
         self._next_sample_s = 0.0
+        self._next_check_s = 0.0
+        self._next_tick_s = self.tick_s
         self.camera = self.mjpeg = None
+        self.frame_sink = frame_sink
         self._next_frame_s = 0.0
-        if camera_port is not None:
+        self.frames_published = 0
+        # wall seconds per stage (bench sitl prints them)
+        self.stage_wall_s = {"render": 0.0, "physics_autopilot": 0.0, "checks": 0.0}
+        if camera_port is not None or frame_sink is not None or with_camera:
             self.camera = VirtualCamera(
                 world, cfg.camera, cfg.sitl.camera, np.random.default_rng([cfg.sitl.seed, 2])
             )
+        if camera_port is not None:
             self.mjpeg = MjpegServer("127.0.0.1", camera_port)
-            self.frames_published = 0
 
     @property
     def camera_url(self) -> str | None:
         return self.mjpeg.url if self.mjpeg else None
 
+    @property
+    def time_s(self) -> float:
+        return self.vehicle.time_s
+
     def step(self) -> None:
-        """One autopilot period: read sockets, fly, run the logic, send."""
-        self.server.poll()
-        s = self.vehicle.advance(self.vehicle.time_s + self.tick_s)
+        """One physics step. Incoming MAVLink is read before every step, as ArduCopter reads
+        it at 400 Hz (``GCS::update_receive`` in its scheduler table), and a new target is
+        flown from the next flight-controller update; the autopilot's logic and telemetry
+        run every autopilot period (``[sitl] autopilot_hz``), then the checks, samples and
+        the camera when due."""
+        stage = self.stage_wall_s
+        w0 = time.perf_counter()
+        if self.server.poll():
+            self.autopilot.update_target()
+        vehicle = self.vehicle
+        s = vehicle.advance(vehicle.time_s + vehicle.dt_s)
+        if vehicle.time_s + 1e-9 < self._next_tick_s:
+            stage["physics_autopilot"] += time.perf_counter() - w0
+            return
+        self._next_tick_s += self.tick_s
         self.autopilot.tick()
         self.server.flush()
-        t = self.vehicle.time_s
-        if t + 1e-9 >= self._next_sample_s:
-            self._next_sample_s += 0.1
-            self.trajectory.append(
-                (
-                    round(t, 2),
-                    *(round(v, 3) for v in s.position_ned_m),
-                    *(round(v, 3) for v in s.velocity_ned_m_s),
-                )
-            )
-        if not s.on_ground:
-            d = self.geometry.distance_m(s.position_ned_m, t)
-            self.min_clearance_m = min(self.min_clearance_m, d)
-            if d < VEHICLE_RADIUS_M and (
-                not self.collisions or t - self.collisions[-1]["t_s"] > 1.0
-            ):
-                hit = self.geometry.nearest(s.position_ned_m, t)
-                self.collisions.append(
-                    {
-                        "t_s": round(t, 2),
-                        "with": hit.label,
-                        "position_ned_m": [round(v, 2) for v in s.position_ned_m],
-                    }
-                )
-                log.warning("collision with %s at t=%.2f s", hit.label, t)
+        w1 = time.perf_counter()
+        stage["physics_autopilot"] += w1 - w0
+        t = vehicle.time_s
+        if t + 1e-9 >= self._next_check_s:
+            self._next_check_s += CHECK_PERIOD_S
+            self._check(s, t)
+            stage["checks"] += time.perf_counter() - w1
         if self.camera is not None and t + 1e-9 >= self._next_frame_s:
+            w2 = time.perf_counter()
             self._next_frame_s += 1.0 / self.cfg.camera.fps
             img = self.camera.render(s.position_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, t).bgr
-            self.mjpeg.publish(img, t)
+            if self.mjpeg is not None:
+                self.mjpeg.publish(img, t)
             self.frames_published += 1
+            stage["render"] += time.perf_counter() - w2
+            if self.frame_sink is not None:
+                self.frame_sink(img, t, s)
+
+    def _check(self, s, t: float) -> None:
+        hit = self.geometry.nearest(s.position_ned_m, t)
+        if t + 1e-9 >= self._next_sample_s:
+            self._next_sample_s += SAMPLE_PERIOD_S
+            self.samples.append(
+                Sample(t, s.position_ned_m, s.velocity_ned_m_s, s.yaw_rad, hit.distance_m)
+            )
+        if s.on_ground:
+            return
+        self.min_clearance_m = min(self.min_clearance_m, hit.distance_m)
+        if hit.distance_m < VEHICLE_RADIUS_M and (
+            not self.collisions or t - self.collisions[-1].t_s > 1.0
+        ):
+            self.collisions.append(Collision(t, hit.label, s.position_ned_m))
+            log.warning("collision with %s at t=%.2f s", hit.label, t)
+            if self.stop_at_collision and self.end is None:
+                self.end = FlightEnd.COLLISION
+        goal = self.world.goal
+        if (
+            goal is not None
+            and self.goal_reached_s is None
+            and math.hypot(
+                s.position_ned_m[0] - goal.center_ne_m[0], s.position_ned_m[1] - goal.center_ne_m[1]
+            )
+            < goal.radius_m
+        ):
+            self.goal_reached_s = t
+            if self.end is None:
+                self.end = FlightEnd.GOAL_REACHED
+            if self.on_goal is not None:
+                self.on_goal()
 
     def run(
         self,
@@ -139,18 +231,23 @@ class SitlRunner:
                     continue
             self.step()
 
-    def write_trajectory(self, path: Path) -> None:
-        with open(path, "w") as fh:
-            fh.write("t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s\n")
-            for row in self.trajectory:
-                fh.write(",".join(str(v) for v in row) + "\n")
+    def write_trajectory(self, path: Path, t0_s: float = 0.0) -> None:
+        write_trajectory(path, [s for s in self.samples if s.t_s >= t0_s - 1e-9], t0_s)
 
     def summary(self) -> dict:
         s = self.vehicle.state
         return {
             "world": self.world.name,
             "time_s": round(self.vehicle.time_s, 3),
-            "collisions": self.collisions,
+            "collisions": [
+                {
+                    "t_s": round(c.t_s, 2),
+                    "with": c.label,
+                    "position_ned_m": [round(v, 2) for v in c.position_ned_m],
+                }
+                for c in self.collisions
+            ],
+            "goal_reached_s": self.goal_reached_s,
             "min_clearance_m": (
                 round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
             ),
@@ -164,3 +261,33 @@ class SitlRunner:
         if self.mjpeg is not None:
             self.mjpeg.close()
             self.camera.release()
+
+
+TRAJECTORY_COLUMNS = (
+    "t_s",
+    "north_m",
+    "east_m",
+    "down_m",
+    "vn_m_s",
+    "ve_m_s",
+    "vd_m_s",
+    "yaw_rad",
+    "clearance_m",
+)
+
+
+def write_trajectory(path: Path, samples, t0_s: float = 0.0) -> None:
+    """Samples as CSV, times from ``t0_s``."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRAJECTORY_COLUMNS)
+        for s in samples:
+            w.writerow(
+                [
+                    f"{s.t_s - t0_s:.2f}",
+                    *(f"{v:.3f}" for v in s.pos),
+                    *(f"{v:.3f}" for v in s.vel),
+                    f"{s.yaw:.4f}",
+                    f"{s.clearance_m:.3f}",
+                ]
+            )

@@ -75,7 +75,7 @@ def run_sim(
         cfg,
         world,
         duration_s,
-        tlog_path=out / "sim.tlog",
+        out=out,
         video_path=(out / "camera.mp4") if video else None,
         progress=progress,
     )

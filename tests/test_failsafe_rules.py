@@ -60,14 +60,38 @@ def test_pilot_takeover_locks_out_unless_reengage():
     assert again.update(True, False) and not again.locked_out
 
 
-def test_derotation_gets_the_mean_rates_since_the_last_frame():
+def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
     from companion.link import AutopilotState
     from vision.types import BodyRates
 
     st = AutopilotState()
-    assert st.take_mean_rates() is None
-    for p in (0.0, 0.2, 0.4):  # three ATTITUDE messages between two frames
-        st.add_rates(BodyRates(p, -p, 0.1))
-    mean = st.take_mean_rates()
-    assert (mean.roll_rad_s, mean.pitch_rad_s) == pytest.approx((0.2, -0.2))
-    assert st.take_mean_rates() == st.rates, "none since: the latest"
+    assert st.mean_rates(0.0, 0.1) is None, "no ATTITUDE yet"
+    # ATTITUDE at 50 Hz: roll rate 0 until t = 0.10 s, then a step to 1 rad/s
+    for k in range(16):
+        t = 0.02 * k
+        st.add_rates(t, BodyRates(1.0 if t > 0.1 + 1e-9 else 0.0, 0.0, 0.1))
+    before = st.mean_rates(0.0, 0.1)
+    after = st.mean_rates(0.2, 0.3)
+    across = st.mean_rates(0.1, 0.2)
+    assert before.roll_rad_s == pytest.approx(0.0)
+    assert after.roll_rad_s == pytest.approx(1.0)
+    # linear between samples: 0 at 0.10, 1 at 0.12 -> the mean over [0.1, 0.2] is 0.9
+    assert across.roll_rad_s == pytest.approx(0.9)
+    assert across.yaw_rad_s == pytest.approx(0.1)
+    assert st.mean_rates(0.5, 0.6).roll_rad_s == pytest.approx(1.0), "held past the last"
+
+
+def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
+    from companion.link import AutopilotState, BootTime
+    from vision.types import BodyRates
+
+    st = AutopilotState()
+    st.add_rates(100.0, BodyRates(1.0, 0.0, 0.0))
+    st.add_rates(0.5, BodyRates(0.0, 0.0, 0.0))  # boot time went back: a reboot
+    assert len(st.rate_history) == 1
+    bt = BootTime()
+    bt.observe(10.0, 1010.004)
+    bt.observe(10.02, 1010.021)  # less delayed: the offset follows the smallest
+    assert bt.to_boot_s(1010.1) == pytest.approx(10.1 - 0.001)
+    bt.observe(0.1, 1020.2)  # rebooted
+    assert bt.reboots == 1 and bt.to_boot_s(1020.3) == pytest.approx(0.2)

@@ -222,7 +222,7 @@ def test_companion_link_ignores_foreign_ids_and_survives_garbage():
     from sitl.ports import free_port
 
     port = free_port()
-    link = MavlinkLink(f"udpin:127.0.0.1:{port}", LinkConfig())
+    link = MavlinkLink.open(f"udpin:127.0.0.1:{port}", LinkConfig())
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other = mavlink.MAVLink(None, 7, 1)  # not the configured autopilot (system 1)
     tx.sendto(other.heartbeat_encode(2, 3, 0x81, 4, 4).pack(other), ("127.0.0.1", port))

@@ -61,7 +61,7 @@ def signed_sitl(tmp_path):
 
 def _link(udp, key_file, tmp_path):
     cfg = LinkConfig(signing_key_file=str(key_file) if key_file else "", connect_timeout_s=3.0)
-    return MavlinkLink(f"udpout:127.0.0.1:{udp}", cfg)
+    return MavlinkLink.open(f"udpout:127.0.0.1:{udp}", cfg)
 
 
 def test_the_autopilot_obeys_only_signed_messages(signed_sitl, tmp_path):
