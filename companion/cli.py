@@ -159,12 +159,18 @@ def _sitl(args: argparse.Namespace) -> int:
         if u
     ]
     urls += args.udpout or []
+    def at_goal() -> None:
+        print(f"beesight sitl: goal reached at t={runner.vehicle.time_s:.2f} s", flush=True)
+        if args.at_goal == "loiter":
+            runner.take_over("LOITER", "goal reached")
+
     runner = SitlRunner(
         world,
         cfg,
         out / "sitl.tlog",
         urls,
         camera_port=None if args.camera_port < 0 else args.camera_port,
+        on_goal=at_goal,
     )
     stop = {"flag": False}
 
@@ -406,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
         " physics for a real ArduCopter SITL over its JSON interface",
     )
     st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
+    st.add_argument(
+        "--at-goal",
+        choices=["continue", "loiter"],
+        default="continue",
+        help="at the world's goal: fly on (default), or take over as a safety pilot would"
+        " and switch to LOITER (the companion sees the pilot take over and stops)",
+    )
     st.add_argument(
         "--camera-port",
         type=int,

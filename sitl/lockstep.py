@@ -50,11 +50,13 @@ class SimClock:
 
     def wait(self, timeout_s: float, ready: Callable[[], bool] | None = None) -> None:
         """Step the simulation until ``ready()`` or ``timeout_s`` of simulated time."""
-        deadline = self.runner.time_s + timeout_s
-        while self.runner.time_s + 1e-9 < deadline:
+        runner = self.runner
+        dynamics = runner.vehicle.dynamics
+        deadline = dynamics.time_s + timeout_s - 1e-9
+        while dynamics.time_s < deadline:
             if ready is not None and ready():
                 return
-            self.runner.step()
+            runner.step()
 
     def sleep(self, seconds: float) -> None:
         self.wait(seconds)

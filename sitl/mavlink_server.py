@@ -80,6 +80,11 @@ class MemoryLink:
                 self._pending.append(mavlink.MAVLink_bad_data(data[:64], reason))
         return self._pending.pop(0)
 
+    @property
+    def idle(self) -> bool:
+        """Nothing to read (checked before every physics step, so it is cheap)."""
+        return not self._pending and not self.end.pending
+
     def write(self, packet: bytes) -> None:
         self.end.write(packet)
 
@@ -202,6 +207,8 @@ class MavlinkServer:
         n = 0
         ap = self.autopilot
         for conn in self.links:
+            if getattr(conn, "idle", False):
+                continue
             for _ in range(1000):  # bounded: a flood cannot starve the simulation
                 try:
                     msg = conn.recv_msg()

@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -37,6 +38,8 @@ def sitl_command(
     """``beesight sitl`` on loopback ports, for a child process."""
     cmd = CLI + [
         "sitl",
+        "--at-goal",
+        "loiter",
         "--world",
         world,
         "--udp",
@@ -94,7 +97,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     )
     try:
         sitl.stdout.readline()
-        fly = subprocess.run(
+        fly = subprocess.Popen(
             fly_command(
                 f"udpout:127.0.0.1:{udp}",
                 f"http://127.0.0.1:{cam}/stream.mjpg",
@@ -104,11 +107,20 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
                 takeoff_m=cfg.control.altitude.target_height_m,
             ),
             env=env,
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
             text=True,
-            timeout=duration_s + 180,
         )
-        (out / "fly" / "console.txt").write_text(fly.stdout + fly.stderr)
+        # at the goal the SITL takes over (LOITER), as a safety pilot would at the end of the
+        # range; the companion sees it and stops commanding, then is asked to end (SIGINT)
+        watcher = threading.Thread(target=_end_at_goal, args=(sitl, fly), daemon=True)
+        watcher.start()
+        try:
+            console, _ = fly.communicate(timeout=duration_s + 180)
+        except subprocess.TimeoutExpired:
+            fly.kill()
+            console, _ = fly.communicate()
+        (out / "fly" / "console.txt").write_text(console)
     finally:
         sitl.send_signal(signal.SIGINT)
         sitl.wait(timeout=30)
@@ -122,6 +134,13 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     return out, metrics
 
 
+def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
+    for line in sitl.stdout:
+        if "goal reached" in line and fly.poll() is None:
+            time.sleep(0.5)  # let the companion see the mode change and stop by itself
+            fly.send_signal(signal.SIGINT)
+
+
 def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> dict:
     airborne = [r for r in traj if -r["down_m"] > 0.3]
     speed = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in airborne]
@@ -131,10 +150,11 @@ def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> 
         g = world.goal.center_ne_m
         d0 = math.hypot(g[0] - airborne[0]["north_m"], g[1] - airborne[0]["east_m"])
         dists = [math.hypot(g[0] - r["north_m"], g[1] - r["east_m"]) for r in airborne]
-        goal_reached = min(dists) < world.goal.radius_m
+        goal_reached = sitl_summary.get("goal_reached_s") is not None
         progress = 1.0 if goal_reached else max(0.0, 1.0 - dists[-1] / d0)
     return {
-        "exit_reason": fly_summary["exit_reason"],
+        "exit_reason": "goal_reached" if goal_reached else fly_summary["exit_reason"],
+        "companion_exit_reason": fly_summary["exit_reason"],
         "collided": bool(sitl_summary["collisions"]),
         "collisions": sitl_summary["collisions"],
         "min_clearance_m": sitl_summary["min_clearance_m"],

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.autopilot import SimAutopilot
+from sitl.autopilot import COPTER_MODES, SimAutopilot
 from sitl.camera import VirtualCamera
 from sitl.config import SimulationConfig
 from sitl.geometry import WorldGeometry
@@ -152,10 +152,12 @@ class SitlRunner:
         if self.server.poll():
             self.autopilot.update_target()
         vehicle = self.vehicle
-        s = vehicle.advance(vehicle.time_s + vehicle.dt_s)
-        if vehicle.time_s + 1e-9 < self._next_tick_s:
+        vehicle.step()
+        t = vehicle.time_s
+        if t + 1e-9 < self._next_tick_s:
             stage["physics_autopilot"] += time.perf_counter() - w0
             return
+        s = vehicle.advance(t)  # the full truth state, once per autopilot period
         self._next_tick_s += self.tick_s
         self.autopilot.tick()
         self.server.flush()
@@ -176,6 +178,12 @@ class SitlRunner:
             stage["render"] += time.perf_counter() - w2
             if self.frame_sink is not None:
                 self.frame_sink(img, t, s)
+
+    def take_over(self, mode: str, why: str) -> None:
+        """Switch the autopilot's mode as a safety pilot would (the end of a test range)."""
+        self.autopilot.set_mode(COPTER_MODES[mode])
+        self.autopilot.statustext(f"SITL: {why}, {mode}")
+        log.info("%s: autopilot switched to %s", why, mode)
 
     def _check(self, s, t: float) -> None:
         hit = self.geometry.nearest(s.position_ned_m, t)

@@ -1,4 +1,10 @@
-"""The paper's results as SITL flight tests: each flies for real, in lockstep (deterministic)."""
+"""The paper's results as SITL flight tests: each flies the companion's own loop for real, in
+lockstep (deterministic).
+
+Each frame's setpoint leaves a fixed 20 ms after the frame (a board's frame-to-setpoint
+latency: ~10 ms of vision + control on a Raspberry Pi 4 class CPU, plus the camera's delivery
+and the serial link), not the compute time measured on the machine running the tests, so a
+test's outcome does not depend on how fast that machine is."""
 
 import dataclasses
 
@@ -12,8 +18,15 @@ from sitl.world import Start
 from sitl.world_file import load_world
 
 
+BOARD_LATENCY_MS = 20.0
+
+
 def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0, frontal=False):
     cfg = configure(None, world_name, model, None, seed)
+    sitl = dataclasses.replace(
+        cfg.sitl, compute_latency="fixed", compute_latency_ms=BOARD_LATENCY_MS
+    )
+    cfg = dataclasses.replace(cfg, sitl=sitl)
     if frontal:
         control = dataclasses.replace(cfg.control, frontal=FrontalConfig(enabled=True))
         cfg = dataclasses.replace(cfg, control=control)
@@ -84,6 +97,10 @@ def test_turn_at_threshold_stops_short_of_the_wall_at_a_blind_corner():
 
 
 def test_center_flying_evades_the_moving_obstacles():
+    """Timing decides this world for the paper's models: the oncoming crate is nearly head-on,
+    which none of them reads (swept over fixed latencies 0-60 ms, center flying passes at
+    7.5-30 and 40 ms and hits the crate at 0-5, 35, 50, 60 ms). The frontal stage and
+    randomized timing are the subject of the issue "Never fly into what is ahead"."""
     r = fly("dynamic", "center_flying", duration_s=60.0)
     assert r.metrics.goal_reached and not r.metrics.collided, r.metrics
     assert r.metrics.min_clearance_m > 0.3, "passes the crate and the sliding wall with room"
