@@ -159,6 +159,7 @@ def _sitl(args: argparse.Namespace) -> int:
         if u
     ]
     urls += args.udpout or []
+
     def at_goal() -> None:
         print(f"beesight sitl: goal reached at t={runner.vehicle.time_s:.2f} s", flush=True)
         if args.at_goal == "loiter":

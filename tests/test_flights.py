@@ -17,7 +17,6 @@ from sitl.sim import configure
 from sitl.world import Start
 from sitl.world_file import load_world
 
-
 BOARD_LATENCY_MS = 20.0
 
 
