@@ -271,6 +271,18 @@ def _sim(args: argparse.Namespace) -> int:
     ):
         if k in metrics:
             print(f"  {k:<20} {metrics[k]}")
+    summary = out / "summary.json"
+    if not args.processes and summary.exists():
+        import json
+
+        c = json.loads(summary.read_text())
+        lat, link = c["compute_latency"], c["link"]
+        print(
+            f"  companion            latency {c['latency_ms_median']:.1f} ms (compute "
+            f"{lat['mode']}: {lat['measured_ms'] or 0:.2f} ms measured, {lat['charged_ms']:.1f}"
+            f" ms charged); link rx {link['rx_packets']} lost {link['rx_lost']}, tx "
+            f"{link['tx_packets']}; states {c['failsafe_frames']}"
+        )
     print(f"  report: {out / 'report.html'}")
     return 0
 

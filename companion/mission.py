@@ -42,6 +42,20 @@ class MissionError(BeesightError):
     """A mission step did not complete."""
 
 
+class _ClockFormatter(logging.Formatter):
+    """Log lines stamped by the mission's clock (Unix time on a board; in the lockstep SITL
+    the simulated time, on the same epoch as its .tlog files)."""
+
+    def __init__(self, clock: Callable[[], Clock | None]) -> None:
+        super().__init__("%(asctime)s %(levelname)s %(name)s: %(message)s")
+        self._clock = clock
+
+    def formatTime(self, record, datefmt=None):  # noqa: N802 - logging's name
+        clock = self._clock()
+        t = clock.unix_s() if clock is not None else record.created
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}"
+
+
 class Mission:
     def __init__(
         self,
@@ -54,6 +68,9 @@ class Mission:
         clock: Clock | None = None,
     ) -> None:
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
+        self.clock: Clock | None = clock or (
+            connect.clock if isinstance(connect, MavlinkLink) else None
+        )
         self.log_dir: Path | None = None
         self._log_handler: logging.Handler | None = None
         if write_logs:
@@ -71,7 +88,7 @@ class Mission:
                 clock=clock,
                 tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
             )
-        self.clock: Clock = self.link.clock or MonotonicClock()
+        self.clock = self.link.clock or MonotonicClock()
         self.link.wait_heartbeat()
         self.link.request_streams()
         self.camera_source = camera if isinstance(camera, str) or camera is None else None
@@ -82,8 +99,8 @@ class Mission:
         self.last_summary: dict | None = None
 
     def _setup_logging(self) -> None:
-        handler = logging.FileHandler(self.log_dir / "companion.log")
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        handler = logging.FileHandler(self.log_dir / "companion.log", mode="w")
+        handler.setFormatter(_ClockFormatter(lambda: self.clock))
         root = logging.getLogger("beesight")
         root.addHandler(handler)
         root.setLevel(logging.INFO)

@@ -137,7 +137,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
 def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
     for line in sitl.stdout:
         if "goal reached" in line and fly.poll() is None:
-            time.sleep(0.5)  # let the companion see the mode change and stop by itself
+            time.sleep(1.5)  # the companion sees the mode change (next heartbeat) and stops
             fly.send_signal(signal.SIGINT)
 
 
