@@ -306,9 +306,11 @@ class MavlinkLink:
         )
 
     def request_heartbeat(self) -> None:
-        """Ask for a HEARTBEAT now (MAV_CMD_REQUEST_MESSAGE, id 0; ArduPilot and PX4 answer
-        it), so an accepted mode change or arming is confirmed in one round trip rather
-        than at the next 1 Hz heartbeat. Not acknowledged-waited: the 1 Hz one still comes."""
+        """Ask for a HEARTBEAT now (MAV_CMD_REQUEST_MESSAGE, id 0), so an accepted mode change
+        or arming is confirmed in one round trip rather than at the next 1 Hz heartbeat.
+        ArduPilot maps it to MSG_HEARTBEAT (``GCS_MAVLINK::mavlink_id_to_ap_message_id``,
+        libraries/GCS_MAVLink/GCS_Common.cpp). Not waited for: where an autopilot ignores
+        it, the 1 Hz heartbeat still confirms."""
         self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HEARTBEAT)
 
     def request_streams(self) -> None:

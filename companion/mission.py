@@ -53,7 +53,8 @@ class _ClockFormatter(logging.Formatter):
     def formatTime(self, record, datefmt=None):  # noqa: N802 - logging's name
         clock = self._clock()
         t = clock.unix_s() if clock is not None else record.created
-        return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}"
+        # logging's own layout (local time, comma before the milliseconds)
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(t)) + f",{int(t * 1e3) % 1000:03d}"
 
 
 class Mission:

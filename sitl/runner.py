@@ -143,7 +143,8 @@ class SitlRunner:
 
     def step(self) -> None:
         """One physics step. Incoming MAVLink is read before every step, as ArduCopter reads
-        it at 400 Hz (``GCS::update_receive`` in its scheduler table), and a new target is
+        it at 400 Hz (ArduCopter/Copter.cpp, ``scheduler_tasks``:
+        ``SCHED_TASK_CLASS(GCS, ..., update_receive, 400, 180, 102)``), and a new target is
         flown from the next flight-controller update; the autopilot's logic and telemetry
         run every autopilot period (``[sitl] autopilot_hz``), then the checks, samples and
         the camera when due."""

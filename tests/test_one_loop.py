@@ -196,3 +196,43 @@ def test_rates_of_the_wrong_interval_fail_the_yaw_step_bound():
     leaves rotation in the flow at the step (measured: 2.3 of 3.2): the bound above fails."""
     t_step, events = _fly_yaw_step(window_shift_s=0.1)
     assert _worst_flow_after_step(t_step, events) > 0.2 * ROTATIONAL_FLOW
+
+
+def test_the_sitl_can_take_over_at_the_goal_and_the_companion_stops():
+    """``beesight sitl --at-goal loiter`` (used by ``sim --processes``): at the goal the SITL
+    switches the autopilot to LOITER as a safety pilot would; the companion sees the pilot
+    take over at the next heartbeat and stops commanding."""
+    from sitl.autopilot import COPTER_MODES
+    from sitl.world import Goal
+
+    cfg = _cfg("straight_corridor")
+    world = dataclasses.replace(
+        load_world("straight_corridor"), goal=Goal(center_ne_m=(4.0, 0.0), radius_m=1.0)
+    )
+    rig = build_rig(cfg, world)
+    runner = rig.runner
+    runner.on_goal = lambda: runner.take_over("LOITER", "goal reached")
+    runner.stop_at_collision = False
+    mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)
+    mission.wait_ready()
+    mission.set_mode("GUIDED")
+    mission.arm()
+    mission.takeoff(1.5)
+    received = []
+    handle = runner.autopilot.handle
+    runner.autopilot.handle = lambda m: (received.append((runner.time_s, m.get_type())), handle(m))
+    reason = mission.avoid(seconds=8.0)
+    assert reason.value == "duration"
+    assert runner.goal_reached_s is not None
+    assert runner.autopilot.mode == COPTER_MODES["LOITER"]
+    assert mission.loop.assessment.reason.value == "not_guided", "silent: not ours to command"
+    late = [
+        t
+        for t, kind in received
+        if kind == "SET_POSITION_TARGET_LOCAL_NED" and t > runner.goal_reached_s + 1.0 + 0.15
+    ]
+    assert not late, "no setpoint later than the next heartbeat and one period"
+    texts = [m for _, m in received if m == "STATUSTEXT"]
+    assert texts, "the companion announced it stopped"
+    mission.close()
+    runner.close()
