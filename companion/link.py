@@ -60,32 +60,41 @@ BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 
 
 def mean_over_interval(samples, t0: float, t1: float) -> tuple[float, float, float]:
     """Time-mean of piecewise-linear samples ``(t, a, b, c)`` (ascending t) over [t0, t1],
-    holding the first and last values beyond the samples. Pure."""
-    pts = [(t0, *_value_at(samples, t0))]
-    pts += [p for p in samples if t0 < p[0] < t1]
-    pts.append((t1, *_value_at(samples, t1)))
-    acc = [0.0, 0.0, 0.0]
-    for (ta, *va), (tb, *vb) in zip(pts, pts[1:], strict=False):
-        dt = tb - ta
-        for i in range(3):
-            acc[i] += 0.5 * (va[i] + vb[i]) * dt
+    holding the first and last values beyond the samples. Pure; walks only the samples at
+    and after the interval's start, from the newest end (a frame interval is ~5 of them)."""
+    inside = []  # samples within (t0, t1), newest first, and the ones that bracket it
+    after = before = None
+    for p in reversed(samples):
+        if p[0] >= t1:
+            after = p
+        elif p[0] > t0:
+            inside.append(p)
+        else:
+            before = p
+            break
+    inside.reverse()
+    first = before or (inside[0] if inside else after)
+    last = after or (inside[-1] if inside else before)
+    pts = [(t0, *_lerp(before, inside[0] if inside else after, t0, first))]
+    pts += inside
+    pts.append((t1, *_lerp(inside[-1] if inside else before, after, t1, last)))
+    acc0 = acc1 = acc2 = 0.0
+    for (ta, a0, a1, a2), (tb, b0, b1, b2) in zip(pts, pts[1:], strict=False):
+        half_dt = 0.5 * (tb - ta)
+        acc0 += (a0 + b0) * half_dt
+        acc1 += (a1 + b1) * half_dt
+        acc2 += (a2 + b2) * half_dt
     span = t1 - t0
-    return acc[0] / span, acc[1] / span, acc[2] / span
+    return acc0 / span, acc1 / span, acc2 / span
 
 
-def _value_at(samples, t: float) -> tuple[float, float, float]:
-    first, last = samples[0], samples[-1]
-    if t <= first[0]:
-        return first[1:]
-    if t >= last[0]:
-        return last[1:]
-    # samples are few (a frame interval is ~5 of them): walk back from the newest
-    for i in range(len(samples) - 1, 0, -1):
-        a, b = samples[i - 1], samples[i]
-        if a[0] <= t <= b[0]:
-            w = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 1.0
-            return tuple(a[k] + w * (b[k] - a[k]) for k in (1, 2, 3))
-    return last[1:]
+def _lerp(a, b, t: float, fallback) -> tuple[float, float, float]:
+    """The value at t between samples a and b (either may be None: hold the other)."""
+    if a is None or b is None or b[0] <= a[0]:
+        p = a or b or fallback
+        return p[1], p[2], p[3]
+    w = (t - a[0]) / (b[0] - a[0])
+    return a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3])
 
 
 class LinkError(BeesightError):
@@ -430,11 +439,11 @@ class MavlinkLink:
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             st.last_heartbeat_s = now
         elif kind == "ATTITUDE":
-            vals = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-            if all(math.isfinite(v) for v in vals):
+            p, q, r = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+            if math.isfinite(p + q + r):  # NaN or inf in any of them
                 boot_s = msg.time_boot_ms / 1000.0
                 self.boot_time.observe(boot_s, now)
-                st.add_rates(boot_s, BodyRates(*vals))
+                st.add_rates(boot_s, BodyRates(p, q, r))
                 st.roll_rad, st.pitch_rad, st.yaw_rad = msg.roll, msg.pitch, msg.yaw
             else:
                 self.counters["nan_attitude"] += 1

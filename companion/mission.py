@@ -80,18 +80,22 @@ class Mission:
             )
             self.log_dir.mkdir(parents=True, exist_ok=True)
             self._setup_logging()
-        if isinstance(connect, MavlinkLink):
-            self.link = connect
-        else:
-            self.link = MavlinkLink.open(
-                connect,
-                self.cfg.companion.link,
-                clock=clock,
-                tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
-            )
-        self.clock = self.link.clock or MonotonicClock()
-        self.link.wait_heartbeat()
-        self.link.request_streams()
+        try:
+            if isinstance(connect, MavlinkLink):
+                self.link = connect
+            else:
+                self.link = MavlinkLink.open(
+                    connect,
+                    self.cfg.companion.link,
+                    clock=clock,
+                    tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
+                )
+            self.clock = self.link.clock or MonotonicClock()
+            self.link.wait_heartbeat()
+            self.link.request_streams()
+        except BaseException:
+            self._remove_log_handler()
+            raise
         self.camera_source = camera if isinstance(camera, str) or camera is None else None
         self.camera: Camera | None = None if isinstance(camera, str) else camera
         self.print_status = print_status
@@ -226,6 +230,9 @@ class Mission:
         if self.camera is not None:
             self.camera.close()
         self.link.close()
+        self._remove_log_handler()
+
+    def _remove_log_handler(self) -> None:
         if self._log_handler is not None:
             logging.getLogger("beesight").removeHandler(self._log_handler)
             self._log_handler.close()

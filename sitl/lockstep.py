@@ -52,11 +52,13 @@ class SimClock:
         """Step the simulation until ``ready()`` or ``timeout_s`` of simulated time."""
         runner = self.runner
         dynamics = runner.vehicle.dynamics
-        deadline = dynamics.time_s + timeout_s - 1e-9
-        while dynamics.time_s < deadline:
+        deadline = dynamics.time_s + timeout_s
+        # frames and messages for the companion appear only at autopilot periods: run to the
+        # next one (or the deadline) at a time, and look again
+        while dynamics.time_s < deadline - 1e-9:
             if ready is not None and ready():
                 return
-            runner.step()
+            runner.run_until(min(deadline, runner.next_period_s))
 
     def sleep(self, seconds: float) -> None:
         self.wait(seconds)

@@ -141,24 +141,47 @@ class SitlRunner:
     def time_s(self) -> float:
         return self.vehicle.time_s
 
+    @property
+    def next_period_s(self) -> float:
+        """When the autopilot next runs its logic and telemetry (and the camera may render)."""
+        return self._next_tick_s
+
     def step(self) -> None:
-        """One physics step. Incoming MAVLink is read before every step, as ArduCopter reads
-        it at 400 Hz (ArduCopter/Copter.cpp, ``scheduler_tasks``:
-        ``SCHED_TASK_CLASS(GCS, ..., update_receive, 400, 180, 102)``), and a new target is
-        flown from the next flight-controller update; the autopilot's logic and telemetry
-        run every autopilot period (``[sitl] autopilot_hz``), then the checks, samples and
-        the camera when due."""
+        """One physics step (real time: the sockets are read before each)."""
+        self.run_until(self.vehicle.time_s + self.vehicle.dt_s)
+
+    def run_until(self, t_s: float) -> None:
+        """Physics steps up to ``t_s``. Incoming MAVLink is read before the first step and
+        after every autopilot period, as ArduCopter reads it at 400 Hz (ArduCopter/Copter.cpp,
+        ``scheduler_tasks``: ``SCHED_TASK_CLASS(GCS, ..., update_receive, 400, 180, 102)``):
+        in lockstep nothing else can arrive in between, since the companion is waiting for
+        this call to return, so the steps run back to back. A new target is flown from the
+        next flight-controller update; the autopilot's logic and telemetry run every
+        autopilot period (``[sitl] autopilot_hz``), then the checks, samples and the camera
+        when due."""
         stage = self.stage_wall_s
+        vehicle = self.vehicle
+        dynamics = vehicle.dynamics
+        end = t_s - 0.5 * vehicle.dt_s
         w0 = time.perf_counter()
         if self.server.poll():
             self.autopilot.update_target()
+        while dynamics.time_s < end:
+            vehicle.step()
+            if dynamics.time_s + 1e-9 >= self._next_tick_s:
+                stage["physics_autopilot"] += time.perf_counter() - w0
+                self._period()
+                w0 = time.perf_counter()
+                if self.server.poll():
+                    self.autopilot.update_target()
+        stage["physics_autopilot"] += time.perf_counter() - w0
+
+    def _period(self) -> None:
+        """The autopilot period: logic, telemetry out, then checks, samples, camera."""
+        stage = self.stage_wall_s
+        w0 = time.perf_counter()
         vehicle = self.vehicle
-        vehicle.step()
-        t = vehicle.time_s
-        if t + 1e-9 < self._next_tick_s:
-            stage["physics_autopilot"] += time.perf_counter() - w0
-            return
-        s = vehicle.advance(t)  # the full truth state, once per autopilot period
+        s = vehicle.advance(vehicle.time_s)  # the full truth state, once per period
         self._next_tick_s += self.tick_s
         self.autopilot.tick()
         self.server.flush()

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from companion.failsafe import Action, Engagement, Inputs, Reason, assess
@@ -95,3 +96,21 @@ def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
     assert bt.to_boot_s(1010.1) == pytest.approx(10.1 - 0.001)
     bt.observe(0.1, 1020.2)  # rebooted
     assert bt.reboots == 1 and bt.to_boot_s(1020.3) == pytest.approx(0.2)
+
+
+def test_the_interval_mean_is_the_integral_of_the_linear_interpolation():
+    """Reference: numpy's interpolation integrated on a fine grid (held beyond the ends)."""
+    from companion.link import mean_over_interval
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        ts = np.sort(rng.uniform(0.0, 1.0, rng.integers(1, 12)))
+        samples = [(t, *rng.uniform(-1.0, 1.0, 3)) for t in ts]
+        t0 = rng.uniform(-0.2, 1.0)
+        t1 = t0 + rng.uniform(0.01, 0.5)
+        grid = np.linspace(t0, t1, 20001)
+        ref = [
+            np.trapezoid(np.interp(grid, ts, [p[k] for p in samples]), grid) / (t1 - t0)
+            for k in (1, 2, 3)
+        ]
+        np.testing.assert_allclose(mean_over_interval(samples, t0, t1), ref, atol=1e-6)
