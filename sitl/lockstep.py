@@ -7,8 +7,8 @@ transport of :mod:`companion.transport`): the transport, the camera source and t
 
 Simulated time passes only while the companion waits (for a frame, a message, a timeout)
 or when it reports compute time (``Clock.spent``), which is charged by
-``[sitl] compute_latency``: ``measured`` (the median wall time of the companion's per-frame
-path, timed on this machine before the flight: see :func:`measure_compute_s`), ``fixed``
+``[sitl] compute_latency``: ``measured`` (the wall time of the companion's per-frame path,
+timed on this machine before the flight: see :func:`measure_compute_s`), ``fixed``
 (``compute_latency_ms``) or ``off``. The charge is rounded up to the physics step (2.5 ms at
 400 Hz), the simulation's step and the rate at which the simulated autopilot reads MAVLink,
 so runs repeat exactly for a seed.
@@ -35,7 +35,7 @@ from vision.pipeline import VisionPipeline
 from vision.translation import CameraVelocity
 from vision.types import BodyRates, Frame
 
-CALIBRATION_FRAMES = 12
+CALIBRATION_FRAMES = 20
 
 
 class SimClock:
@@ -106,10 +106,12 @@ class SimCamera:
 def measure_compute_s(
     cfg: SimulationConfig, world: World, camera: VirtualCamera, frames: int = CALIBRATION_FRAMES
 ) -> float:
-    """Median wall seconds of the companion's per-frame path (vision with derotation and
-    sidestep compensation, then the controller) on this machine: frames rendered along the
-    start heading at cruise height, through a fresh pipeline and controller of the same
-    configuration."""
+    """Wall seconds of the companion's per-frame path (vision with derotation and sidestep
+    compensation, then the controller) on this machine: frames rendered along the start
+    heading at cruise height, through a fresh pipeline and controller of the same
+    configuration; the lower quartile of the timed frames. A shared machine's noise only
+    ever adds time, so the lower quartile is what the path itself costs here, and it is
+    stable enough that two runs charge the same latency."""
     pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
     controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
     n, e, _ = world.start.position_ned_m
@@ -129,7 +131,8 @@ def measure_compute_s(
         )
         controller.step(rf, t, height)
         times.append(time.perf_counter() - w0)
-    return statistics.median(times[2:]) if len(times) > 2 else statistics.median(times)
+    timed = times[2:] if len(times) > 2 else times  # the first frames warm caches up
+    return statistics.quantiles(timed, n=4)[0] if len(timed) > 1 else timed[0]
 
 
 def charged_latency_s(cfg: SimulationConfig, measured_s: float | None) -> float:
