@@ -32,7 +32,8 @@ from companion.flight_log import (
     flow_columns,
     rss_mb,
 )
-from companion.link import MavlinkLink
+from companion.link import Autopilot, MavlinkLink
+from companion.stream import SetpointStream
 from control.controller import AvoidanceController, build_evaluator
 from control.types import ControlDecision, VelocitySetpoint
 from vision.errors import BeesightError
@@ -89,10 +90,13 @@ class AvoidanceLoop:
         record_path: Path | None = None,
         listeners: tuple[FrameListener, ...] = (),
         controller: AvoidanceController | None = None,
+        stream: SetpointStream | None = None,
     ) -> None:
         """``controller``: the control stage (default: the configured fuzzy controller);
         anything with ``step(region_flow, t_s, height_m) -> ControlDecision`` and
-        ``reset()``, e.g. a mission's own wrapper around it."""
+        ``reset()``, e.g. a mission's own wrapper around it. ``stream``: the setpoint stream
+        (a mission's, which runs for as long as the companion does; default: the loop's own,
+        for the time it runs)."""
         self.cfg = cfg
         self.link = link
         self.camera = camera
@@ -103,6 +107,9 @@ class AvoidanceLoop:
             cfg.control, build_evaluator(cfg.control)
         )
         self.engagement = Engagement(cfg.companion.failsafe.reengage)
+        self._owns_stream = stream is None
+        self.stream = stream or SetpointStream(link, cfg.companion.setpoint_rate_hz, self.clock)
+        self._stream_sent0 = self.stream.sent
         self.listeners = list(listeners)
         self.frame_log = FrameLog(log_dir / "frames.csv") if log_dir else None
         self.timing_log = FrameLog(log_dir / "timing.csv", TIMING_COLUMNS) if log_dir else None
@@ -121,7 +128,6 @@ class AvoidanceLoop:
         self.bad_frames = 0
         self.stop_requested = False
         self.peak_rss_mb = rss_mb()
-        self.setpoints_sent = 0
         self.record_path = record_path
         self._recorder = None
 
@@ -205,14 +211,17 @@ class AvoidanceLoop:
             # a new engagement starts from rest and forgets what was ahead (a frontal hold)
             self.controller.reset()
         now = self.clock.now()
+        camera_action = self._camera_lost_action()
         a = assess(
             self._inputs(now),
             self.cfg.companion.failsafe,
             self.cfg.companion.link.heartbeat_timeout_s,
             self.engagement.locked_out,
             self.camera_action_done,
+            hold_on_camera_lost=camera_action == "HOLD",
         )
-        if a.reason is not self.assessment.reason:
+        changed = a.reason is not self.assessment.reason
+        if changed:
             level = logging.INFO if a.reason is Reason.ENGAGED else logging.WARNING
             log.log(
                 level,
@@ -235,26 +244,39 @@ class AvoidanceLoop:
         elif a.action in (Action.SEND_STOP, Action.SEND_SETPOINT):
             sp = VelocitySetpoint.stop(now)
         elif a.action is Action.SWITCH_MODE:
-            action = self.cfg.companion.failsafe.camera_lost_action
             log.error(
-                "camera lost (%s): switching to %s", self.camera.reason or "no frames", action
+                "camera lost (%s): switching to %s",
+                self.camera.reason or "no frames",
+                camera_action,
             )
-            link.send_velocity(VelocitySetpoint.stop(now))
-            link.set_mode(action, wait=False)
+            self.stream.set(VelocitySetpoint.stop(now), send_now=True)
+            link.set_mode(camera_action, wait=False)
             self.camera_action_done = True
         latency_ms = None
-        if sp is not None:
-            link.send_velocity(sp)
-            self.setpoints_sent += 1
-            if new_frame is not None:
-                latency_ms = 1e3 * (self.clock.now() - new_frame.timestamp_s)
-                self.latencies_ms.append(latency_ms)
+        # a new frame's command, and any change of state, go out at once; the stream repeats
+        # the current command at the fixed rate in between
+        self.stream.set(sp, send_now=sp is not None and (new_frame is not None or changed))
+        if sp is not None and new_frame is not None:
+            latency_ms = 1e3 * (self.clock.now() - new_frame.timestamp_s)
+            self.latencies_ms.append(latency_ms)
         if (
             new_frame is not None
             and self.decision is not None
             and new_frame.timestamp_s == (self.last_capture_s)
         ):
             self._publish(new_frame, sp, latency_ms)
+
+    def _camera_lost_action(self) -> str:
+        """The configured camera-lost action for the autopilot on the link."""
+        fs = self.cfg.companion.failsafe
+        if self.link.state.kind is Autopilot.PX4:
+            return fs.camera_lost_action_px4
+        return fs.camera_lost_action_ardupilot
+
+    @property
+    def setpoints_sent(self) -> int:
+        """Setpoints the stream sent while this loop ran."""
+        return self.stream.sent - self._stream_sent0
 
     def _try_statustext(self, text: str) -> None:
         with contextlib.suppress(OSError):
@@ -297,6 +319,8 @@ class AvoidanceLoop:
     ) -> ExitReason:
         period = 1.0 / self.cfg.companion.setpoint_rate_hz
         self._cpu0 = time.process_time()
+        self._stream_sent0 = self.stream.sent
+        self.stream.start()  # (already streaming when a mission owns it)
         start = self.clock.now()
         next_send = start
         next_status = start
@@ -329,7 +353,10 @@ class AvoidanceLoop:
         st = self.link.state
         if st.armed and st.engaged_mode and not self.engagement.locked_out:
             for _ in range(3):
-                self.link.send_velocity(VelocitySetpoint.stop(self.clock.now()))
+                self.stream.set(VelocitySetpoint.stop(self.clock.now()), send_now=True)
+        self.stream.set(None)  # PX4: zero velocity streams on; ArduPilot: silence
+        if self._owns_stream:
+            self.stream.stop()
         log.info("avoidance ended: %s", reason.value)
         self._write_summary(reason)
         for frame_log in (self.frame_log, self.timing_log):

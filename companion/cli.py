@@ -66,6 +66,7 @@ def _bench_flights(args: argparse.Namespace) -> int:
         args.jobs,
         args.ray,
         args.config,
+        autopilots=args.autopilots,
     )
     return 0
 
@@ -137,24 +138,28 @@ def _sitl_json(world, port: int) -> int:
 
 
 def _sitl(args: argparse.Namespace) -> int:
+    import dataclasses
     import signal
     import time
     from pathlib import Path
 
     from sitl.config import load_sim_config
-    from sitl.runner import SitlRunner
+    from sitl.runner import PX4_URLS, SitlRunner
     from sitl.world_file import load_world
 
     cfg = load_sim_config(args.config)
+    if args.autopilot:
+        cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=args.autopilot))
     world = load_world(args.world or cfg.sitl.world)
     if args.backend == "ardupilot-json":
         return _sitl_json(world, args.json_port)
     out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
+    px4 = cfg.sitl.autopilot == "px4"
     urls = [
         u
         for u in (
-            args.udp if args.udp is not None else cfg.sitl.mavlink_udp,
-            args.tcp if args.tcp is not None else cfg.sitl.mavlink_tcp,
+            args.udp if args.udp is not None else (PX4_URLS[0] if px4 else cfg.sitl.mavlink_udp),
+            args.tcp if args.tcp is not None else (PX4_URLS[1] if px4 else cfg.sitl.mavlink_tcp),
         )
         if u
     ]
@@ -182,7 +187,8 @@ def _sitl(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     mode = "lockstep" if args.lockstep else f"real time x{args.speedup:g}"
     print(
-        f"beesight sitl: world {world.name}, {mode}; MAVLink on {', '.join(urls)}; "
+        f"beesight sitl: {cfg.sitl.autopilot}, world {world.name}, {mode}; MAVLink on "
+        f"{', '.join(urls)}; "
         f"camera {runner.camera_url or 'off'}; tlog {out / 'sitl.tlog'}",
         flush=True,
     )
@@ -220,7 +226,7 @@ def _fly(args: argparse.Namespace) -> int:
         )
         if args.takeoff is not None:
             mission.wait_ready()
-            mission.set_mode("OFFBOARD" if mission.state.kind.value == "px4" else "GUIDED")
+            mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
             mission.arm()
             mission.takeoff(args.takeoff)
         reason = mission.avoid(
@@ -246,7 +252,7 @@ def _replay(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     from sitl.sim import configure, run_sim
 
-    cfg = configure(args.config, args.world, args.model, args.flow, args.seed)
+    cfg = configure(args.config, args.world, args.model, args.flow, args.seed, args.autopilot)
     if args.processes:
         from sitl.processes import run_processes
 
@@ -335,6 +341,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["lucas_kanade", "horn_schunck", "farneback", "dis"],
     )
     bf.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per combination")
+    bf.add_argument(
+        "--autopilots",
+        nargs="+",
+        default=["ardupilot"],
+        choices=["ardupilot", "px4"],
+        help="simulated autopilots to compare on identical conditions",
+    )
     bf.add_argument("--duration", type=float, default=40.0)
     bf.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
     bf.add_argument("--ray", help="Ray cluster address, or 'local' for a local Ray instance")
@@ -361,6 +374,11 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--model", help="fuzzy model (default: [control] model)")
     sm.add_argument("--flow", choices=["lucas_kanade", "horn_schunck", "farneback", "dis"])
     sm.add_argument("--seed", type=int)
+    sm.add_argument(
+        "--autopilot",
+        choices=["ardupilot", "px4"],
+        help="the simulated autopilot (default: [sitl] autopilot, ardupilot)",
+    )
     sm.add_argument("--duration", type=float, default=40.0, help="avoidance seconds at most")
     sm.add_argument("--config", help="TOML file overriding config/default.toml")
     sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")
@@ -406,6 +424,13 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
     st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")
     st.add_argument("--config", help="TOML file overriding config/default.toml")
+    st.add_argument(
+        "--autopilot",
+        choices=["ardupilot", "px4"],
+        help="ArduCopter (udpin:127.0.0.1:14550, tcpin:127.0.0.1:5760) or PX4 (sends to "
+        "udp 14540 for the companion and 14550 for a GCS, as PX4 SITL does); "
+        "default: [sitl] autopilot",
+    )
     st.add_argument("--udp", help="UDP endpoint, e.g. udpin:127.0.0.1:14550 ('' disables)")
     st.add_argument("--tcp", help="TCP endpoint, e.g. tcpin:127.0.0.1:5760 ('' disables)")
     st.add_argument(

@@ -6,8 +6,17 @@ SITL can run them unchanged on a simulated clock whose waits advance the simulat
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
+from collections.abc import Callable
 from typing import Protocol
+
+log = logging.getLogger("beesight.clock")
+
+
+class Timer(Protocol):
+    def cancel(self) -> None: ...
 
 
 class Clock(Protocol):
@@ -28,6 +37,11 @@ class Clock(Protocol):
         """Seconds since the Unix epoch, for log stamps (.tlog)."""
         ...
 
+    def every(self, period_s: float, fn: Callable[[], None]) -> Timer:
+        """Call ``fn`` every ``period_s`` whatever the caller is doing (a thread on a real
+        clock; on a simulated clock, as simulated time passes)."""
+        ...
+
 
 class MonotonicClock:
     """Real time: ``time.monotonic`` for the loop, ``time.time`` for log stamps."""
@@ -45,5 +59,38 @@ class MonotonicClock:
     def unix_s(self) -> float:
         return time.time()
 
+    def every(self, period_s: float, fn: Callable[[], None]) -> Timer:
+        return _ThreadTimer(period_s, fn)
 
-__all__ = ["Clock", "MonotonicClock"]
+
+class _ThreadTimer:
+    """A daemon thread calling ``fn`` at a fixed rate (drift-free deadlines); an exception
+    in ``fn`` is logged and the timer goes on."""
+
+    def __init__(self, period_s: float, fn: Callable[[], None]) -> None:
+        self._stop = threading.Event()
+        self._period_s = period_s
+        self._fn = fn
+        self._thread = threading.Thread(target=self._run, name="timer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            deadline += self._period_s
+            if self._stop.wait(max(0.0, deadline - time.monotonic())):
+                return
+            try:
+                self._fn()
+            except Exception:  # the stream must outlive one bad send
+                log.exception("timer callback failed")
+            if time.monotonic() - deadline > self._period_s:  # fell behind: no burst
+                deadline = time.monotonic()
+
+    def cancel(self) -> None:
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+
+__all__ = ["Clock", "MonotonicClock", "Timer"]

@@ -55,7 +55,10 @@ def assess(
     heartbeat_timeout_s: float,
     locked_out: bool,
     camera_action_done: bool,
+    hold_on_camera_lost: bool = False,
 ) -> Assessment:
+    """``hold_on_camera_lost``: the camera-lost action is to hold at zero velocity in the
+    current mode (PX4's HOLD) rather than to hand over to another mode."""
     if x.heartbeat_age_s > heartbeat_timeout_s:
         return Assessment(Reason.LINK_LOST, Action.SILENT)
     if not x.armed:
@@ -70,6 +73,8 @@ def assess(
         return Assessment(Reason.LINK_DEGRADED, Action.SEND_STOP)
     camera_lost = (not x.camera_alive) or (x.seen_frame and x.frame_age_s > cfg.camera_lost_s)
     if camera_lost:
+        if hold_on_camera_lost:
+            return Assessment(Reason.CAMERA_LOST, Action.SEND_STOP)
         return Assessment(
             Reason.CAMERA_LOST, Action.SILENT if camera_action_done else Action.SWITCH_MODE
         )

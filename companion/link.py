@@ -24,6 +24,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+import threading
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,8 +52,17 @@ ARDUCOPTER_MODES = {
     "POSHOLD": 16,
     "BRAKE": 17,
 }
-PX4_MAIN_MODES = {"POSCTL": 3, "AUTO": 4, "OFFBOARD": 6}
-PX4_AUTO_SUB = {"LOITER": 3, "LAND": 6}
+# PX4's custom_mode: main mode << 16 | sub mode << 24 (px4_custom_mode.h)
+PX4_MAIN_MODES = {
+    "MANUAL": 1,
+    "ALTCTL": 2,
+    "POSCTL": 3,
+    "AUTO": 4,
+    "ACRO": 5,
+    "OFFBOARD": 6,
+    "STABILIZED": 7,
+}
+PX4_AUTO_SUB = {"TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
 VELOCITY_YAW_RATE_MASK = 0x05C7
 RATE_HISTORY = 400  # ATTITUDE samples kept: 8 s at 50 Hz
 BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 100 ppm)
@@ -238,6 +248,7 @@ class MavlinkLink:
         self._acks: dict[int, int] = {}
         self._last_own_heartbeat = -math.inf
         self._rx_seq: int | None = None
+        self._send_lock = threading.RLock()
 
     @classmethod
     def open(
@@ -258,12 +269,13 @@ class MavlinkLink:
     def _send(self, msg) -> None:
         """Encode with the next sequence number and send (pymavlink's ``MAVLink.send``
         without its file)."""
-        packet = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
-        self.transport.write(packet)
-        self.counters["tx"] += 1
-        if self.tlog is not None:
-            self.tlog.write(self.clock.unix_s(), packet)
+        with self._send_lock:  # the setpoint stream's timer sends from its own thread
+            packet = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+            self.transport.write(packet)
+            self.counters["tx"] += 1
+            if self.tlog is not None:
+                self.tlog.write(self.clock.unix_s(), packet)
 
     def heartbeat(self, force: bool = False) -> None:
         """Our own HEARTBEAT, at most once a second unless forced."""

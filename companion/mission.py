@@ -32,10 +32,16 @@ from companion.clock import Clock, MonotonicClock
 from companion.config import BeesightConfig, load_config
 from companion.link import Autopilot, LinkError, MavlinkLink
 from companion.mavlink import mavlink
+from companion.stream import SetpointStream
 from control.types import VelocitySetpoint
 from vision.errors import BeesightError
 
 log = logging.getLogger("beesight.mission")
+
+
+OFFBOARD_PRESTREAM_S = 1.5  # PX4 wants > 1 s of stream before OFFBOARD (20 Hz x 1.5 s works)
+PX4_CLIMB_MIN_M_S = 0.3
+PX4_CLIMB_MAX_M_S = 1.0
 
 
 class MissionError(BeesightError):
@@ -93,6 +99,10 @@ class Mission:
             self.clock = self.link.clock or MonotonicClock()
             self.link.wait_heartbeat()
             self.link.request_streams()
+            # setpoints stream for as long as the mission lives (PX4: zero velocity whenever
+            # nothing is commanded), whatever the mission is doing or waiting for
+            self.stream = SetpointStream(self.link, self.cfg.companion.setpoint_rate_hz, self.clock)
+            self.stream.start()
         except BaseException:
             self._remove_log_handler()
             raise
@@ -115,34 +125,50 @@ class Mission:
     def state(self):
         return self.link.state
 
-    def _wait(self, what: str, cond: Callable[[], bool], timeout_s: float) -> None:
+    def _wait(
+        self,
+        what: str,
+        cond: Callable[[], bool],
+        timeout_s: float,
+        raise_on_timeout: bool = True,
+        every: Callable[[], None] | None = None,
+    ) -> None:
+        """Until ``cond()``, polling the link; ``every()`` runs on each pass."""
         deadline = self.clock.now() + timeout_s
         while self.clock.now() < deadline:
             self.link.heartbeat()
             self.link.poll(block_s=0.05)
+            if every is not None:
+                every()
             if cond():
                 return
-        raise MissionError(f"{what}: not within {timeout_s:g} s")
+        if raise_on_timeout:
+            raise MissionError(f"{what}: not within {timeout_s:g} s")
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Until the autopilot reports a position estimate (LOCAL_POSITION_NED)."""
         self._wait("autopilot ready (position estimate)", self.link.position_ok, timeout_s)
 
+    @property
+    def is_px4(self) -> bool:
+        return self.state.kind is Autopilot.PX4
+
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
-        if name == "OFFBOARD" and self.state.kind is Autopilot.PX4:
-            self._prestream_for_offboard()
+        if name == "OFFBOARD" and self.is_px4:
+            self._await_offboard_signal()
         result = self.link.set_mode(name)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise MissionError(f"set mode {name}: refused (MAV_RESULT {result})")
         self.link.request_heartbeat()
         self._wait(f"mode {name}", lambda: self.state.mode == name, timeout_s)
 
-    def _prestream_for_offboard(self) -> None:
-        """PX4 enters OFFBOARD only with setpoints already streaming (> 2 Hz for > 1 s)."""
-        t_end = self.clock.now() + 1.3
-        while self.clock.now() < t_end:
-            self.link.send_velocity(VelocitySetpoint.stop(self.clock.now()))
-            self.link.poll(block_s=0.1)
+    def _await_offboard_signal(self) -> None:
+        """PX4 enters OFFBOARD only once setpoints have streamed (> 2 Hz) for more than a
+        second (docs: flight_modes/offboard); the mission's stream has run since it began,
+        so this waits only right after start-up."""
+        remaining = OFFBOARD_PRESTREAM_S - self.stream.streaming_s
+        if remaining > 0:
+            self._wait("setpoint stream", lambda: False, remaining, raise_on_timeout=False)
 
     def arm(self, timeout_s: float = 10.0) -> None:
         deadline = self.clock.now() + timeout_s
@@ -160,6 +186,12 @@ class Mission:
         self._wait("armed", lambda: self.state.armed, 5.0)
 
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
+        """ArduPilot: MAV_CMD_NAV_TAKEOFF in GUIDED. PX4: NAV_TAKEOFF would switch to
+        AUTO.TAKEOFF and then AUTO.LOITER, out of OFFBOARD; instead the mission climbs with
+        OFFBOARD velocity setpoints from the arming point (up at 0.3-1 m/s, slowing into
+        the target height) and then holds there at zero velocity."""
+        if self.is_px4:
+            return self._px4_climb(height_m, timeout_s)
         result = self.link.command_ack(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, height_m)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise MissionError(f"takeoff: refused (MAV_RESULT {result})")
@@ -168,6 +200,28 @@ class Mission:
             lambda: (self.state.height_m or 0.0) >= height_m - 0.15,
             timeout_s,
         )
+
+    def _px4_climb(self, height_m: float, timeout_s: float) -> None:
+        if self.state.mode != "OFFBOARD" or not self.state.armed:
+            raise MissionError(
+                f"takeoff on PX4 climbs in OFFBOARD: arm and set OFFBOARD first "
+                f"(mode {self.state.mode}, {'armed' if self.state.armed else 'disarmed'})"
+            )
+
+        def climb() -> None:
+            error_m = height_m - (self.state.height_m or 0.0)
+            up = min(PX4_CLIMB_MAX_M_S, max(PX4_CLIMB_MIN_M_S, 0.8 * error_m))
+            self.stream.set(VelocitySetpoint(0.0, 0.0, -up, 0.0, self.clock.now()))
+
+        try:
+            self._wait(
+                f"takeoff to {height_m:g} m",
+                lambda: (self.state.height_m or 0.0) >= height_m - 0.15,
+                timeout_s,
+                every=climb,
+            )
+        finally:
+            self.stream.set(None)  # hold: zero velocity in OFFBOARD
 
     def avoid(
         self,
@@ -193,6 +247,7 @@ class Mission:
             record_path=record,
             listeners=listeners,
             controller=controller,
+            stream=self.stream,
         )
         if threading.current_thread() is not threading.main_thread():
             reason = self.loop.run(seconds, until)  # signals reach the main thread only
@@ -220,6 +275,13 @@ class Mission:
         return self._stop
 
     def land(self, wait: bool = True, timeout_s: float = 60.0) -> None:
+        """ArduPilot: MAV_CMD_NAV_LAND. PX4: AUTO.LAND (DO_SET_MODE 4/6)."""
+        if self.is_px4:
+            self.stream.set(None)
+            self.set_mode("LAND")
+            if wait:
+                self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
+            return
         result = self.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise MissionError(f"land: refused (MAV_RESULT {result})")
@@ -227,6 +289,8 @@ class Mission:
             self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
 
     def close(self) -> None:
+        if getattr(self, "stream", None) is not None:
+            self.stream.stop()
         if self.camera is not None:
             self.camera.close()
         self.link.close()

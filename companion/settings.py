@@ -34,7 +34,14 @@ class FailsafeConfig(Section):
     camera_lost_s: float = setting(
         2.0, gt=0.0, le=60.0, help="no frame for this long: the camera-lost action"
     )
-    camera_lost_action: Literal["BRAKE", "LOITER", "LAND"] = setting("BRAKE")
+    camera_lost_action_ardupilot: Literal["BRAKE", "LOITER", "LAND"] = setting(
+        "BRAKE", help="ArduCopter's mode when the camera is lost"
+    )
+    camera_lost_action_px4: Literal["HOLD", "LOITER", "LAND"] = setting(
+        "LOITER",
+        help="PX4: AUTO.LOITER, AUTO.LAND, or HOLD (stay in OFFBOARD at zero velocity; PX4"
+        " has no BRAKE mode)",
+    )
     reengage: bool = setting(True, help="resume when the mode returns to GUIDED/OFFBOARD")
     link_degraded_s: float = setting(
         1.5,

@@ -99,7 +99,17 @@ class SimAutopilot:
         self.outbox: list = []
         self.counters: Counter[str] = Counter()
 
+    kind = "ardupilot"
+
     # ----------------------------------------------------------------- helpers
+    def mode_number(self, name: str) -> int:
+        """The custom_mode of a mode name (``LOITER``, ``LAND``, ...)."""
+        return COPTER_MODES[name]
+
+    @property
+    def mode_label(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
     @property
     def now_s(self) -> float:
         return self.vehicle.time_s

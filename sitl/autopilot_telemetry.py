@@ -28,7 +28,7 @@ def encode_message(ap: SimAutopilot, msg_id: int):
     t_ms = int(ap.now_s * 1000) & 0xFFFFFFFF
     h = ap.home_ned_m
     if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-        return heartbeat(ap)
+        return ap.heartbeat()
     if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
         p, q, r = s.rates_body_rad_s
         return ap.mav.attitude_encode(t_ms, s.roll_rad, s.pitch_rad, s.yaw_rad, p, q, r)

@@ -20,6 +20,7 @@ from pathlib import Path
 from vision.errors import BeesightError
 
 SUMMARY_COLUMNS = (
+    "autopilot",
     "world",
     "model",
     "flow",
@@ -40,6 +41,7 @@ class FlightJob:
     seed: int
     duration_s: float
     config: str | None
+    autopilot: str = "ardupilot"
 
 
 def fly_job(job: FlightJob) -> dict:
@@ -51,9 +53,10 @@ def fly_job(job: FlightJob) -> dict:
     from sitl.world_file import load_world
 
     cv2.setNumThreads(1)
-    cfg = configure(job.config, job.world, job.model, job.flow, job.seed)
+    cfg = configure(job.config, job.world, job.model, job.flow, job.seed, job.autopilot)
     result = LockstepFlight(cfg, load_world(job.world), job.duration_s).run()
     return {
+        "autopilot": job.autopilot,
         "world": job.world,
         "model": job.model,
         "flow": job.flow,
@@ -96,12 +99,13 @@ def _run_ray(jobs: list[FlightJob], address: str) -> list[dict]:
 def summarise(results: list[dict]) -> list[dict]:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in results:
-        groups[(r["world"], r["model"], r["flow"])].append(r)
+        groups[(r.get("autopilot", "ardupilot"), r["world"], r["model"], r["flow"])].append(r)
     rows = []
-    for (world, model, flow), rs in sorted(groups.items()):
+    for (autopilot, world, model, flow), rs in sorted(groups.items()):
         centring = [r["centring_error_m"] for r in rs if r["centring_error_m"] is not None]
         rows.append(
             {
+                "autopilot": autopilot,
                 "world": world,
                 "model": model,
                 "flow": flow,
@@ -168,10 +172,11 @@ def run_batch(
     ray: str | None = None,
     config: str | None = None,
     progress: bool = True,
+    autopilots=("ardupilot",),
 ) -> list[dict]:
     jobs = [
-        FlightJob(w, m, f, s, duration_s, config)
-        for w, m, f, s in itertools.product(worlds, models, flows, range(seeds))
+        FlightJob(w, m, f, s, duration_s, config, a)
+        for a, w, m, f, s in itertools.product(autopilots, worlds, models, flows, range(seeds))
     ]
     if ray:
         results = _run_ray(jobs, ray)

@@ -39,6 +39,14 @@ class WindConfig(Section):
 @dataclass(frozen=True)
 class SitlConfig(Section):
     world: str = setting("straight_corridor", help="config/worlds/NAME.toml or a path")
+    autopilot: Literal["ardupilot", "px4"] = setting(
+        "ardupilot", help="the simulated autopilot's personality: ArduCopter or PX4"
+    )
+    px4_offboard_loss_action: Literal["POSCTL", "LOITER"] = setting(
+        "POSCTL",
+        help="PX4's COM_OBL_RC_ACT on offboard loss: POSCTL (its default; no sticks: it"
+        " descends and lands) or LOITER (5, Hold)",
+    )
     seed: int = setting(0, ge=0, le=2**63 - 1)
     physics_hz: float = setting(400.0, ge=400.0, le=4000.0)
     control_hz: float = setting(200.0, ge=50.0, le=4000.0, help="flight controller rate")

@@ -208,7 +208,7 @@ class LockstepFlight:
             )
             try:
                 mission.wait_ready()
-                mission.set_mode("GUIDED")
+                mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
                 mission.arm()
                 mission.takeoff(self.takeoff_m)
             except BeesightError as exc:

@@ -33,12 +33,16 @@ GUIDED_FRAMES = (
 
 
 def decode_position_target(
-    msg, s: RigidBodyState, home_ned_m: tuple[float, float, float]
+    msg,
+    s: RigidBodyState,
+    home_ned_m: tuple[float, float, float],
+    frames: tuple[int, ...] = GUIDED_FRAMES,
 ) -> tuple[FlightTarget | None, str]:
     """(target, "accepted") or (None, why) with why one of bad_frame, unsupported_mask, nan,
-    absurd."""
+    absurd. ``frames``: the coordinate frames the autopilot accepts (ArduCopter's GUIDED
+    by default; PX4's offboard takes LOCAL_NED and BODY_NED only)."""
     frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
-    if frame not in GUIDED_FRAMES:
+    if frame not in frames:
         return None, "bad_frame"
     use_pos = (mask & MASK_POS_IGNORE) != MASK_POS_IGNORE
     use_vel = (mask & MASK_VEL_IGNORE) != MASK_VEL_IGNORE

@@ -44,9 +44,26 @@ class SimClock:
     def __init__(self, runner: SitlRunner, charge_s: float = 0.0) -> None:
         self.runner = runner
         self.charge_s = charge_s  # simulated seconds per processed frame
+        self._timers: list[_SimTimer] = []
 
     def now(self) -> float:
         return self.runner.time_s
+
+    def every(self, period_s: float, fn: Callable[[], None]) -> _SimTimer:
+        timer = _SimTimer(self.now() + period_s, period_s, fn)
+        self._timers.append(timer)
+        return timer
+
+    def _next_timer_s(self) -> float:
+        self._timers = [t for t in self._timers if not t.cancelled]
+        return min((t.due_s for t in self._timers), default=math.inf)
+
+    def _fire_timers(self) -> None:
+        now = self.now()
+        for t in list(self._timers):
+            if not t.cancelled and t.due_s <= now + 1e-9:
+                t.due_s += t.period_s
+                t.fn()
 
     def wait(self, timeout_s: float, ready: Callable[[], bool] | None = None) -> None:
         """Step the simulation until ``ready()`` or ``timeout_s`` of simulated time."""
@@ -58,7 +75,8 @@ class SimClock:
         while dynamics.time_s < deadline - 1e-9:
             if ready is not None and ready():
                 return
-            runner.run_until(min(deadline, runner.next_period_s))
+            runner.run_until(min(deadline, runner.next_period_s, self._next_timer_s()))
+            self._fire_timers()
 
     def sleep(self, seconds: float) -> None:
         self.wait(seconds)
@@ -69,6 +87,19 @@ class SimClock:
 
     def unix_s(self) -> float:
         return TLOG_EPOCH_US / 1e6 + self.runner.time_s
+
+
+@dataclass
+class _SimTimer:
+    """A timer on simulated time: fired by :meth:`SimClock.wait` as time passes."""
+
+    due_s: float
+    period_s: float
+    fn: Callable[[], None]
+    cancelled: bool = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
 
 
 class SimCamera:

@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.autopilot import COPTER_MODES, SimAutopilot
+from sitl.autopilot import SimAutopilot
 from sitl.camera import VirtualCamera
 from sitl.config import SimulationConfig
 from sitl.geometry import WorldGeometry
 from sitl.mavlink_server import MavlinkServer
 from sitl.mjpeg import MjpegServer
+from sitl.px4_autopilot import SimPx4Autopilot
 from sitl.vehicle import SimVehicle, Wind
 from sitl.world import World
 
@@ -40,6 +41,21 @@ def build_vehicle(world: World, cfg: SimulationConfig) -> SimVehicle:
         (n, e, 0.0), math.radians(world.start.yaw_deg), s.physics_hz, s.control_hz, wind=wind
     )
 
+
+def build_autopilot(vehicle: SimVehicle, cfg: SimulationConfig) -> SimAutopilot:
+    """The simulated autopilot of ``[sitl] autopilot``: ArduCopter or PX4."""
+    if cfg.sitl.autopilot == "px4":
+        return SimPx4Autopilot(
+            vehicle,
+            ready_after_s=cfg.sitl.ready_after_s,
+            offboard_loss_action=cfg.sitl.px4_offboard_loss_action,
+        )
+    return SimAutopilot(vehicle, ready_after_s=cfg.sitl.ready_after_s)
+
+
+# PX4 SITL's MAVLink: it sends the offboard/API link to 14540 and the GCS link to 14550
+# (from its own ports 14580 and 18570; a client listens and PX4 answers the sender)
+PX4_URLS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 
 VEHICLE_RADIUS_M = 0.25
 CHECK_PERIOD_S = 0.05  # collision and goal checks (5 cm at 1 m/s; walls are 20 cm thick)
@@ -102,7 +118,9 @@ class SitlRunner:
         self.world = world
         self.cfg = cfg
         self.vehicle = build_vehicle(world, cfg)
-        self.autopilot = SimAutopilot(self.vehicle, ready_after_s=cfg.sitl.ready_after_s)
+        self.autopilot = build_autopilot(self.vehicle, cfg)
+        if urls is None and cfg.sitl.autopilot == "px4":
+            urls = list(PX4_URLS)
         if urls is None:
             urls = [u for u in (cfg.sitl.mavlink_udp, cfg.sitl.mavlink_tcp) if u]
         self.server = MavlinkServer(
@@ -205,7 +223,7 @@ class SitlRunner:
 
     def take_over(self, mode: str, why: str) -> None:
         """Switch the autopilot's mode as a safety pilot would (the end of a test range)."""
-        self.autopilot.set_mode(COPTER_MODES[mode])
+        self.autopilot.set_mode(self.autopilot.mode_number(mode))
         self.autopilot.statustext(f"SITL: {why}, {mode}")
         log.info("%s: autopilot switched to %s", why, mode)
 

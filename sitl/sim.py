@@ -20,8 +20,11 @@ def configure(
     model: str | None,
     flow: str | None,
     seed: int | None,
+    autopilot: str | None = None,
 ) -> SimulationConfig:
     cfg = load_sim_config(config_path)
+    if autopilot:
+        cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=autopilot))
     if world:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, world=world))
     if model:
@@ -66,7 +69,7 @@ def run_sim(
 ) -> tuple[Path, dict]:
     world = load_world(cfg.sitl.world)
     name = (
-        f"sim-{world.name}-{cfg.control.model}-{cfg.vision.flow.method}"
+        f"sim-{world.name}-{cfg.sitl.autopilot}-{cfg.control.model}-{cfg.vision.flow.method}"
         f"-s{cfg.sitl.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
     )
     out = out or Path("runs") / name

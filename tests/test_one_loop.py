@@ -55,7 +55,7 @@ def test_the_lockstep_flight_runs_the_companions_loop_over_mavlink_bytes():
     assert r.companion["failsafe_frames"] == {"engaged": len(r.frames)}
     ap = flight.runner.autopilot.counters
     assert ap["rx_SET_POSITION_TARGET_LOCAL_NED"] == link["setpoints"], "every one arrived"
-    assert link["setpoints"] == loop.setpoints_sent + 3, "and the three stops at the end"
+    assert link["setpoints"] == loop.setpoints_sent, "all from the stream, the 3 final stops too"
     assert ap["setpoint_accepted"] > 0.9 * link["setpoints"]
     # the vehicle state the companion used is what telemetry said, not the truth
     assert loop.link.state.height_m == pytest.approx(1.5, abs=0.15)
