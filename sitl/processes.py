@@ -33,17 +33,26 @@ CLI = [sys.executable, "-m", "companion.cli"]
 
 
 def sitl_command(
-    world: str, udp: int, camera_port: int, out: Path, config: Path | None = None
+    world: str,
+    udp: int,
+    camera_port: int,
+    out: Path,
+    config: Path | None = None,
+    autopilot: str = "ardupilot",
 ) -> list[str]:
-    """``beesight sitl`` on loopback ports, for a child process."""
+    """``beesight sitl`` on loopback ports, for a child process. ArduCopter listens on
+    ``udp``; PX4, as PX4 SITL does, sends to the companion listening there."""
+    direction = "udpout" if autopilot == "px4" else "udpin"
     cmd = CLI + [
         "sitl",
+        "--autopilot",
+        autopilot,
         "--at-goal",
         "loiter",
         "--world",
         world,
         "--udp",
-        f"udpin:127.0.0.1:{udp}",
+        f"{direction}:127.0.0.1:{udp}",
         "--tcp",
         "",
         "--camera-port",
@@ -90,7 +99,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     udp, cam = free_port(), free_port(socket.SOCK_STREAM)
     config = out / "config.toml"
     sitl = subprocess.Popen(
-        sitl_command(cfg.sitl.world, udp, cam, out / "sitl", config),
+        sitl_command(cfg.sitl.world, udp, cam, out / "sitl", config, cfg.sitl.autopilot),
         env=env,
         stdout=subprocess.PIPE,
         text=True,
@@ -99,7 +108,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
         sitl.stdout.readline()
         fly = subprocess.Popen(
             fly_command(
-                f"udpout:127.0.0.1:{udp}",
+                f"{'udpin' if cfg.sitl.autopilot == 'px4' else 'udpout'}:127.0.0.1:{udp}",
                 f"http://127.0.0.1:{cam}/stream.mjpg",
                 out / "fly",
                 duration_s,

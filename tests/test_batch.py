@@ -27,7 +27,7 @@ def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp
     with open(tmp_path / "summary.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 and rows[0]["flights"] == "1"
-    assert (tmp_path / "summary.md").read_text().startswith("| world | model |")
+    assert (tmp_path / "summary.md").read_text().startswith("| autopilot | world | model |")
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert (tmp_path / "flights.csv").is_file()
 

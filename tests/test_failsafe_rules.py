@@ -114,3 +114,11 @@ def test_the_interval_mean_is_the_integral_of_the_linear_interpolation():
             for k in (1, 2, 3)
         ]
         np.testing.assert_allclose(mean_over_interval(samples, t0, t1), ref, atol=1e-6)
+
+
+def test_px4_hold_on_camera_lost_streams_zero_velocity_and_switches_no_mode():
+    lost = x(camera_alive=False)
+    a = assess(lost, CFG, 3.0, locked_out=False, camera_action_done=False)
+    assert a.reason is Reason.CAMERA_LOST and a.action is Action.SWITCH_MODE
+    h = assess(lost, CFG, 3.0, locked_out=False, camera_action_done=False, hold_on_camera_lost=True)
+    assert h.reason is Reason.CAMERA_LOST and h.action is Action.SEND_STOP

@@ -217,7 +217,7 @@ class Px4Sitl:
         while not self._stop.is_set():
             m = self.gcs.recv_match(blocking=True, timeout=0.1)
             if m is not None and m.get_type() != "BAD_DATA":
-                self.history.append((time.monotonic(), m))
+                self.history.append((time.time(), m))  # the clock of the companion's .tlog
 
     @property
     def camera_url(self):
@@ -384,7 +384,10 @@ def test_px4_takeoff_survives_a_slow_compile_and_camera_then_avoids_and_the_end_
     assert summary["final_position_ned_m"][0] > 8.0, "avoided along the corridor"
     log = (log_dir / "companion.log").read_text()
     assert "engaged" in log
-    # the stream ended with the companion: OFFBOARD lost after COM_OF_LOSS_T (1 s)
+    # the stream ended with the companion: OFFBOARD lost after COM_OF_LOSS_T (1 s), seen at
+    # the next 1 Hz heartbeat
     last_setpoint = max(t for t, _ in _sent(log_dir))
+    assert last_setpoint <= ended
+    exit_t = min(t for t, mode in beats if t > offboard[-1] and mode != "OFFBOARD")
+    assert 1.0 <= exit_t - last_setpoint <= 2.3, exit_t - last_setpoint
     assert "Failsafe activated" in texts
-    assert offboard[-1] < ended + 2.5 and last_setpoint + 0.9 < ended + 2.5
