@@ -1,16 +1,16 @@
 """Camera sources picked by a string, each behind one small interface.
 
 - ``/dev/video0`` or ``0``: a V4L2 device (OpenCV's V4L2 backend);
-- ``file:flight.mp4`` or a path to a video file: replay of a recorded flight (frame times
-  from the file, played as fast as it is read);
+- ``file:flight.mp4`` or a path to a video file: a recorded flight played at its own frame
+  rate, as a camera would deliver it;
 - ``rtsp://...``, ``http://...`` (e.g. the SITL camera ``http://127.0.0.1:8080/stream.mjpg``,
   or mjpg-streamer on a companion board): a network stream.
 
 A source that fails to open raises :class:`CameraError`, never falls back to anything. Live
 sources are read by a background thread that keeps only the newest frame, so the control
 loop never waits on the camera; ``latest()`` returns it with its capture time. A source that
-dies mid-flight stops producing frames and reports ``alive == False``: the companion's camera
-failsafe takes it from there.
+stops mid-flight is reopened with backoff while the loop's stale-frame hold keeps the vehicle
+safe; the camera failsafe acts on how long no frame has come.
 """
 
 from __future__ import annotations
@@ -76,10 +76,30 @@ class Camera(Protocol):
     def close(self) -> None: ...
 
 
-class OpenCvCamera:
-    """An opened OpenCV source. ``latest()`` -> the newest Frame not yet returned, or None."""
+RECONNECT_FIRST_S = 0.2  # backoff between reopen attempts: 0.2, 0.4, 0.8 ... 2 s
+RECONNECT_MAX_S = 2.0
+READ_FAILURES_TO_REOPEN = 5  # failed reads in a row (~0.25 s) before the source is reopened
 
-    def __init__(self, source: str, clock: Clock | None = None) -> None:
+
+class OpenCvCamera:
+    """An opened OpenCV source, read by a background thread that keeps only the newest frame,
+    stamped on the loop's clock when it arrives. ``latest()`` -> the newest Frame not yet
+    returned, or None.
+
+    - A live source (device, stream) that stops delivering is reopened with backoff
+      (0.2 s doubling to 2 s), for ever: meanwhile no frames come, so the loop's stale-frame
+      hold keeps the vehicle safe, and only a camera gone longer than ``camera_lost_s``
+      triggers the camera-lost action (by the frames' age, in the failsafe rules).
+    - A file plays at its own frame rate (its FPS, else ``fallback_fps``), its frames
+      stamped on the loop's clock as they are played; at its end the source is dead
+      (``alive == False``). ``beesight replay`` reads files frame by frame for analysis.
+    - ``close()`` is safe while the thread is inside a read: the capture is released by
+      whichever of them holds it last.
+    """
+
+    def __init__(
+        self, source: str, clock: Clock | None = None, fallback_fps: float = 10.0
+    ) -> None:
         self.source = source
         self.clock = clock or MonotonicClock()
         cap, kind = _open_capture(source)
@@ -87,7 +107,10 @@ class OpenCvCamera:
             cap.release()
             raise CameraError(f"camera {source!r} failed to open")
         self.kind = kind
-        self._cap = cap
+        fps = cap.get(cv2.CAP_PROP_FPS) if kind == "file" else 0.0
+        self.period_s = 1.0 / (fps if 0.5 < fps < 500.0 else fallback_fps)
+        self._cap: cv2.VideoCapture | None = cap
+        self._cap_lock = threading.Lock()  # held by the reader during read(), by close()
         self._lock = threading.Lock()
         self._frame: Frame | None = None
         self._fresh = False
@@ -95,49 +118,87 @@ class OpenCvCamera:
         self._index = 0
         self.alive = True
         self.reason = ""
+        self.reconnects = 0
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        if kind != "file":
-            self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
-            self._thread.start()
+        self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
+        self._thread.start()
 
-    def _grab(self) -> Frame | None:
-        ok, image = self._cap.read()
-        if not ok or image is None:
-            return None
-        # replay: the file's own frame times; live: when the frame reached us
-        file_t = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0 if self.kind == "file" else 0.0
-        t = file_t if self.kind == "file" else self.clock.now()
-        frame = Frame(image, t, self._index)
+    def _read(self):
+        with self._cap_lock:
+            if self._cap is None:
+                return None
+            ok, image = self._cap.read()
+        return image if ok and image is not None else None
+
+    def _publish(self, image) -> None:
+        frame = Frame(image, self.clock.now(), self._index)
         self._index += 1
-        return frame
+        with self._lock:
+            self._frame, self._fresh = frame, True
+        self._new.set()
 
     def _run(self) -> None:
-        failures = 0
-        while not self._stop.is_set():
-            frame = self._grab()
-            if frame is None:
-                failures += 1
-                if failures >= 5:
-                    self.alive = False
-                    self.reason = "camera stopped delivering frames"
-                    log.warning("camera %s: %s", self.source, self.reason)
-                    self._new.set()
-                    return
-                time.sleep(0.05)
-                continue
-            failures = 0
-            with self._lock:
-                self._frame, self._fresh = frame, True
-            self._new.set()
+        if self.kind == "file":
+            self._play_file()
+        else:
+            self._follow_live()
+        with self._cap_lock:  # the last holder releases
+            if self._cap is not None:
+                self._cap.release()
+                self._cap = None
 
-    def latest(self) -> Frame | None:
-        if self.kind == "file":  # replay: every frame in order
-            frame = self._grab()
-            if frame is None:
+    def _play_file(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            image = self._read()
+            if image is None:
                 self.alive = False
                 self.reason = "end of video file"
-            return frame
+                self._new.set()
+                return
+            self._publish(image)
+            next_t += self.period_s
+            self._stop.wait(max(0.0, next_t - time.monotonic()))
+
+    def _follow_live(self) -> None:
+        failures = 0
+        while not self._stop.is_set():
+            image = self._read()
+            if image is not None:
+                failures = 0
+                self._publish(image)
+                continue
+            failures += 1
+            if failures < READ_FAILURES_TO_REOPEN:
+                self._stop.wait(0.05)
+                continue
+            self._reopen()
+            failures = 0
+
+    def _reopen(self) -> None:
+        log.warning("camera %s stopped delivering frames: reconnecting", self.source)
+        with self._cap_lock:
+            if self._cap is not None:
+                self._cap.release()
+                self._cap = None
+        delay = RECONNECT_FIRST_S
+        while not self._stop.wait(delay):
+            try:
+                cap, _ = _open_capture(self.source)
+            except CameraError as exc:
+                log.debug("camera %s: %s", self.source, exc)
+                cap = None
+            if cap is not None and cap.isOpened():
+                with self._cap_lock:
+                    self._cap = cap
+                self.reconnects += 1
+                log.warning("camera %s reconnected (%d)", self.source, self.reconnects)
+                return
+            if cap is not None:
+                cap.release()
+            delay = min(RECONNECT_MAX_S, 2.0 * delay)
+
+    def latest(self) -> Frame | None:
         with self._lock:
             self._new.clear()
             if not self._fresh:
@@ -146,17 +207,42 @@ class OpenCvCamera:
             return self._frame
 
     def wait(self, timeout_s: float) -> bool:
-        """Block until a new frame arrives or ``timeout_s`` passes (files: never block)."""
-        if self.kind == "file":
-            return True
+        """Block until a new frame arrives or ``timeout_s`` passes."""
         return self._new.wait(timeout_s)
 
     def close(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._cap.release()
+        self._thread.join(timeout=2.0)
+        if self._cap_lock.acquire(timeout=0.1):  # else the reader, still in read(), will
+            try:
+                if self._cap is not None:
+                    self._cap.release()
+                    self._cap = None
+            finally:
+                self._cap_lock.release()
 
 
-def open_camera(source: str, clock: Clock | None = None) -> OpenCvCamera:
-    return OpenCvCamera(source, clock)
+def read_video(path: str):
+    """Every frame of a video file in order, stamped with the file's own times (offline
+    analysis: ``beesight replay``)."""
+    source = path if path.startswith("file:") else f"file:{path}"
+    cap, _ = _open_capture(source)
+    if not cap.isOpened():
+        cap.release()
+        raise CameraError(f"video {path!r} failed to open")
+    try:
+        index = 0
+        while True:
+            ok, image = cap.read()
+            if not ok or image is None:
+                return
+            yield Frame(image, cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0, index)
+            index += 1
+    finally:
+        cap.release()
+
+
+def open_camera(
+    source: str, clock: Clock | None = None, fallback_fps: float = 10.0
+) -> OpenCvCamera:
+    return OpenCvCamera(source, clock, fallback_fps)

@@ -236,7 +236,7 @@ class Mission:
         if self.camera is None:
             if self.camera_source is None:
                 raise MissionError("avoid: no camera source given")
-            self.camera = open_camera(self.camera_source, self.clock)
+            self.camera = open_camera(self.camera_source, self.clock, self.cfg.camera.fps)
         self.loop = AvoidanceLoop(
             self.cfg,
             self.link,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from companion.camera import open_camera
+from companion.camera import read_video
 from companion.config import BeesightConfig
 from companion.flight_log import FLOW_COLUMNS, flow_columns
 from control.controller import AvoidanceController, build_evaluator
@@ -16,26 +16,21 @@ COLUMNS = ("frame", "time_s", *FLOW_COLUMNS, "guard", "forward_m_s", "right_m_s"
 
 
 def replay(video: str, cfg: BeesightConfig, out_csv: Path | None = None) -> list[dict]:
-    source = video if video.startswith("file:") else f"file:{video}"
-    camera = open_camera(source)
     pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
     controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
     rows = []
-    try:
-        while (frame := camera.latest()) is not None:
-            rf = pipeline.process(frame)
-            d = controller.step(rf, frame.timestamp_s)
-            row = {
-                "frame": frame.index,
-                "time_s": frame.timestamp_s,
-                "guard": d.guard.value,
-                "forward_m_s": d.setpoint.forward_m_s,
-                "right_m_s": d.setpoint.right_m_s,
-            }
-            row.update(flow_columns(rf))
-            rows.append(row)
-    finally:
-        camera.close()
+    for frame in read_video(video):
+        rf = pipeline.process(frame)
+        d = controller.step(rf, frame.timestamp_s)
+        row = {
+            "frame": frame.index,
+            "time_s": frame.timestamp_s,
+            "guard": d.guard.value,
+            "forward_m_s": d.setpoint.forward_m_s,
+            "right_m_s": d.setpoint.right_m_s,
+        }
+        row.update(flow_columns(rf))
+        rows.append(row)
     if out_csv is not None:
         with open(out_csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, COLUMNS)

@@ -1,0 +1,197 @@
+"""The companion's board adapters as the field has them: video files played at their own
+rate, cameras that drop and come back, heartbeats while waiting."""
+
+import math
+import socket
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from companion.camera import OpenCvCamera, read_video
+from sitl.mjpeg import MjpegServer
+from sitl.ports import free_port
+from sitl.synthetic import photo_texture, to_bgr
+from tests.process_helpers import Sitl, fly
+
+
+def _write_video(path, frames=30, fps=10.0, size=(320, 200)):
+    tex = to_bgr(photo_texture("gravel", (size[0] + 2 * frames, size[1])))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, size)
+    for i in range(frames):
+        w.write(np.ascontiguousarray(tex[:, 2 * i : 2 * i + size[0]]))
+    w.release()
+
+
+def test_a_file_plays_at_its_own_rate_stamped_on_the_loops_clock(tmp_path):
+    video = tmp_path / "clip.avi"
+    _write_video(video, frames=30, fps=10.0)
+    cam = OpenCvCamera(f"file:{video}")
+    t0 = time.monotonic()
+    stamps = []
+    while time.monotonic() - t0 < 1.05:
+        cam.wait(0.05)
+        if (f := cam.latest()) is not None:
+            stamps.append(f.timestamp_s)
+    cam.close()
+    assert 9 <= len(stamps) <= 12, "10 fps, not as fast as it decodes"
+    assert all(abs(s - t) < 1.2 for s, t in zip(stamps, [t0] * len(stamps), strict=True))
+    gaps = np.diff(stamps)
+    assert np.median(gaps) == pytest.approx(0.1, abs=0.02)
+    assert len(list(read_video(str(video)))) == 30, "replay still reads every frame"
+
+
+def test_a_stream_that_drops_for_1_5_s_is_reconnected(tmp_path):
+    port = free_port(socket.SOCK_STREAM)
+    img = to_bgr(photo_texture("brick", (320, 200)))
+    server = MjpegServer("127.0.0.1", port)
+    stop = {"flag": False}
+
+    def feed(srv):
+        k = 0
+        while not stop["flag"] and not srv._closed:
+            srv.publish(np.roll(img, k, axis=1), k * 0.1)
+            k += 2
+            time.sleep(0.05)
+
+    threading.Thread(target=feed, args=(server,), daemon=True).start()
+    cam = OpenCvCamera(f"http://127.0.0.1:{port}/stream.mjpg")
+    try:
+        assert _frames_within(cam, 1.0) > 5
+        server.close()
+        time.sleep(1.5)
+        server = MjpegServer("127.0.0.1", port)
+        threading.Thread(target=feed, args=(server,), daemon=True).start()
+        assert _frames_within(cam, 4.0) > 5, "frames again after the outage"
+        assert cam.reconnects >= 1 and cam.alive
+    finally:
+        stop["flag"] = True
+        cam.close()
+        server.close()
+
+
+def _frames_within(cam, seconds):
+    n, t0 = 0, time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        cam.wait(0.05)
+        n += cam.latest() is not None
+    return n
+
+
+def test_a_recorded_corridor_flies_20_s_from_a_file_without_a_camera_handover(tmp_path):
+    """The video is the corridor as the camera sees it flying down the middle at 0.9 m/s."""
+    from sitl.camera import VirtualCamera
+    from sitl.config import load_sim_config
+    from sitl.world_file import load_world
+
+    cfg = load_sim_config()
+    world = load_world("straight_corridor")
+    cam = VirtualCamera(world, cfg.camera, cfg.sitl.camera, np.random.default_rng(0))
+    video = tmp_path / "corridor.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (320, 200))
+    for i in range(260):
+        w.write(cam.render((0.09 * i, 0.0, -1.5), 0.0, 0.0, 0.0, 0.1 * i).bgr)
+    w.release()
+    cam.release()
+    sitl = Sitl(tmp_path, camera=False)
+    proc, log_dir = fly(
+        sitl, tmp_path, "--takeoff", "1.5", "--duration", "20", camera=f"file:{video}"
+    )
+    try:
+        out, _ = proc.communicate(timeout=90)
+    finally:
+        sitl.stop()
+    assert proc.returncode == 0 and "ended (duration)" in out, out[-2000:]
+    log = (log_dir / "companion.log").read_text()
+    assert "camera_lost" not in log and "stale_frame" not in log, log[-2000:]
+    rows = (log_dir / "frames.csv").read_text().splitlines()
+    assert len(rows) > 180, "about 10 frames a second for 20 s"
+    assert not math.isnan(float(rows[-1].split(",")[3])), "flow measured to the end"
+
+
+class CuttableCamera:
+    """A relay to the SITL camera that can be cut: open connections closed and new ones
+    refused for a while, as a USB camera unplugged or an RTSP server restarting."""
+
+    def __init__(self, target_port):
+        self.target = target_port
+        self.port = free_port(socket.SOCK_STREAM)
+        self.conns = []
+        self.up = threading.Event()
+        self.up.set()
+        self._listen()
+
+    def _listen(self):
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(("127.0.0.1", self.port))
+        self.sock.listen(4)
+        threading.Thread(target=self._serve, args=(self.sock,), daemon=True).start()
+
+    def _serve(self, sock):
+        while True:
+            try:
+                client, _ = sock.accept()
+            except OSError:
+                return
+            upstream = socket.create_connection(("127.0.0.1", self.target))
+            self.conns += [client, upstream]
+            for a, b in ((client, upstream), (upstream, client)):
+                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pipe(a, b):
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for s in (a, b):
+            s.close()
+
+    def cut(self, seconds):
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)  # wakes the accept() blocked on it
+        except OSError:
+            pass
+        self.sock.close()
+        for c in self.conns:
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            c.close()
+        self.conns = []
+        time.sleep(seconds)
+        self._listen()
+
+    @property
+    def url(self):
+        return f"http://127.0.0.1:{self.port}/stream.mjpg"
+
+
+def test_a_short_camera_outage_holds_and_resumes_a_long_one_hands_over(tmp_path):
+    sitl = Sitl(tmp_path)
+    camera = CuttableCamera(sitl.camera_port)
+    proc, log_dir = fly(sitl, tmp_path, "--takeoff", "1.5", "--duration", "40", camera=camera.url)
+    try:
+        from tests.process_helpers import wait_for_line
+
+        wait_for_line(proc, "engaged", timeout_s=60)
+        time.sleep(2.0)
+        camera.cut(1.5)  # shorter than camera_lost_s (2 s): hold, reconnect, go on
+        time.sleep(4.0)
+        log = (log_dir / "companion.log").read_text()
+        assert "stale_frame" in log and "camera_lost" not in log, log[-1500:]
+        assert (
+            log.rstrip().endswith("(send_setpoint)") or "-> engaged" in log.split("stale_frame")[-1]
+        ), "engaged again after the reconnection"
+        camera.cut(5.0)  # longer: the camera-lost action (BRAKE) and exit
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        sitl.stop()
+    assert "ended (camera_lost)" in out, out[-2000:]
+    log = (log_dir / "companion.log").read_text()
+    assert "reconnected" in log and "stale_frame -> camera_lost" in log
