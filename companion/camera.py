@@ -97,9 +97,7 @@ class OpenCvCamera:
       whichever of them holds it last.
     """
 
-    def __init__(
-        self, source: str, clock: Clock | None = None, fallback_fps: float = 10.0
-    ) -> None:
+    def __init__(self, source: str, clock: Clock | None = None, fallback_fps: float = 10.0) -> None:
         self.source = source
         self.clock = clock or MonotonicClock()
         cap, kind = _open_capture(source)

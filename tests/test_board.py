@@ -1,6 +1,7 @@
 """The companion's board adapters as the field has them: video files played at their own
 rate, cameras that drop and come back, heartbeats while waiting."""
 
+import contextlib
 import math
 import socket
 import threading
@@ -152,16 +153,12 @@ class CuttableCamera:
             s.close()
 
     def cut(self, seconds):
-        try:
+        with contextlib.suppress(OSError):
             self.sock.shutdown(socket.SHUT_RDWR)  # wakes the accept() blocked on it
-        except OSError:
-            pass
         self.sock.close()
         for c in self.conns:
-            try:
+            with contextlib.suppress(OSError):
                 c.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
             c.close()
         self.conns = []
         time.sleep(seconds)
