@@ -107,6 +107,7 @@ class AvoidanceLoop:
             cfg.control, build_evaluator(cfg.control)
         )
         self.engagement = Engagement(cfg.companion.failsafe.reengage)
+        self.on_first_setpoint: Callable[[], None] | None = None  # once, at the first command
         self._owns_stream = stream is None
         self.stream = stream or SetpointStream(link, cfg.companion.setpoint_rate_hz, self.clock)
         self._stream_sent0 = self.stream.sent
@@ -253,12 +254,15 @@ class AvoidanceLoop:
             link.set_mode(camera_action, wait=False)
             self.camera_action_done = True
         latency_ms = None
-        # a new frame's command, and any change of state, go out at once; the stream repeats
-        # the current command at the fixed rate in between
-        self.stream.set(sp, send_now=sp is not None and (new_frame is not None or changed))
+        # the loop sends its own command each period and at each new frame, after polling the
+        # link and assessing the failsafes; the stream's timer fills gaps only
+        self.stream.set(sp, send_now=sp is not None)
         if sp is not None and new_frame is not None:
             latency_ms = 1e3 * (self.clock.now() - new_frame.timestamp_s)
             self.latencies_ms.append(latency_ms)
+            if self.on_first_setpoint is not None and a.action is Action.SEND_SETPOINT:
+                self.on_first_setpoint()
+                self.on_first_setpoint = None
         if (
             new_frame is not None
             and self.decision is not None

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from vision.errors import BeesightError
+
+STARTED_S = time.monotonic()  # when the command began (after the interpreter's start)
 
 
 def _bench_vision(args: argparse.Namespace) -> int:
@@ -233,6 +236,10 @@ def _fly(args: argparse.Namespace) -> int:
             seconds=args.duration, record=Path(args.record) if args.record else None
         )
         print(f"beesight fly: ended ({reason.value}); {mission.last_summary}", flush=True)
+        steps = ", ".join(f"{name} {seconds:.3f} s" for name, seconds in mission.startup)
+        first = mission.first_setpoint_s
+        since = f"; first setpoint {first - STARTED_S:.3f} s after start" if first else ""
+        print(f"beesight fly: start-up: {steps}{since}", flush=True)
         if args.land and not mission.stopped_by_signal and mission.state.armed:
             mission.land()
     finally:

@@ -14,6 +14,9 @@ from dataclasses import dataclass
 from companion.settings import FailsafeConfig
 
 
+DEGRADED_STOPS_S = 0.35  # zero velocity this long once heartbeats are late (3 at 10 Hz)
+
+
 class Reason(enum.Enum):
     ENGAGED = "engaged"
     LINK_DEGRADED = "link_degraded"
@@ -69,8 +72,12 @@ def assess(
         return Assessment(Reason.PILOT_TOOK_OVER, Action.SILENT)
     if x.heartbeat_age_s > cfg.link_degraded_s:
         # heartbeats are late: make zero velocity the last thing the autopilot heard, so
-        # that if the link now dies it holds instead of flying the last command on
-        return Assessment(Reason.LINK_DEGRADED, Action.SEND_STOP)
+        # that if the link now dies it holds instead of flying the last command on; then
+        # silence, so that an autopilot that rebooted meanwhile gets nothing before the
+        # companion has heard from it (and seen it armed in GUIDED/OFFBOARD)
+        if x.heartbeat_age_s - cfg.link_degraded_s <= DEGRADED_STOPS_S:
+            return Assessment(Reason.LINK_DEGRADED, Action.SEND_STOP)
+        return Assessment(Reason.LINK_DEGRADED, Action.SILENT)
     camera_lost = (not x.camera_alive) or (x.seen_frame and x.frame_age_s > cfg.camera_lost_s)
     if camera_lost:
         if hold_on_camera_lost:

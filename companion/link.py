@@ -65,6 +65,8 @@ PX4_MAIN_MODES = {
 PX4_AUTO_SUB = {"TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
 VELOCITY_YAW_RATE_MASK = 0x05C7
 RATE_HISTORY = 400  # ATTITUDE samples kept: 8 s at 50 Hz
+STREAM_STALE_S = 1.0  # no ATTITUDE this long while heartbeats come: ask again
+STREAM_RETRY_S = 1.0
 BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 100 ppm)
 
 
@@ -125,6 +127,7 @@ class AutopilotState:
     armed: bool = False
     last_heartbeat_s: float = -math.inf
     last_position_s: float = -math.inf
+    last_attitude_s: float = -math.inf
     height_m: float | None = None
     position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -249,6 +252,9 @@ class MavlinkLink:
         self._last_own_heartbeat = -math.inf
         self._rx_seq: int | None = None
         self._send_lock = threading.RLock()
+        self._last_stream_request_s = -math.inf
+        self._reboots_handled = 0
+        self._link_returned = False
 
     @classmethod
     def open(
@@ -334,12 +340,57 @@ class MavlinkLink:
         it, the 1 Hz heartbeat still confirms."""
         self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HEARTBEAT)
 
-    def request_streams(self) -> None:
-        for msg_id, rate in (
+    def _stream_requests(self):
+        return (
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, self.cfg.attitude_rate_hz),
             (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.cfg.position_rate_hz),
-        ):
-            self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
+        )
+
+    def request_streams(self, confirm: bool = False) -> dict[int, int | None]:
+        """Ask for ATTITUDE and LOCAL_POSITION_NED at our rates (MAV_CMD_SET_MESSAGE_INTERVAL).
+        ``confirm``: wait for each COMMAND_ACK, resending as :meth:`command_ack` does; the
+        MAV_RESULT per message id (None: no ACK), logged."""
+        self._last_stream_request_s = self.clock.now()
+        results: dict[int, int | None] = {}
+        for msg_id, rate in self._stream_requests():
+            if not confirm:
+                self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
+                continue
+            try:
+                results[msg_id] = self.command_ack(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate, timeout_s=3.0
+                )
+            except LinkError:
+                results[msg_id] = None
+            level = logging.INFO if results[msg_id] == 0 else logging.WARNING
+            log.log(level, "stream %d at %g Hz: MAV_RESULT %s", msg_id, rate, results[msg_id])
+        return results
+
+    def maintain_streams(self) -> str | None:
+        """Ask for the streams again when the autopilot rebooted (its boot time went back),
+        the link came back after a heartbeat gap, or ATTITUDE stopped while heartbeats
+        come (an autopilot sends only HEARTBEAT until asked, after every boot); at most once
+        a second. Returns why it asked, or None."""
+        now = self.clock.now()
+        st = self.state
+        if now - st.last_heartbeat_s > self.cfg.heartbeat_timeout_s:
+            return None  # nobody to ask
+        if now - self._last_stream_request_s < STREAM_RETRY_S:
+            return None
+        why = None
+        if self.boot_time.reboots > self._reboots_handled:
+            self._reboots_handled = self.boot_time.reboots
+            why = "the autopilot rebooted"
+        elif self._link_returned:
+            why = "the link came back"
+        elif now - st.last_attitude_s > STREAM_STALE_S:
+            why = f"no ATTITUDE for {STREAM_STALE_S:g} s"
+        if why is None:
+            return None
+        self._link_returned = False
+        log.warning("requesting the telemetry streams again: %s", why)
+        self.request_streams()
+        return why
 
     def mode_command(self, name: str) -> tuple[int, ...]:
         """MAV_CMD_DO_SET_MODE parameters for a mode name on this autopilot."""
@@ -449,12 +500,15 @@ class MavlinkLink:
             st.custom_mode = msg.custom_mode
             st.mode = _mode_name(st.kind, msg.custom_mode)
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if now - st.last_heartbeat_s > self.cfg.heartbeat_timeout_s:
+                self._link_returned = st.last_heartbeat_s > -math.inf
             st.last_heartbeat_s = now
         elif kind == "ATTITUDE":
             p, q, r = msg.rollspeed, msg.pitchspeed, msg.yawspeed
             if math.isfinite(p + q + r):  # NaN or inf in any of them
                 boot_s = msg.time_boot_ms / 1000.0
                 self.boot_time.observe(boot_s, now)
+                st.last_attitude_s = now
                 st.add_rates(boot_s, BodyRates(p, q, r))
                 st.roll_rad, st.pitch_rad, st.yaw_rad = msg.roll, msg.pitch, msg.yaw
             else:

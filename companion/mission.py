@@ -75,6 +75,9 @@ class Mission:
         clock: Clock | None = None,
     ) -> None:
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
+        self.startup: list[tuple[str, float]] = []  # (step, seconds) as the mission started
+        self.first_setpoint_s: float | None = None
+        self._upkeep = None
         self.clock: Clock | None = clock or (
             connect.clock if isinstance(connect, MavlinkLink) else None
         )
@@ -97,13 +100,21 @@ class Mission:
                     tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
                 )
             self.clock = self.link.clock or MonotonicClock()
+            t0 = self.clock.now()
             self.link.wait_heartbeat()
-            self.link.request_streams()
+            self._step("autopilot heartbeat", t0)
+            t0 = self.clock.now()
+            self.link.request_streams(confirm=True)
+            self._step("telemetry streams requested", t0)
+            # our heartbeat and the streams' upkeep from a timer, through every wait
+            self._upkeep = self.clock.every(0.5, self._keep_link)
             # setpoints stream for as long as the mission lives (PX4: zero velocity whenever
             # nothing is commanded), whatever the mission is doing or waiting for
             self.stream = SetpointStream(self.link, self.cfg.companion.setpoint_rate_hz, self.clock)
             self.stream.start()
         except BaseException:
+            if self._upkeep is not None:
+                self._upkeep.cancel()
             self._remove_log_handler()
             raise
         self.camera_source = camera if isinstance(camera, str) or camera is None else None
@@ -112,6 +123,15 @@ class Mission:
         self.loop: AvoidanceLoop | None = None
         self._stop = False
         self.last_summary: dict | None = None
+
+    def _step(self, name: str, t0: float) -> None:
+        seconds = self.clock.now() - t0
+        self.startup.append((name, seconds))
+        log.info("start-up: %s in %.3f s", name, seconds)
+
+    def _keep_link(self) -> None:
+        self.link.heartbeat()
+        self.link.maintain_streams()
 
     def _setup_logging(self) -> None:
         handler = logging.FileHandler(self.log_dir / "companion.log", mode="w")
@@ -236,7 +256,10 @@ class Mission:
         if self.camera is None:
             if self.camera_source is None:
                 raise MissionError("avoid: no camera source given")
+            t0 = self.clock.now()
             self.camera = open_camera(self.camera_source, self.clock, self.cfg.camera.fps)
+            self._step("camera opened", t0)
+        t0 = self.clock.now()
         self.loop = AvoidanceLoop(
             self.cfg,
             self.link,
@@ -249,6 +272,13 @@ class Mission:
             controller=controller,
             stream=self.stream,
         )
+        self._step("vision and control ready", t0)
+
+        def first_setpoint() -> None:
+            self.first_setpoint_s = self.clock.now()
+            self._step("first setpoint", t0)
+
+        self.loop.on_first_setpoint = first_setpoint
         if threading.current_thread() is not threading.main_thread():
             reason = self.loop.run(seconds, until)  # signals reach the main thread only
             self.last_summary = self.loop.summary(reason)
@@ -289,6 +319,8 @@ class Mission:
             self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
 
     def close(self) -> None:
+        if self._upkeep is not None:
+            self._upkeep.cancel()
         if getattr(self, "stream", None) is not None:
             self.stream.stop()
         if self.camera is not None:

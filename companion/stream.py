@@ -5,7 +5,12 @@ MAVSDK's offboard plugin does the same: once started it re-sends the last setpoi
 own timer (``OffboardImpl::send_velocity_body`` stores it, a call-every at 20 Hz sends it),
 so PX4's offboard "proof of life" never lapses while the application is busy. Here:
 
-- ``command`` is what the companion commands now (None: it is not commanding).
+- ``command`` is what the companion commands now (None: it is not commanding). Its owner
+  (the avoidance loop, each period; a mission's climb) refreshes it; the timer sends it only
+  while fresh (refreshed within 1.5 periods) and while the vehicle is armed in the mode the
+  companion commands in (GUIDED or OFFBOARD, by the latest heartbeat), and otherwise sends
+  what "not commanding" sends. The loop sends its commands itself (state polled, failsafes
+  assessed, then sent), so the timer only fills the gaps when the loop is busy or absent.
 - PX4: when not commanding, zero velocity is streamed (PX4 ignores setpoints outside
   OFFBOARD; they keep the stream alive, so a pilot or a script can switch to OFFBOARD at any
   moment, and PX4 never sees a gap longer than one period while the companion runs).
@@ -23,6 +28,8 @@ from companion.clock import Clock, Timer
 from companion.link import Autopilot, MavlinkLink
 from control.types import VelocitySetpoint
 
+COMMAND_TTL_PERIODS = 1.5
+
 
 class SetpointStream:
     def __init__(self, link: MavlinkLink, rate_hz: float, clock: Clock) -> None:
@@ -32,6 +39,7 @@ class SetpointStream:
         self._lock = threading.RLock()
         self._command: VelocitySetpoint | None = None
         self._last_sent_s = -1e9
+        self._refreshed_s = -1e9
         self.started_s: float | None = None
         self.sent = 0
         self._timer: Timer | None = None
@@ -59,13 +67,19 @@ class SetpointStream:
         """What the companion commands from now on; ``send_now`` sends it at once."""
         with self._lock:
             self._command = command
+            self._refreshed_s = self.clock.now()
             if send_now:
                 self._send(command)
 
     def _on_timer(self) -> None:
         with self._lock:
-            if self.clock.now() - self._last_sent_s >= 0.999 * self.period_s:
-                self._send(self._command)
+            now = self.clock.now()
+            if now - self._last_sent_s < 0.999 * self.period_s:
+                return  # the owner sent lately
+            st = self.link.state
+            fresh = now - self._refreshed_s <= COMMAND_TTL_PERIODS * self.period_s
+            ours = st.armed and st.engaged_mode
+            self._send(self._command if fresh and ours else None)
 
     def _send(self, command: VelocitySetpoint | None) -> None:
         if command is None:

@@ -126,6 +126,44 @@ class CompiledModel:
         self.compile_time_s = time.perf_counter() - t0
         self.node_count = len(nodes[0])
 
+    # ------------------------------------------------------------------ disk cache
+    def tables(self) -> dict[str, np.ndarray]:
+        """The compiled state as arrays (for :meth:`restore`)."""
+        out = {
+            "lo": np.array(self._lo),
+            "hi": np.array(self._hi),
+            "n": np.array(self._n),
+            "refine": np.array([self.refine]),
+        }
+        for name, (area, moment) in self._tables.items():
+            out[f"area_{name}"] = np.array(area)
+            out[f"moment_{name}"] = np.array(moment)
+        return out
+
+    @classmethod
+    def restore(
+        cls, model: FuzzyModel, cruise_speed: float, tables: dict[str, np.ndarray]
+    ) -> CompiledModel:
+        """A compiled model from :meth:`tables` of the same model, without compiling."""
+        self = cls.__new__(cls)
+        self.model = model
+        self.cruise_speed = cruise_speed
+        self.refine = int(tables["refine"][0])
+        self._lo = [float(v) for v in tables["lo"]]
+        self._hi = [float(v) for v in tables["hi"]]
+        self._n = [int(v) for v in tables["n"]]
+        self._step = [
+            (h - lo) / (n - 1) for lo, h, n in zip(self._lo, self._hi, self._n, strict=True)
+        ]
+        self._outputs = tuple(out.name for out in model.outputs)
+        self._tables = {
+            name: (tables[f"area_{name}"].tolist(), tables[f"moment_{name}"].tolist())
+            for name in self._outputs
+        }
+        self.compile_time_s = 0.0
+        self.node_count = int(np.prod(self._n))
+        return self
+
     def _cell(self, axis: int, value: float) -> tuple[int, float]:
         lo, hi, n, step = self._lo[axis], self._hi[axis], self._n[axis], self._step[axis]
         x = lo if value < lo else hi if value > hi else value

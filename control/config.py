@@ -98,6 +98,9 @@ class ControlConfig(Section):
     )
     evaluation: Literal["compiled", "exact"] = setting("compiled")
     compile_max_nodes: int = setting(50_000, ge=100, le=2_000_000)
+    compile_cache: bool = setting(
+        True, help="keep compiled surfaces on disk (~/.cache/beesight/surfaces)"
+    )
     cruise_speed: float = setting(
         0.6,
         ge=0.0,

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
+import logging
 import math
+import os
+from pathlib import Path
 from typing import Protocol
+
+import numpy as np
 
 from control.compiled import CompiledModel
 from control.config import ControlConfig
@@ -22,6 +28,8 @@ from control.shaping import (
 from control.types import ControlDecision, FuzzyOutput, Guard, VelocitySetpoint
 from vision.types import RegionFlow
 
+log = logging.getLogger("beesight.control")
+
 
 class FuzzyEvaluator(Protocol):
     model: FuzzyModel
@@ -30,25 +38,72 @@ class FuzzyEvaluator(Protocol):
 
 
 _COMPILED: dict[tuple, CompiledModel] = {}  # compiled surfaces are read-only once built
+CACHE_FORMAT = 1  # bump when the compiled tables change meaning
 
 
-def build_evaluator(cfg: ControlConfig, model: FuzzyModel | None = None) -> FuzzyEvaluator:
-    """The configured evaluator. A compiled model file is compiled once per process (keyed
-    by its path, modification time and the compile settings): a second flight, a re-engaged
-    loop or a SITL calibration pass then costs nothing (~1 s each otherwise)."""
-    if model is None and cfg.evaluation == "compiled":
-        path = model_path(cfg.model)
+def surface_cache_dir() -> Path:
+    """Where compiled control surfaces are kept: $XDG_CACHE_HOME/beesight/surfaces (read
+    when asked for, not at import), else ~/.cache/beesight/surfaces."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "beesight" / "surfaces"
+
+
+def _surface_key(cfg: ControlConfig, model_bytes: bytes) -> str:
+    h = hashlib.sha256(model_bytes)
+    h.update(f"|{cfg.cruise_speed!r}|{cfg.compile_max_nodes}|v{CACHE_FORMAT}".encode())
+    return h.hexdigest()[:32]
+
+
+def _compiled(cfg: ControlConfig, cache_dir: Path | None) -> CompiledModel:
+    """The compiled surface of the configured model file: from this process's memory, else
+    from the disk cache (keyed by the model file's content and the compile settings), else
+    compiled (~1 s) and stored."""
+    path = model_path(cfg.model)
+    try:
+        model_bytes = path.read_bytes()
+    except OSError:
+        return CompiledModel(load_model(cfg.model), cfg.cruise_speed, cfg.compile_max_nodes)
+    key = _surface_key(cfg, model_bytes)
+    if key in _COMPILED:
+        return _COMPILED[key]
+    model = load_model(cfg.model)
+    compiled = None
+    cached = cache_dir / f"{key}.npz" if cache_dir is not None else None
+    if cached is not None and cached.is_file():
         try:
-            key = (str(path.resolve()), path.stat().st_mtime_ns, cfg.cruise_speed)
-        except OSError:
-            key = None  # load_model below names the missing file
-        if key is not None:
-            key += (cfg.compile_max_nodes,)
-            if key not in _COMPILED:
-                _COMPILED[key] = CompiledModel(
-                    load_model(cfg.model), cfg.cruise_speed, max_nodes=cfg.compile_max_nodes
-                )
-            return _COMPILED[key]
+            with np.load(cached) as tables:
+                compiled = CompiledModel.restore(model, cfg.cruise_speed, dict(tables))
+        except (OSError, ValueError, KeyError) as exc:  # a damaged file: compile again
+            log.warning("compiled surface %s unreadable (%s): compiling", cached, exc)
+    if compiled is None:
+        compiled = CompiledModel(model, cfg.cruise_speed, max_nodes=cfg.compile_max_nodes)
+        if cached is not None:
+            _store(cached, compiled)
+    _COMPILED[key] = compiled
+    return compiled
+
+
+def _store(path: Path, compiled: CompiledModel) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, **compiled.tables())
+        os.replace(tmp, path)  # atomic: a reader never sees half a file
+    except OSError as exc:
+        log.warning("cannot cache the compiled surface in %s: %s", path.parent, exc)
+
+
+def build_evaluator(
+    cfg: ControlConfig, model: FuzzyModel | None = None, cache_dir: Path | None = None
+) -> FuzzyEvaluator:
+    """The configured evaluator. A compiled model file is compiled once (in memory for the
+    process, on disk under ``cache_dir``, default :func:`surface_cache_dir`, when
+    ``[control] compile_cache`` is on): a restart, a re-engaged loop or a SITL calibration
+    pass then costs nothing (~1 s each otherwise)."""
+    if model is None and cfg.evaluation == "compiled":
+        if cache_dir is None and cfg.compile_cache:
+            cache_dir = surface_cache_dir()
+        return _compiled(cfg, cache_dir)
     model = model if model is not None else load_model(cfg.model)
     if cfg.evaluation == "exact":
         from control.exact import ExactModel  # scikit-fuzzy's control API: networkx, ~40 MB

@@ -300,6 +300,8 @@ class SimAutopilot:
             self._hold_here()
 
     def _position_target(self, msg) -> None:
+        if abs(msg.vx) + abs(msg.vy) + abs(msg.vz) > 1e-6:
+            self.counters["rx_moving_setpoint"] += 1  # not a stop (the fault matrix reads it)
         if self.mode != COPTER_MODES["GUIDED"]:
             self.counters["setpoint_not_guided"] += 1
             return

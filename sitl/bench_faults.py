@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import signal
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+from companion.mavlink import mavlink
 from sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from sitl.ports import free_port
 from sitl.processes import fly_command, sitl_command
@@ -65,6 +67,22 @@ def _transitions(log_path: Path) -> list[tuple[float, str, str]]:
             t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
             out.append((t, m.group(2), m.group(3)))
     return out
+
+
+def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: dict) -> int:
+    """Setpoints the companion must not have sent across an autopilot restart: any moving
+    one that reached the rebooted autopilot (its own count), and any at all sent once the
+    companion had heard it (disarmed). Zero-velocity stops that reach it before that (the
+    stale-frame and late-heartbeat holds, which cannot know of a reboot) are ignored by a
+    disarmed ArduCopter and allowed."""
+    from companion.mavlink import mavutil
+
+    heard = next((t for t, _, new in trans if new == "not_armed" and t > fault_t), math.inf)
+    late = 0
+    log = mavutil.mavlink_connection(str(tlog))
+    while (m := log.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
+        late += m.get_srcComponent() == 191 and m._timestamp > heard
+    return late + rebooted["autopilot"].get("rx_moving_setpoint", 0)
 
 
 def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
@@ -123,16 +141,12 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         else {"collisions": [], "min_clearance_m": None}
     )
     after_restart = None
+    rates_after_restart: dict = {}
     if restarted is not None:
         second = json.loads((restarted / "sitl_summary.json").read_text())
         summary["collisions"] = summary["collisions"] + second["collisions"]
-        ap = second["autopilot"]
-        # setpoints that reached the rebooted, disarmed autopilot: the companion must not
-        # command a vehicle it did not see armed and in GUIDED
-        after_restart = sum(
-            ap.get(k, 0)
-            for k in ("setpoint_accepted", "setpoint_not_flying", "setpoint_not_guided")
-        )
+        rates_after_restart = second.get("message_rates_hz", {})
+        rebooted = second
     traj = []
     if (tmp / "sitl" / "trajectory.csv").exists():
         with open(tmp / "sitl" / "trajectory.csv") as fh:
@@ -140,6 +154,10 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
     log = tmp / "fly" / "companion.log"
     trans = _transitions(log) if log.exists() else []
     fault_t = started + FAULT_AT_S
+    if restarted is not None:
+        after_restart = _commands_after_restart(
+            tmp / "fly" / "companion.tlog", trans, fault_t, rebooted
+        )
     window = {"link_outage_4s": 4.0, "camera_freeze_1s": 1.0}.get(fault.name, FAULT_FOR_S)
     # the failsafe's states (companion.log, wall clock) ...
     safe = next(
@@ -180,6 +198,10 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         "recovered": recovered if fault.transient else None,
         "exit": "ok" if fly.returncode == 0 else f"rc {fly.returncode}",
         "setpoints_after_restart": after_restart,
+        # the companion asked the rebooted autopilot for its streams again
+        "attitude_hz_after_restart": rates_after_restart.get(
+            str(mavlink.MAVLINK_MSG_ID_ATTITUDE)
+        ),
     }
 
 

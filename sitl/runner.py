@@ -303,6 +303,11 @@ class SitlRunner:
             ),
             "final_position_ned_m": [round(v, 3) for v in s.position_ned_m],
             "autopilot": dict(self.autopilot.counters),
+            # the rate each message streams at when the run ended (as clients asked for)
+            "message_rates_hz": {
+                str(msg_id): round(1.0 / interval, 3)
+                for msg_id, interval in self.autopilot.intervals_s.items()
+            },
             "server": dict(self.server.counters),
         }
 

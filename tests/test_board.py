@@ -192,3 +192,32 @@ def test_a_short_camera_outage_holds_and_resumes_a_long_one_hands_over(tmp_path)
     assert "ended (camera_lost)" in out, out[-2000:]
     log = (log_dir / "companion.log").read_text()
     assert "reconnected" in log and "stale_frame -> camera_lost" in log
+
+
+def test_compiled_surfaces_are_cached_on_disk_by_model_content(tmp_path):
+    import dataclasses
+    import shutil
+
+    from companion.config import load_config
+    from control import controller
+    from control.model import model_path
+
+    model = tmp_path / "m.toml"
+    shutil.copy(model_path("center_flying_speed"), model)
+    cfg = dataclasses.replace(load_config(None).control, model=str(model))
+    cache = tmp_path / "cache"
+    a = controller.build_evaluator(cfg, cache_dir=cache)
+    (stored,) = cache.iterdir()
+    controller._COMPILED.clear()
+    b = controller.build_evaluator(cfg, cache_dir=cache)
+    assert b.compile_time_s == 0.0, "restored, not compiled"
+    grid = [(x, y) for x in np.linspace(0, 10, 7) for y in np.linspace(0, 10, 7)]
+    assert all(a.evaluate(v) == b.evaluate(v) for v in grid)
+    model.write_text(model.read_text() + "\n# edited\n")  # new content: a new key
+    controller._COMPILED.clear()
+    c = controller.build_evaluator(cfg, cache_dir=cache)
+    assert c.compile_time_s > 0.0 and len(list(cache.iterdir())) == 2
+    stored.write_bytes(b"not a surface")  # damaged: compiled again, not a crash
+    model.write_text(model.read_text()[: -len("\n# edited\n")])
+    controller._COMPILED.clear()
+    assert controller.build_evaluator(cfg, cache_dir=cache).compile_time_s > 0.0

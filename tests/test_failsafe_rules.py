@@ -29,7 +29,8 @@ def x(**kw):
     [
         (x(), Reason.ENGAGED, Action.SEND_SETPOINT),
         (x(heartbeat_age_s=3.5), Reason.LINK_LOST, Action.SILENT),
-        (x(heartbeat_age_s=2.0), Reason.LINK_DEGRADED, Action.SEND_STOP),
+        (x(heartbeat_age_s=1.7), Reason.LINK_DEGRADED, Action.SEND_STOP),
+        (x(heartbeat_age_s=2.0), Reason.LINK_DEGRADED, Action.SILENT),  # stops sent: quiet
         (x(armed=False), Reason.NOT_ARMED, Action.SILENT),
         (x(engaged_mode=False), Reason.NOT_GUIDED, Action.SILENT),
         (x(frame_age_s=0.5), Reason.STALE_FRAME, Action.SEND_STOP),

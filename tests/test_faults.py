@@ -55,4 +55,5 @@ def test_autopilot_restart_is_never_commanded_while_disarmed(tmp_path):
     row = run_cell(fault, "straight_corridor", 14.0, tmp_path)
     assert row["exit"] == "ok" and row["collided"] is False, row
     assert row["setpoints_after_restart"] == 0, row
+    assert row["attitude_hz_after_restart"] == 50.0, "streams asked for again after the boot"
     assert row["time_to_safe_s"] is not None and row["time_to_safe_s"] <= 3.5
