@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 from companion.settings import FailsafeConfig
 
-
 DEGRADED_STOPS_S = 0.35  # zero velocity this long once heartbeats are late (3 at 10 Hz)
 
 

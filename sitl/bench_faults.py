@@ -199,9 +199,7 @@ def run_cell(fault: Fault, world: str, duration_s: float, tmp: Path) -> dict:
         "exit": "ok" if fly.returncode == 0 else f"rc {fly.returncode}",
         "setpoints_after_restart": after_restart,
         # the companion asked the rebooted autopilot for its streams again
-        "attitude_hz_after_restart": rates_after_restart.get(
-            str(mavlink.MAVLINK_MSG_ID_ATTITUDE)
-        ),
+        "attitude_hz_after_restart": rates_after_restart.get(str(mavlink.MAVLINK_MSG_ID_ATTITUDE)),
     }
 
 
