@@ -167,6 +167,8 @@ def _sitl(args: argparse.Namespace) -> int:
         if u
     ]
     urls += args.udpout or []
+    if args.serial:
+        urls.append("pty:" if args.serial == "pty" else args.serial)
 
     def at_goal() -> None:
         print(f"beesight sitl: goal reached at t={runner.vehicle.time_s:.2f} s", flush=True)
@@ -189,9 +191,13 @@ def _sitl(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     mode = "lockstep" if args.lockstep else f"real time x{args.speedup:g}"
+    endpoints = [
+        f"serial {link.address} (a pty: connect to it as to a UART)" if url == "pty:" else str(url)
+        for url, link in zip(urls, runner.server.links, strict=True)
+    ]
     print(
         f"beesight sitl: {cfg.sitl.autopilot}, world {world.name}, {mode}; MAVLink on "
-        f"{', '.join(urls)}; "
+        f"{', '.join(endpoints)}; "
         f"camera {runner.camera_url or 'off'}; tlog {out / 'sitl.tlog'}",
         flush=True,
     )
@@ -444,6 +450,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--udpout",
         action="append",
         help="also push to a listening GCS, e.g. udpout:127.0.0.1:14551",
+    )
+    st.add_argument(
+        "--serial",
+        help="also a serial link: 'pty' (a pseudo-terminal; its path is printed, for "
+        "beesight fly --connect /dev/pts/N,921600) or a serial device path",
     )
     st.add_argument("--speedup", type=float, default=1.0, help="real-time factor")
     st.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows")

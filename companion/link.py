@@ -32,7 +32,13 @@ from pathlib import Path
 from companion.clock import Clock, MonotonicClock
 from companion.mavlink import mavlink
 from companion.settings import LinkConfig
-from companion.signing import SigningClock, enable_signing, load_key
+from companion.signing import (
+    PERSIST_AHEAD_S,
+    PERSIST_EVERY_S,
+    SigningClock,
+    enable_signing,
+    load_key,
+)
 from companion.tlog import TlogWriter
 from companion.transport import Transport, open_transport
 from control.types import VelocitySetpoint
@@ -253,6 +259,7 @@ class MavlinkLink:
         self._rx_seq: int | None = None
         self._send_lock = threading.RLock()
         self._last_stream_request_s = -math.inf
+        self._last_persist_s = -math.inf
         self._reboots_handled = 0
         self._link_returned = False
 
@@ -365,6 +372,16 @@ class MavlinkLink:
             level = logging.INFO if results[msg_id] == 0 else logging.WARNING
             log.log(level, "stream %d at %g Hz: MAV_RESULT %s", msg_id, rate, results[msg_id])
         return results
+
+    def persist_signing(self) -> None:
+        """Save the signing timestamp (ahead of use) every PERSIST_EVERY_S; called by the
+        mission's upkeep timer."""
+        if self._signing_clock is None:
+            return
+        now = self.clock.now()
+        if now - self._last_persist_s >= PERSIST_EVERY_S:
+            self._last_persist_s = now
+            self._signing_clock.persist(self.mav.signing.timestamp, PERSIST_AHEAD_S)
 
     def maintain_streams(self) -> str | None:
         """Ask for the streams again when the autopilot rebooted (its boot time went back),

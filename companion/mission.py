@@ -132,6 +132,7 @@ class Mission:
     def _keep_link(self) -> None:
         self.link.heartbeat()
         self.link.maintain_streams()
+        self.link.persist_signing()
 
     def _setup_logging(self) -> None:
         handler = logging.FileHandler(self.log_dir / "companion.log", mode="w")

@@ -31,9 +31,17 @@ def load_key(path: str | Path) -> bytes:
     return hashlib.sha256(text.encode()).digest()
 
 
+PERSIST_EVERY_S = 10.0
+PERSIST_AHEAD_S = 30.0  # saved this far ahead: a power cut cannot lead to reuse
+
+
 class SigningClock:
     """Signing timestamps (10 us units since 2015) that only ever increase, across restarts:
-    the last one used is kept in ``KEYFILE.timestamp``."""
+    kept in ``KEYFILE.timestamp``, saved every 10 s while running (and on a clean close) a
+    30 s margin ahead of the one in use, and restored as the maximum of the saved one and
+    the current time (the MAVLink signing rule: a timestamp is never used twice). A board
+    without a real-time clock that loses power therefore starts past every timestamp it
+    used, even though its own clock restarts in 1970."""
 
     def __init__(self, key_path: str | Path) -> None:
         self.path = Path(f"{key_path}.timestamp")
@@ -46,9 +54,9 @@ class SigningClock:
             last = 0
         return max(now, last + 1)
 
-    def persist(self, timestamp: int) -> None:
+    def persist(self, timestamp: int, ahead_s: float = 0.0) -> None:
         tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(str(int(timestamp)))
+        tmp.write_text(str(int(timestamp + ahead_s * 1e5)))
         tmp.replace(self.path)
 
 

@@ -5,7 +5,9 @@ hostile.
 Connection strings as pymavlink's: ``udpin:127.0.0.1:14550`` (a UDP server: every peer that
 has sent a valid MAVLink packet in the last 10 s gets the telemetry; garbage never makes a
 peer, and a dead peer never blocks the others), ``tcpin:127.0.0.1:5760`` (one client at a
-time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS). Loopback by default.
+time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS), ``pty:`` (a serial
+port: a pseudo-terminal whose device path the companion opens as a UART). Loopback by
+default.
 A :class:`~companion.transport.MemoryTransport` end given instead of a URL is served the same
 way (each write of the companion is one datagram). Every packet sent advances that
 endpoint's MAVLink sequence number.
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import socket
 import time
 from collections import Counter
@@ -92,6 +95,59 @@ class MemoryLink:
         self.end.close()
 
 
+class PtyLink:
+    """A serial port for the simulated autopilot: the master side of a pseudo-terminal pair
+    whose other side (``address``, e.g. /dev/pts/5) a companion opens as it would a flight
+    controller's UART (``beesight fly --connect /dev/pts/5,921600``). Raw mode: no echo, no
+    line discipline; bytes are a stream, parsed as one."""
+
+    def __init__(self, system_id: int, component_id: int, configure_parser) -> None:
+        import termios
+        import tty
+
+        self._master, slave = os.openpty()
+        tty.setraw(slave, termios.TCSANOW)
+        attrs = termios.tcgetattr(slave)
+        attrs[3] &= ~termios.ECHO
+        termios.tcsetattr(slave, termios.TCSANOW, attrs)
+        self.address = os.ttyname(slave)
+        self._slave = slave  # kept open so the master never sees a hang-up between clients
+        os.set_blocking(self._master, False)
+        self.mav = mavlink.MAVLink(None, system_id, component_id)
+        self._parser = mavlink.MAVLink(None, 0, 0)
+        self._parser.robust_parsing = True
+        configure_parser(self._parser)
+        self._pending: list = []
+
+    def recv_msg(self):
+        if not self._pending:
+            try:
+                data = os.read(self._master, 65536)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:  # EIO: no client has the port open
+                return None
+            try:
+                self._pending.extend(self._parser.parse_buffer(data) or [])
+            except Exception as exc:  # pymavlink raises on some malformed frames
+                self._pending.append(mavlink.MAVLink_bad_data(data[:64], str(exc)))
+        return self._pending.pop(0) if self._pending else None
+
+    def write(self, packet: bytes) -> None:
+        view = memoryview(packet)
+        while view:
+            try:
+                n = os.write(self._master, view)
+            except BlockingIOError:  # the client does not read: drop, as a UART overruns
+                return
+            view = view[n:]
+
+    def close(self) -> None:
+        for fd in (self._master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
 class UdpServerLink:
     """A UDP server endpoint with one MAVLink parser per peer."""
 
@@ -163,6 +219,8 @@ def open_link(
     """``configure_parser(mav)`` is applied to every per-peer parser (signing)."""
     if isinstance(url, MemoryTransport):
         return MemoryLink(url, system_id, component_id, configure_parser)
+    if url == "pty:":
+        return PtyLink(system_id, component_id, configure_parser)
     if url.startswith("udpin:"):
         host, port = url[len("udpin:") :].rsplit(":", 1)
         return UdpServerLink(host, int(port), system_id, component_id, configure_parser)

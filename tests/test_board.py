@@ -221,3 +221,38 @@ def test_compiled_surfaces_are_cached_on_disk_by_model_content(tmp_path):
     model.write_text(model.read_text()[: -len("\n# edited\n")])
     controller._COMPILED.clear()
     assert controller.build_evaluator(cfg, cache_dir=cache).compile_time_s > 0.0
+
+
+def test_a_flight_over_a_serial_link_on_a_pty(tmp_path):
+    """``beesight sitl --serial pty``: the simulated autopilot on one side of a
+    pseudo-terminal pair; ``beesight fly`` on the other as on a flight controller's UART at
+    921600 baud (pyserial, as on a board). Separate processes, real time."""
+    import json
+    import re
+
+    from tests.process_helpers import beesight
+
+    camera_port = free_port(socket.SOCK_STREAM)
+    sitl = beesight(
+        "sitl", "--udp", "", "--tcp", "", "--serial", "pty",
+        "--camera-port", str(camera_port), "--out", str(tmp_path / "sitl"),
+    )  # fmt: skip
+    banner = sitl.stdout.readline()
+    port = re.search(r"serial (/dev/pts/\d+)", banner)
+    assert port, banner
+    fly_proc = beesight(
+        "fly", "--connect", f"{port.group(1)},921600",
+        "--camera", f"http://127.0.0.1:{camera_port}/stream.mjpg",
+        "--takeoff", "1.5", "--duration", "10", "--log-dir", str(tmp_path / "fly"),
+    )  # fmt: skip
+    try:
+        out, _ = fly_proc.communicate(timeout=90)
+    finally:
+        sitl.send_signal(2)
+        sitl.wait(timeout=20)
+    assert fly_proc.returncode == 0 and "ended (duration)" in out, out[-2000:]
+    summary = json.loads((tmp_path / "sitl" / "sitl_summary.json").read_text())
+    assert summary["collisions"] == [] and summary["final_position_ned_m"][0] > 4.0, summary
+    assert summary["server"].get("bad_data", 0) == 0, "a clean byte stream both ways"
+    fly = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    assert fly["frames"] > 60 and fly["link"]["rx_lost"] == 0, fly

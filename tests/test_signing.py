@@ -11,6 +11,7 @@ from companion.link import LinkError, MavlinkLink
 from companion.mavlink import mavlink, mavutil
 from companion.settings import LinkConfig
 from companion.signing import SigningClock, load_key
+from companion.transport import memory_pipe
 from sitl.config import load_sim_config
 from sitl.ports import free_port
 from sitl.runner import SitlRunner
@@ -87,3 +88,23 @@ def test_the_autopilot_obeys_only_signed_messages(signed_sitl, tmp_path):
     with pytest.raises(LinkError):
         impostor.wait_heartbeat(timeout_s=1.0)  # its checks reject the autopilot's signature
     impostor.close()
+
+
+def test_the_signing_timestamp_is_saved_while_running_ahead_of_use(tmp_path):
+    """A power cut leaves no clean close: the periodic save, made ahead of the timestamp in
+    use, is what keeps a restart (even one whose clock went back) from reusing one."""
+    key = tmp_path / "k.key"
+    key.write_text("passphrase")
+    cfg = dataclasses.replace(LinkConfig(), signing_key_file=str(key))
+    a, b = memory_pipe(lambda t, ready: None)
+    link = MavlinkLink(a, cfg)
+    link.persist_signing()  # as the mission's timer does
+    saved = int((tmp_path / "k.key.timestamp").read_text())
+    used = link.mav.signing.timestamp
+    for _ in range(50):
+        link.heartbeat(force=True)
+    assert saved > link.mav.signing.timestamp, "saved ahead of what was used since"
+    assert saved - used >= 30 * 100_000 - 10
+    clock = SigningClock(key)
+    clock_now = clock.initial()
+    assert clock_now >= saved, "a restart starts past it (the max of saved and now)"
