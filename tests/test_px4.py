@@ -143,8 +143,9 @@ def test_forward_is_the_vehicles_heading_not_north(autopilot):
     mission.arm()
     mission.takeoff(1.5)
     n0, e0, _ = rig.runner.vehicle.state.position_ned_m
-    mission.stream.set(VelocitySetpoint(1.0, 0.0, 0.0, 0.0, 0.0))
-    rig.clock.sleep(3.0)
+    for _ in range(30):  # 1 m/s forward for 3 s, refreshed as the avoidance loop does
+        mission.stream.set(VelocitySetpoint(1.0, 0.0, 0.0, 0.0, 0.0), send_now=True)
+        rig.clock.sleep(0.1)
     n1, e1, _ = rig.runner.vehicle.state.position_ned_m
     course = math.degrees(math.atan2(e1 - e0, n1 - n0)) % 360
     assert math.hypot(n1 - n0, e1 - e0) > 2.0 and abs(course - 120.0) < 5.0, course
@@ -391,3 +392,65 @@ def test_px4_takeoff_survives_a_slow_compile_and_camera_then_avoids_and_the_end_
     exit_t = min(t for t, mode in beats if t > offboard[-1] and mode != "OFFBOARD")
     assert 1.0 <= exit_t - last_setpoint <= 2.3, exit_t - last_setpoint
     assert "Failsafe activated" in texts
+
+
+class _ManualClock:
+    """A clock whose time and timer the test moves by hand."""
+
+    def __init__(self):
+        self.t, self.fn = 0.0, None
+
+    def now(self):
+        return self.t
+
+    def every(self, period_s, fn):
+        self.fn = fn
+        return self
+
+    def cancel(self):
+        self.fn = None
+
+    def unix_s(self):
+        return self.t
+
+
+def _stream_for(autopilot: int, armed: bool, mode: int):
+    from companion.stream import SetpointStream
+
+    clock = _ManualClock()
+    a, b = memory_pipe(lambda t, ready: None)
+    link = MavlinkLink(a, LinkConfig(), clock)
+    ap = mavlink.MAVLink(None, 1, 1)
+    b.write(ap.heartbeat_encode(2, autopilot, 0x81 | (0x80 if armed else 0), mode, 4).pack(ap))
+    link.poll()
+    stream = SetpointStream(link, 10.0, clock)
+    stream.start()
+    parser = mavlink.MAVLink(None, 0, 0)
+
+    def tick(seconds):
+        sent = []
+        for _ in range(int(round(seconds / 0.1))):
+            clock.t += 0.1
+            clock.fn()
+            sent += parser.parse_buffer(b.read()) or []
+        return sent
+
+    return stream, tick
+
+
+def test_the_stream_fills_gaps_with_what_not_commanding_sends():
+    go = VelocitySetpoint(1.0, 0.0, 0.0, 0.0, 0.0)
+    # PX4 in OFFBOARD, armed: zero velocity when idle; a fresh command; stale -> zero again
+    stream, tick = _stream_for(mavlink.MAV_AUTOPILOT_PX4, True, OFFBOARD)
+    assert [m.vx for m in tick(0.5)] == [0.0] * 5, "proof of life while not commanding"
+    stream.set(go)
+    assert [m.vx for m in tick(0.1)] == [1.0], "a fresh command is repeated"
+    assert [m.vx for m in tick(0.4)][-2:] == [0.0, 0.0], "a command nobody refreshes expires"
+    # PX4 outside OFFBOARD: only zeros, whatever the command
+    stream, tick = _stream_for(mavlink.MAV_AUTOPILOT_PX4, True, POSCTL)
+    stream.set(go)
+    assert all(m.vx == 0.0 for m in tick(0.5))
+    # ArduPilot not in GUIDED: silence, as before
+    stream, tick = _stream_for(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, True, 5)
+    stream.set(go)
+    assert tick(0.5) == []
