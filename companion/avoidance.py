@@ -251,7 +251,7 @@ class AvoidanceLoop:
                 camera_action,
             )
             self.stream.set(VelocitySetpoint.stop(now), send_now=True)
-            link.set_mode(camera_action, wait=False)
+            self._hand_over(camera_action)
             self.camera_action_done = True
         latency_ms = None
         # the loop sends its own command each period and at each new frame, after polling the
@@ -269,6 +269,20 @@ class AvoidanceLoop:
             and new_frame.timestamp_s == (self.last_capture_s)
         ):
             self._publish(new_frame, sp, latency_ms)
+
+    def _hand_over(self, mode: str) -> None:
+        """Ask for the camera-lost mode and make sure of it: COMMAND_ACK awaited and the
+        command resent on a lossy link (5 tries in 5 s, the stream going on meanwhile), the
+        outcome logged either way."""
+        try:
+            result = self.link.set_mode(mode, wait=True)
+        except BeesightError as exc:  # no ACK at all, or the mode is unknown here
+            log.error("camera lost: %s not confirmed: %s", mode, exc)
+            return
+        if result == 0:
+            log.warning("camera lost: %s accepted", mode)
+        else:
+            log.error("camera lost: %s refused (MAV_RESULT %s)", mode, result)
 
     def _camera_lost_action(self) -> str:
         """The configured camera-lost action for the autopilot on the link."""

@@ -157,6 +157,7 @@ def test_frozen_camera_holds_then_hands_over(tmp_path):
     assert modes and modes[0].param2 == 17, "BRAKE after camera_lost_s"
     log = (log_dir / "companion.log").read_text()
     assert "engaged -> stale_frame" in log and "stale_frame -> camera_lost" in log
+    assert "camera lost: BRAKE accepted" in log, "the hand-over confirmed by its ACK"
 
 
 def test_lost_heartbeat_stops_the_commands(tmp_path):
