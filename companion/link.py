@@ -546,8 +546,12 @@ class MavlinkLink:
     def wait_heartbeat(self, timeout_s: float | None = None) -> AutopilotState:
         timeout_s = self.cfg.connect_timeout_s if timeout_s is None else timeout_s
         deadline = self.clock.now() + timeout_s
+        asked_s = -math.inf
         while self.clock.now() < deadline:
             self.heartbeat()
+            if self.clock.now() - asked_s >= 0.5:  # rather than wait up to 1 s for it
+                asked_s = self.clock.now()
+                self.request_heartbeat()
             self.poll(block_s=0.1)
             if self.state.last_heartbeat_s > -math.inf:
                 log.info(
