@@ -135,3 +135,21 @@ def test_debug_drawing_shows_vectors_and_regions(textures):
     green = (img[..., 1] > 200) & (img[..., 0] < 50) & (img[..., 2] < 50)
     assert green.sum() > 100, "flow arrows are drawn"
     assert (img[:, 106, 0] > 200).mean() > 0.8, "region boundary is drawn"
+
+
+def test_a_frame_of_another_aspect_than_the_configured_camera_is_refused():
+    """A 640x480 camera configured as 320x200 would be squashed and its flow read with the
+    wrong fy (160 where 133 is right); the same aspect at another size is scaled."""
+    from companion.config import load_config
+
+    cfg = load_config(None)
+    pipe = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+    wrong = np.zeros((480, 640, 3), np.uint8)
+    with pytest.raises(FrameError, match=r"640x480 px, \[camera\] says 320x200"):
+        pipe.process(Frame(wrong, 0.0))
+    pipe.process(Frame(np.zeros((400, 640, 3), np.uint8), 0.0))  # 16:10: accepted
+    k = pipe.camera.scaled_to(320, 200)
+    assert k.fy_px == pytest.approx(160.0)
+    # configured as what a 640x480 camera delivers: fy at the working 320x200 is 133
+    vga = CameraIntrinsics.from_hfov(640, 480, 90.0).scaled_to(320, 200)
+    assert vga.fy_px == pytest.approx(133.33, abs=0.01) and vga.fx_px == pytest.approx(160.0)

@@ -61,6 +61,9 @@ class FlowEstimator:
         )
 
 
+ASPECT_TOLERANCE = 0.01
+
+
 class VisionPipeline:
     """Stateful, I/O-free: feed frames in time order, get :class:`RegionFlow` per frame pair.
 
@@ -100,7 +103,22 @@ class VisionPipeline:
                 f"frame size changed mid-stream from {self._input_shape[1]}x{self._input_shape[0]}"
                 f" to {shape[1]}x{shape[0]} px; call reset() to start a new stream"
             )
+        self._check_aspect(shape)
         return shape
+
+    def _check_aspect(self, shape_hw: tuple[int, int]) -> None:
+        """The intrinsics are the configured camera's (``[camera]``: size and horizontal
+        FOV), scaled to the size that arrives: a frame of another aspect ratio (a 640x480
+        camera configured as 320x200) would be squashed and its flow read with the wrong
+        vertical focal length (fy 160 where 133 is right), so it is refused."""
+        h, w = shape_hw
+        k = self.camera
+        if abs((w / h) / (k.width_px / k.height_px) - 1.0) > ASPECT_TOLERANCE:
+            raise FrameError(
+                f"the camera delivers {w}x{h} px, [camera] says {k.width_px}x{k.height_px}: "
+                f"another aspect ratio; set [camera] width_px/height_px (and hfov_deg) to what "
+                f"the camera delivers"
+            )
 
     def _derotator_for(self, working_hw: tuple[int, int]) -> Derotator:
         d = self._derotator
