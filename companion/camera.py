@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -55,6 +56,53 @@ def _open_capture(source: str) -> tuple[cv2.VideoCapture, str]:
         f"cannot tell what camera {source!r} is: use /dev/videoN, an index, "
         f"file:PATH or an rtsp:// / http:// URL"
     )
+
+
+@dataclass(frozen=True)
+class DeviceRequest:
+    """What a V4L2 device is asked for at open (from ``[camera]``)."""
+
+    width_px: int
+    height_px: int
+    fps: float
+    fourcc: str  # "" = leave the device's
+
+
+def fourcc_text(code: float) -> str:
+    n = int(code)
+    return "".join(chr((n >> (8 * i)) & 0xFF) for i in range(4)).strip("\x00")
+
+
+def refused_settings(asked: DeviceRequest, got: DeviceRequest) -> list[str]:
+    """What the device did not take, as readable lines (pure)."""
+    out = []
+    if (got.width_px, got.height_px) != (asked.width_px, asked.height_px):
+        out.append(
+            f"size {asked.width_px}x{asked.height_px} asked, {got.width_px}x{got.height_px} given"
+        )
+    if got.fps > 0 and abs(got.fps - asked.fps) > 0.01 * asked.fps:
+        out.append(f"{asked.fps:g} fps asked, {got.fps:g} given")
+    if asked.fourcc and got.fourcc and got.fourcc != asked.fourcc:
+        out.append(f"pixel format {asked.fourcc} asked, {got.fourcc} given")
+    return out
+
+
+def configure_device(cap: cv2.VideoCapture, asked: DeviceRequest) -> list[str]:
+    """Ask a V4L2 device for size, rate and pixel format, read back what it took, and
+    return what it refused (logged by the caller; the aspect check in the vision pipeline
+    refuses frames that could not be interpreted)."""
+    if asked.fourcc:
+        cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*asked.fourcc))
+    cap.set(cv2.CAP_PROP_FRAME_WIDTH, asked.width_px)
+    cap.set(cv2.CAP_PROP_FRAME_HEIGHT, asked.height_px)
+    cap.set(cv2.CAP_PROP_FPS, asked.fps)
+    got = DeviceRequest(
+        int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
+        int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+        float(cap.get(cv2.CAP_PROP_FPS)),
+        fourcc_text(cap.get(cv2.CAP_PROP_FOURCC)),
+    )
+    return refused_settings(asked, got)
 
 
 class Camera(Protocol):
@@ -241,6 +289,9 @@ def read_video(path: str):
 
 
 def open_camera(
-    source: str, clock: Clock | None = None, fallback_fps: float = 10.0
+    source: str,
+    clock: Clock | None = None,
+    fallback_fps: float = 10.0,
+    device: DeviceRequest | None = None,
 ) -> OpenCvCamera:
-    return OpenCvCamera(source, clock, fallback_fps)
+    return OpenCvCamera(source, clock, fallback_fps, device)

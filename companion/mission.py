@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
-from companion.camera import Camera, open_camera
+from companion.camera import Camera, DeviceRequest, open_camera
 from companion.clock import Clock, MonotonicClock
 from companion.config import BeesightConfig, load_config
 from companion.link import Autopilot, LinkError, MavlinkLink
@@ -258,7 +258,13 @@ class Mission:
             if self.camera_source is None:
                 raise MissionError("avoid: no camera source given")
             t0 = self.clock.now()
-            self.camera = open_camera(self.camera_source, self.clock, self.cfg.camera.fps)
+            c = self.cfg.camera
+            self.camera = open_camera(
+                self.camera_source,
+                self.clock,
+                c.fps,
+                DeviceRequest(c.width_px, c.height_px, c.fps, c.fourcc),
+            )
             self._step("camera opened", t0)
         t0 = self.clock.now()
         self.loop = AvoidanceLoop(

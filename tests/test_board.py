@@ -256,3 +256,17 @@ def test_a_flight_over_a_serial_link_on_a_pty(tmp_path):
     assert summary["server"].get("bad_data", 0) == 0, "a clean byte stream both ways"
     fly = json.loads((tmp_path / "fly" / "summary.json").read_text())
     assert fly["frames"] > 60 and fly["link"]["rx_lost"] == 0, fly
+
+
+def test_what_a_device_refuses_is_reported():
+    from companion.camera import DeviceRequest, fourcc_text, refused_settings
+
+    asked = DeviceRequest(320, 200, 10.0, "MJPG")
+    assert refused_settings(asked, asked) == []
+    got = DeviceRequest(640, 480, 30.0, "YUYV")
+    assert refused_settings(asked, got) == [
+        "size 320x200 asked, 640x480 given",
+        "10 fps asked, 30 given",
+        "pixel format MJPG asked, YUYV given",
+    ]
+    assert fourcc_text(cv2.VideoWriter_fourcc(*"MJPG")) == "MJPG"

@@ -21,6 +21,16 @@ class CameraConfig(Section):
     height_px: int = setting(200, ge=16, le=4096)
     hfov_deg: float = setting(90.0, gt=10.0, lt=170.0)
     fps: float = setting(10.0, gt=0.0, le=240.0)
+    fourcc: str = setting(
+        "MJPG", help="V4L2 pixel format asked of a device camera (4 characters; '' = leave it)"
+    )
+
+    def validate(self) -> None:
+        if self.fourcc and len(self.fourcc) != 4:
+            raise ConfigError(
+                f"must be 4 characters (e.g. MJPG, YUYV) or empty; got {self.fourcc!r}",
+                key="fourcc",
+            )
 
     def intrinsics(self) -> CameraIntrinsics:
         return CameraIntrinsics.from_hfov(self.width_px, self.height_px, self.hfov_deg)
