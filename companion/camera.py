@@ -145,7 +145,13 @@ class OpenCvCamera:
       whichever of them holds it last.
     """
 
-    def __init__(self, source: str, clock: Clock | None = None, fallback_fps: float = 10.0) -> None:
+    def __init__(
+        self,
+        source: str,
+        clock: Clock | None = None,
+        fallback_fps: float = 10.0,
+        device: DeviceRequest | None = None,
+    ) -> None:
         self.source = source
         self.clock = clock or MonotonicClock()
         cap, kind = _open_capture(source)
@@ -153,6 +159,11 @@ class OpenCvCamera:
             cap.release()
             raise CameraError(f"camera {source!r} failed to open")
         self.kind = kind
+        self.refused: list[str] = []
+        if kind == "device" and device is not None:
+            self.refused = configure_device(cap, device)
+            for line in self.refused:
+                log.warning("camera %s: %s", source, line)
         fps = cap.get(cv2.CAP_PROP_FPS) if kind == "file" else 0.0
         self.period_s = 1.0 / (fps if 0.5 < fps < 500.0 else fallback_fps)
         self._cap: cv2.VideoCapture | None = cap
