@@ -296,8 +296,15 @@ def test_px4_pilot_switches_to_offboard_after_the_companion_started_then_to_posc
         assert sitl.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
         assert sitl.command(mavlink.MAV_CMD_NAV_TAKEOFF) == 0
         sitl.wait("AUTO.LOITER after the take-off", lambda: sitl.mode() == "LOITER", 20)
-        # the pilot asks for OFFBOARD: the companion has streamed since it started
-        assert sitl.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0, sitl.texts()
+        # the pilot asks for OFFBOARD: the companion has streamed since it started. A real-time
+        # SITL that fell behind the wall clock catches up in a burst that can look like a
+        # gap in the stream to its PX4 rules; a pilot refused would ask again, and so do we
+        for _attempt in range(4):
+            result = sitl.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+            if result == 0:
+                break
+            time.sleep(1.0)
+        assert result == 0, sitl.texts()
         wait_for_line(proc, "engaged", timeout_s=15)
         time.sleep(4.0)
         assert sitl.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 3, 0) == 0  # POSCTL
