@@ -316,6 +316,15 @@ class SimAutopilot:
         self.counters["setpoint_accepted"] += 1
 
     # ----------------------------------------------------------------- flight logic
+    def _disarm_when_landed(self, landed: bool) -> None:
+        """Disarm after 1 s on the ground in a landing (``landed``: true this tick)."""
+        if not landed:
+            self.landed_since_s = None
+        elif self.landed_since_s is None:
+            self.landed_since_s = self.now_s
+        elif self.now_s - self.landed_since_s > 1.0:
+            self.disarm(force=True, reason="landed")
+
     def update_target(self) -> None:
         """Hand the vehicle what it flies now (after messages changed it between ticks)."""
         self.vehicle.target = self._flight_target(self.vehicle.state)
@@ -333,13 +342,7 @@ class SimAutopilot:
         if self.flying and takeoff_done:
             self.takeoff_alt_m = None
             self.statustext("Takeoff complete")
-        if self.flying and self.mode == COPTER_MODES["LAND"] and s.on_ground:
-            if self.landed_since_s is None:
-                self.landed_since_s = now
-            elif now - self.landed_since_s > 1.0:
-                self.disarm(force=True, reason="landed")
-        else:
-            self.landed_since_s = None
+        self._disarm_when_landed(self.flying and self.mode == COPTER_MODES["LAND"] and s.on_ground)
         if (
             self.guided is not None
             and self.guided.is_velocity

@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import statistics
 import sys
 import time
 from collections import Counter, deque
@@ -369,11 +368,3 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
     (out / "metrics.json").write_text(json.dumps(result.metrics.as_dict(), indent=2))
     (out / "summary.json").write_text(json.dumps(result.companion, indent=2))
     write_trajectory(out / "trajectory.csv", result.samples)
-
-
-def latency_figures(result: FlightResult) -> dict:
-    lat = [f.latency_ms for f in result.frames if f.latency_ms is not None]
-    return {
-        "latency_ms_median": statistics.median(lat) if lat else None,
-        "latency_ms_max": max(lat) if lat else None,
-    }

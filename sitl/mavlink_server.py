@@ -41,6 +41,14 @@ def _reset_buffer(parser) -> None:
     parser.have_prefix_error = False
 
 
+def _robust_parser(configure_parser):
+    """A parser that turns malformed input into BAD_DATA, with the server's signing setup."""
+    parser = mavlink.MAVLink(None, 0, 0)
+    parser.robust_parsing = True
+    configure_parser(parser)
+    return parser
+
+
 def _parse_datagram(parser, data: bytes) -> list:
     """The messages of one whole datagram; unknown ids and garbage as one BAD_DATA."""
     try:
@@ -65,9 +73,7 @@ class MemoryLink:
         self.end = end
         self.address = "memory"
         self.mav = mavlink.MAVLink(None, system_id, component_id)
-        self._parser = mavlink.MAVLink(None, 0, 0)
-        self._parser.robust_parsing = True
-        configure_parser(self._parser)
+        self._parser = _robust_parser(configure_parser)
         self._pending: list = []
 
     def recv_msg(self):
@@ -114,9 +120,7 @@ class PtyLink:
         self._slave = slave  # kept open so the master never sees a hang-up between clients
         os.set_blocking(self._master, False)
         self.mav = mavlink.MAVLink(None, system_id, component_id)
-        self._parser = mavlink.MAVLink(None, 0, 0)
-        self._parser.robust_parsing = True
-        configure_parser(self._parser)
+        self._parser = _robust_parser(configure_parser)
         self._pending: list = []
 
     def recv_msg(self):
@@ -182,9 +186,7 @@ class UdpServerLink:
                 continue
             parser = self._parsers.get(addr)
             if parser is None:
-                parser = mavlink.MAVLink(None, 0, 0)
-                parser.robust_parsing = True
-                self.configure_parser(parser)
+                parser = _robust_parser(self.configure_parser)
             msgs = _parse_datagram(parser, data)
             good = [m for m in msgs if _is_good(m)]
             if good:

@@ -220,13 +220,7 @@ class SimPx4Autopilot(SimAutopilot):
             and s.position_ned_m[2] <= self.hold_ned_m[2] + 0.1
         ):
             self.set_mode(LOITER)
-        if self.armed and self._has_flown and s.on_ground:
-            if self.landed_since_s is None:
-                self.landed_since_s = now
-            elif now - self.landed_since_s > 1.0:
-                self.disarm(force=True, reason="landed")
-        else:
-            self.landed_since_s = None
+        self._disarm_when_landed(self.armed and self._has_flown and s.on_ground)
         self.vehicle.target = self._flight_target(s)
         self._telemetry(now)
 

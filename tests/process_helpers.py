@@ -93,3 +93,14 @@ def read_tlog(path: Path):
     while (m := log.recv_match()) is not None:
         out.append((m._timestamp, m))
     return out
+
+
+def pipe_bytes(a: socket.socket, b: socket.socket) -> None:
+    """Copy a to b until either closes, then close both (a TCP relay's one direction)."""
+    try:
+        while data := a.recv(65536):
+            b.sendall(data)
+    except OSError:
+        pass
+    for s in (a, b):
+        s.close()

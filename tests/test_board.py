@@ -15,7 +15,7 @@ from companion.camera import OpenCvCamera, read_video
 from sitl.mjpeg import MjpegServer
 from sitl.ports import free_port
 from sitl.synthetic import photo_texture, to_bgr
-from tests.process_helpers import Sitl, fly
+from tests.process_helpers import Sitl, fly, pipe_bytes
 
 
 def _write_video(path, frames=30, fps=10.0, size=(320, 200)):
@@ -140,17 +140,7 @@ class CuttableCamera:
             upstream = socket.create_connection(("127.0.0.1", self.target))
             self.conns += [client, upstream]
             for a, b in ((client, upstream), (upstream, client)):
-                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
-
-    @staticmethod
-    def _pipe(a, b):
-        try:
-            while data := a.recv(65536):
-                b.sendall(data)
-        except OSError:
-            pass
-        for s in (a, b):
-            s.close()
+                threading.Thread(target=pipe_bytes, args=(a, b), daemon=True).start()
 
     def cut(self, seconds):
         with contextlib.suppress(OSError):
@@ -206,6 +196,7 @@ def test_compiled_surfaces_are_cached_on_disk_by_model_content(tmp_path):
     shutil.copy(model_path("center_flying_speed"), model)
     cfg = dataclasses.replace(load_config(None).control, model=str(model))
     cache = tmp_path / "cache"
+    controller._COMPILED.clear()  # an earlier test may have compiled the same content
     a = controller.build_evaluator(cfg, cache_dir=cache)
     (stored,) = cache.iterdir()
     controller._COMPILED.clear()

@@ -21,7 +21,7 @@ from sitl.px4_autopilot import LOITER, OFFBOARD, POSCTL, SimPx4Autopilot, mode_n
 from sitl.sim import configure
 from sitl.vehicle import SimVehicle
 from sitl.world_file import load_world
-from tests.process_helpers import beesight, read_tlog, wait_for_line
+from tests.process_helpers import beesight, pipe_bytes, read_tlog, wait_for_line
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 GCS = mavlink.MAVLink(None, 255, 190)
@@ -347,18 +347,8 @@ class SlowCamera:
     def _relay(self, client):
         time.sleep(self.delay_s)
         upstream = socket.create_connection(("127.0.0.1", self.target))
-
-        def pipe(a, b):
-            try:
-                while data := a.recv(65536):
-                    b.sendall(data)
-            except OSError:
-                pass
-            for s in (a, b):
-                s.close()
-
-        threading.Thread(target=pipe, args=(upstream, client), daemon=True).start()
-        pipe(client, upstream)
+        threading.Thread(target=pipe_bytes, args=(upstream, client), daemon=True).start()
+        pipe_bytes(client, upstream)
 
     @property
     def url(self):
