@@ -102,7 +102,7 @@ class AvoidanceLoop:
         self.camera = camera
         self.clock = clock or link.clock or MonotonicClock()
         self.print_status = print_status
-        self.pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+        self.pipeline = VisionPipeline(cfg.vision, cfg.camera.model())
         self.controller = controller or AvoidanceController(
             cfg.control, build_evaluator(cfg.control)
         )

@@ -16,7 +16,7 @@ COLUMNS = ("frame", "time_s", *FLOW_COLUMNS, "guard", "forward_m_s", "right_m_s"
 
 
 def replay(video: str, cfg: BeesightConfig, out_csv: Path | None = None) -> list[dict]:
-    pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+    pipeline = VisionPipeline(cfg.vision, cfg.camera.model())
     controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
     rows = []
     for frame in read_video(video):

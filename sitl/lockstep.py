@@ -143,7 +143,7 @@ def measure_compute_s(
     configuration; the lower quartile of the timed frames. A shared machine's noise only
     ever adds time, so the lower quartile is what the path itself costs here, and it is
     stable enough that two runs charge the same latency."""
-    pipeline = VisionPipeline(cfg.vision, cfg.camera.intrinsics())
+    pipeline = VisionPipeline(cfg.vision, cfg.camera.model())
     controller = AvoidanceController(cfg.control, build_evaluator(cfg.control))
     n, e, _ = world.start.position_ned_m
     yaw = math.radians(world.start.yaw_deg)

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from sitl.textures import PHOTO_TEXTURES, TextureError, photo
+from vision.calibration import CameraModel, PointUndistorter
 from vision.types import BodyRates, CameraIntrinsics
 
 
@@ -79,3 +80,26 @@ def rotate_camera(
 
 def to_bgr(gray: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+
+
+class DistortingLens:
+    """Images as a distorted lens ``model`` would: render the ideal pinhole view on a wider
+    ``canvas`` (the same focal length, margins so that a barrel lens's corners are covered),
+    then :meth:`apply` remaps it to the distorted image (for each distorted pixel, its
+    undistorted position, ``cv2.undistortPoints``). Ground truth for calibration tests."""
+
+    def __init__(self, model: CameraModel, margin: float = 0.25) -> None:
+        k = model.intrinsics
+        w, h = k.width_px, k.height_px
+        mx, my = round(w * margin), round(h * margin)
+        self.canvas = CameraIntrinsics(
+            w + 2 * mx, h + 2 * my, k.fx_px, k.fy_px, k.cx_px + mx, k.cy_px + my
+        )
+        uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        distorted = np.stack([uu.ravel(), vv.ravel()], 1)
+        ideal = PointUndistorter(model).points(distorted).reshape(h, w, 2)
+        self._map_x = np.ascontiguousarray(ideal[..., 0] + mx, np.float32)
+        self._map_y = np.ascontiguousarray(ideal[..., 1] + my, np.float32)
+
+    def apply(self, canvas_image: np.ndarray) -> np.ndarray:
+        return cv2.remap(canvas_image, self._map_x, self._map_y, cv2.INTER_LINEAR)

@@ -148,7 +148,7 @@ def test_a_frame_of_another_aspect_than_the_configured_camera_is_refused():
     with pytest.raises(FrameError, match=r"640x480 px, \[camera\] says 320x200"):
         pipe.process(Frame(wrong, 0.0))
     pipe.process(Frame(np.zeros((400, 640, 3), np.uint8), 0.0))  # 16:10: accepted
-    k = pipe.camera.scaled_to(320, 200)
+    k = pipe.camera.scaled_to(320, 200).intrinsics
     assert k.fy_px == pytest.approx(160.0)
     # configured as what a 640x480 camera delivers: fy at the working 320x200 is 133
     vga = CameraIntrinsics.from_hfov(640, 480, 90.0).scaled_to(320, 200)

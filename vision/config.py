@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from vision.calibration import CameraModel, load_calibration, pinhole
 from vision.errors import ConfigError
 from vision.schema import Section, setting
 from vision.types import CameraIntrinsics
@@ -24,6 +25,11 @@ class CameraConfig(Section):
     fourcc: str = setting(
         "MJPG", help="V4L2 pixel format asked of a device camera (4 characters; '' = leave it)"
     )
+    calibration: str = setting(
+        "",
+        help="OpenCV or ROS calibration YAML (K and distortion; relative to the working "
+        "directory); '' = pinhole from hfov_deg",
+    )
 
     def validate(self) -> None:
         if self.fourcc and len(self.fourcc) != 4:
@@ -31,9 +37,22 @@ class CameraConfig(Section):
                 f"must be 4 characters (e.g. MJPG, YUYV) or empty; got {self.fourcc!r}",
                 key="fourcc",
             )
+        if self.calibration:
+            try:
+                load_calibration(self.calibration)
+            except ConfigError as exc:
+                raise ConfigError(str(exc), key="calibration") from None
 
     def intrinsics(self) -> CameraIntrinsics:
+        """The pinhole camera of ``[camera]`` (size and horizontal FOV, square pixels)."""
         return CameraIntrinsics.from_hfov(self.width_px, self.height_px, self.hfov_deg)
+
+    def model(self) -> CameraModel:
+        """The lens model the vision stage reads frames with: the calibration file's when one
+        is given, else the pinhole of :meth:`intrinsics`."""
+        if self.calibration:
+            return load_calibration(self.calibration)
+        return pinhole(self.intrinsics())
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from vision.calibration import CameraModel, PointUndistorter, pinhole
 from vision.config import VisionConfig
 from vision.derotation import Derotator, check_rates
 from vision.errors import FrameError
@@ -61,24 +62,23 @@ class FlowEstimator:
         )
 
 
-ASPECT_TOLERANCE = 0.01
-
-
 class VisionPipeline:
     """Stateful, I/O-free: feed frames in time order, get :class:`RegionFlow` per frame pair.
 
-    ``camera``: intrinsics of the incoming frames; they are rescaled to the working resolution
-    for derotation.
+    ``camera``: the lens model of the incoming frames (or pinhole intrinsics); it is rescaled
+    to the working resolution, where a distorted lens's sample points are undistorted before
+    derotation, sidestep compensation and the regions.
     """
 
-    def __init__(self, config: VisionConfig, camera: CameraIntrinsics) -> None:
+    def __init__(self, config: VisionConfig, camera: CameraModel | CameraIntrinsics) -> None:
         self.config = config
-        self.camera = camera
+        self.camera = camera if isinstance(camera, CameraModel) else pinhole(camera)
         self.preprocessor = Preprocessor(config.preprocess)
         self.estimator = FlowEstimator(make_flow_method(config.flow))
         self.splitter = RegionSplitter(config.regions)
         self._input_shape: tuple[int, int] | None = None
         self._derotator: Derotator | None = None
+        self._undistorter: PointUndistorter | None = None
         self.last_preprocessed: Preprocessed | None = None
         self.last_field: FlowField | None = None
 
@@ -103,28 +103,23 @@ class VisionPipeline:
                 f"frame size changed mid-stream from {self._input_shape[1]}x{self._input_shape[0]}"
                 f" to {shape[1]}x{shape[0]} px; call reset() to start a new stream"
             )
-        self._check_aspect(shape)
+        if shape != self._input_shape:
+            # the model's size and the frame's may differ (scaled), their aspect may not
+            self.camera.check_size(shape[1], shape[0])
         return shape
 
-    def _check_aspect(self, shape_hw: tuple[int, int]) -> None:
-        """The intrinsics are the configured camera's (``[camera]``: size and horizontal
-        FOV), scaled to the size that arrives: a frame of another aspect ratio (a 640x480
-        camera configured as 320x200) would be squashed and its flow read with the wrong
-        vertical focal length (fy 160 where 133 is right), so it is refused."""
-        h, w = shape_hw
-        k = self.camera
-        if abs((w / h) / (k.width_px / k.height_px) - 1.0) > ASPECT_TOLERANCE:
-            raise FrameError(
-                f"the camera delivers {w}x{h} px, [camera] says {k.width_px}x{k.height_px}: "
-                f"another aspect ratio; set [camera] width_px/height_px (and hfov_deg) to what "
-                f"the camera delivers"
-            )
-
-    def _derotator_for(self, working_hw: tuple[int, int]) -> Derotator:
+    def _geometry_for(self, working_hw: tuple[int, int]) -> Derotator:
+        """The camera at the working size: its derotator and, for a distorted lens, the point
+        undistorter and the flow method's sample points (set before the first flow)."""
         d = self._derotator
         if d is None or (d.intrinsics.height_px, d.intrinsics.width_px) != working_hw:
-            k = self.camera.scaled_to(working_hw[1], working_hw[0])
-            d = self._derotator = Derotator(k)
+            model = self.camera.scaled_to(working_hw[1], working_hw[0])
+            d = self._derotator = Derotator(model.intrinsics)
+            u = self._undistorter = PointUndistorter(model) if model.distorted else None
+            method = self.estimator.method
+            method.sample_at(
+                None if u is None else u.sample_points(method.sample_grid(working_hw), working_hw)
+            )
         return d
 
     def process(
@@ -141,12 +136,14 @@ class VisionPipeline:
         if velocity is not None:
             check_velocity(velocity)
         pre = self.preprocessor(frame.image)
+        derotator = self._geometry_for(pre.enhanced.shape[:2])
         field = self.estimator.update(pre.enhanced, float(frame.timestamp_s))
         self._input_shape = shape
         self.last_preprocessed = pre
         if field is None:
             return None
-        derotator = self._derotator_for(field.image_size_hw)
+        if self._undistorter is not None:
+            field = self._undistorter(field)
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
             field = derotator(field, rates)

@@ -79,7 +79,8 @@ class RegionSplitter:
         cfg = self.config
         h, w = size_hw
         x, y = points_xy_px[:, 0], points_xy_px[:, 1]
-        in_band = (y >= cfg.rows[0] * h) & (y < cfg.rows[1] * h)
+        # undistorted samples of a wide lens may fall outside the pinhole image: not in any region
+        in_band = (y >= cfg.rows[0] * h) & (y < cfg.rows[1] * h) & (x >= 0.0) & (x < w)
         edges = column_bounds(w, cfg.split_fractions)
         region_of = np.searchsorted(edges[1:-1], x, side="right")
         region_of[~in_band] = 3  # outside the band: never used

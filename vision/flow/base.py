@@ -19,11 +19,20 @@ class Displacement:
 
 
 class FlowMethod(Protocol):
-    """A stateless two-image flow method. Images are (H, W) uint8 of equal shape."""
+    """A stateless two-image flow method. Images are (H, W) uint8 of equal shape.
+
+    It samples its flow on a regular grid (``sample_grid``) unless given other points with
+    ``sample_at`` (a distorted lens: the distorted positions of a regular grid of the ideal
+    camera, so that the undistorted samples are evenly spread; ``None`` returns to the grid).
+    """
 
     name: str
 
     def displacement(self, prev: np.ndarray, curr: np.ndarray) -> Displacement: ...
+
+    def sample_grid(self, shape_hw: tuple[int, int]) -> np.ndarray: ...
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None: ...
 
 
 def grid_points(shape_hw: tuple[int, int], spacing_px: int) -> np.ndarray:
@@ -38,32 +47,56 @@ def grid_points(shape_hw: tuple[int, int], spacing_px: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1).astype(np.float32)
 
 
+def _pixel_grid(shape_hw: tuple[int, int], stride_px: int):
+    """Whole-pixel x, y indices of a centred grid of step ``stride_px``, and its slices."""
+    h, w = shape_hw
+    s = stride_px
+    nx, ny = max(1, w // s), max(1, h // s)
+    x0, y0 = (w - (nx - 1) * s - 1) // 2, (h - (ny - 1) * s - 1) // 2
+    gx, gy = np.meshgrid(np.arange(nx) * s + x0, np.arange(ny) * s + y0)
+    slices = (slice(y0, y0 + ny * s, s), slice(x0, x0 + nx * s, s))
+    return gx.ravel(), gy.ravel(), slices
+
+
 class DenseSampler:
-    """Samples an (H, W, 2) dense flow on a regular pixel grid of step ``stride_px``.
+    """Samples an (H, W, 2) dense flow on a regular pixel grid of step ``stride_px``, or at
+    the pixels nearest the points given to :meth:`sample_at`.
 
     The grid sits on whole pixels, centred, so a full-resolution flow is sampled by slicing
-    (a strided view, no gather); a lower-resolution flow (``scale`` < 1) by index.
+    (a strided view, no gather); a lower-resolution flow (``scale`` < 1), or given points, by
+    index.
     """
 
     def __init__(self, stride_px: int) -> None:
         self.stride_px = stride_px
         self._shape: tuple[int, int] | None = None
         self._points = np.empty((0, 2), np.float32)
-        self._slices: tuple[slice, slice] = (slice(0), slice(0))
+        self._slices: tuple[slice, slice] | None = None
         self._iy = self._ix = np.empty(0, np.intp)
+        self._custom: np.ndarray | None = None
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None:
+        """Sample at the pixels nearest ``points_xy_px`` instead of the grid (``None``: grid)."""
+        self._shape = None
+        self._custom = (
+            None if points_xy_px is None else np.rint(np.asarray(points_xy_px)).astype(np.intp)
+        )
+
+    def grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
+        """(N, 2) float32: the regular grid of ``shape_hw``."""
+        ix, iy, _ = _pixel_grid(shape_hw, self.stride_px)
+        return np.stack([ix, iy], axis=1).astype(np.float32)
 
     def points(self, shape_hw: tuple[int, int]) -> np.ndarray:
         if shape_hw != self._shape:
             h, w = shape_hw
-            s = self.stride_px
-            nx, ny = max(1, w // s), max(1, h // s)
-            x0, y0 = (w - (nx - 1) * s - 1) // 2, (h - (ny - 1) * s - 1) // 2
-            xs = np.arange(nx) * s + x0
-            ys = np.arange(ny) * s + y0
-            gx, gy = np.meshgrid(xs, ys)
-            self._ix, self._iy = gx.ravel(), gy.ravel()
+            if self._custom is None:
+                self._ix, self._iy, self._slices = _pixel_grid(shape_hw, self.stride_px)
+            else:
+                self._ix = np.clip(self._custom[:, 0], 0, w - 1)
+                self._iy = np.clip(self._custom[:, 1], 0, h - 1)
+                self._slices = None
             self._points = np.stack([self._ix, self._iy], axis=1).astype(np.float32)
-            self._slices = (slice(y0, y0 + ny * s, s), slice(x0, x0 + nx * s, s))
             self._shape = shape_hw
         return self._points
 
@@ -72,7 +105,7 @@ class DenseSampler:
     ) -> Displacement:
         """``flow_hw2`` may be at a lower resolution (``scale`` = its size / image size)."""
         points = self.points(shape_hw)
-        if scale == 1.0:
+        if scale == 1.0 and self._slices is not None:
             disp = flow_hw2[self._slices].reshape(-1, 2)
         else:
             fh, fw = flow_hw2.shape[:2]

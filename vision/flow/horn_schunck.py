@@ -134,3 +134,9 @@ class HornSchunck:
         flow = self.dense(prev, curr)
         scale = flow.shape[1] / prev.shape[1]
         return self._sampler.sample(flow, prev.shape[:2], scale=scale)
+
+    def sample_grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
+        return self._sampler.grid(shape_hw)
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None:
+        self._sampler.sample_at(points_xy_px)

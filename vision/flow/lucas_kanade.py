@@ -30,13 +30,26 @@ class LucasKanade:
         self._shape: tuple[int, int] | None = None
         self._points_flat = np.empty((0, 2), np.float32)
         self._points = np.empty((0, 1, 2), np.float32)
+        self._custom: np.ndarray | None = None
+
+    def sample_grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
+        return grid_points(shape_hw, self.config.grid_spacing_px)
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None:
+        self._shape = None
+        self._custom = None if points_xy_px is None else np.asarray(points_xy_px, np.float32)
 
     def _grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
         """(N, 1, 2) grid, as cv2 wants it; the same (N, 2) array is returned in results so
         that downstream caches keyed on it hold."""
         if shape_hw != self._shape:
             self._shape = shape_hw
-            self._points_flat = grid_points(shape_hw, self.config.grid_spacing_px)
+            custom = self._custom
+            self._points_flat = (
+                np.ascontiguousarray(custom)
+                if custom is not None
+                else grid_points(shape_hw, self.config.grid_spacing_px)
+            )
             self._points = self._points_flat.reshape(-1, 1, 2)
         return self._points
 

@@ -37,6 +37,12 @@ class Farneback:
     def displacement(self, prev: np.ndarray, curr: np.ndarray) -> Displacement:
         return self._sampler.sample(self.dense(prev, curr), prev.shape[:2])
 
+    def sample_grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
+        return self._sampler.grid(shape_hw)
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None:
+        self._sampler.sample_at(points_xy_px)
+
 
 class Dis:
     name = "dis"
@@ -50,3 +56,9 @@ class Dis:
 
     def displacement(self, prev: np.ndarray, curr: np.ndarray) -> Displacement:
         return self._sampler.sample(self.dense(prev, curr), prev.shape[:2])
+
+    def sample_grid(self, shape_hw: tuple[int, int]) -> np.ndarray:
+        return self._sampler.grid(shape_hw)
+
+    def sample_at(self, points_xy_px: np.ndarray | None) -> None:
+        self._sampler.sample_at(points_xy_px)
