@@ -147,6 +147,7 @@ def _sitl(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sitl.config import load_sim_config
+    from sitl.journal import FlightJournal
     from sitl.runner import PX4_URLS, SitlRunner
     from sitl.world_file import load_world
 
@@ -182,7 +183,9 @@ def _sitl(args: argparse.Namespace) -> int:
         urls,
         camera_port=None if args.camera_port < 0 else args.camera_port,
         on_goal=at_goal,
+        journal=FlightJournal(out),
     )
+    runner.journal.event("start", 0.0, world=world.name, autopilot=cfg.sitl.autopilot)
     stop = {"flag": False}
 
     def on_signal(signum, _frame):
@@ -208,7 +211,6 @@ def _sitl(args: argparse.Namespace) -> int:
     import json
 
     (out / "sitl_summary.json").write_text(json.dumps(runner.summary(), indent=2))
-    runner.write_trajectory(out / "trajectory.csv")
     c = runner.server.counters
     print(
         f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "

@@ -15,6 +15,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -39,9 +40,15 @@ class UdpFaultProxy:
     back. Bounded: it runs until ``close()``."""
 
     def __init__(
-        self, upstream: tuple[str, int], faults: LinkFaults, seed: int = 0, listen_port: int = 0
+        self,
+        upstream: tuple[str, int],
+        faults: LinkFaults,
+        seed: int = 0,
+        listen_port: int = 0,
+        on_inbound: Callable[[bytes], None] | None = None,
     ) -> None:
         self.faults = faults
+        self.on_inbound = on_inbound  # sees each of the companion's datagrams as it arrives
         self.rng = np.random.default_rng(seed)
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.front.bind(("127.0.0.1", listen_port))
@@ -55,7 +62,7 @@ class UdpFaultProxy:
         self._seq = itertools.count()
         self._stop = threading.Event()
         self.t0 = time.monotonic()
-        self.counts = {"forwarded": 0, "dropped": 0, "duplicated": 0}
+        self.counts = {"received": 0, "forwarded": 0, "dropped": 0, "duplicated": 0}
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
@@ -96,8 +103,11 @@ class UdpFaultProxy:
                         data, addr = sock.recvfrom(65535)
                     except (BlockingIOError, ConnectionRefusedError):
                         break
+                    self.counts["received"] += 1
                     if inbound:
                         self.client = addr
+                        if self.on_inbound is not None:
+                            self.on_inbound(data)
                         self._schedule(data, self.back, self.upstream)
                     else:
                         self._schedule(data, self.front, self.client)

@@ -19,6 +19,7 @@ from sitl.autopilot import SimAutopilot
 from sitl.camera import VirtualCamera
 from sitl.config import SimulationConfig
 from sitl.geometry import WorldGeometry
+from sitl.journal import TRAJECTORY_COLUMNS, FlightJournal, trajectory_row
 from sitl.mavlink_server import MavlinkServer
 from sitl.mjpeg import MjpegServer
 from sitl.px4_autopilot import SimPx4Autopilot
@@ -114,6 +115,7 @@ class SitlRunner:
         on_goal: Callable[[], None] | None = None,
         max_samples: int | None = None,
         with_camera: bool = False,
+        journal: FlightJournal | None = None,
     ) -> None:
         self.world = world
         self.cfg = cfg
@@ -132,6 +134,7 @@ class SitlRunner:
         self.collisions: list[Collision] = []
         self.samples: deque[Sample] = deque(maxlen=max_samples)
         self.stop_at_collision = stop_at_collision
+        self.journal = journal
         self.on_goal = on_goal
         self.end: FlightEnd | None = None
         self.goal_reached_s: float | None = None
@@ -226,14 +229,17 @@ class SitlRunner:
         self.autopilot.set_mode(self.autopilot.mode_number(mode))
         self.autopilot.statustext(f"SITL: {why}, {mode}")
         log.info("%s: autopilot switched to %s", why, mode)
+        if self.journal is not None:
+            self.journal.event("take_over", self.vehicle.time_s, mode=mode, why=why)
 
     def _check(self, s, t: float) -> None:
         hit = self.geometry.nearest(s.position_ned_m, t)
         if t + 1e-9 >= self._next_sample_s:
             self._next_sample_s += SAMPLE_PERIOD_S
-            self.samples.append(
-                Sample(t, s.position_ned_m, s.velocity_ned_m_s, s.yaw_rad, hit.distance_m)
-            )
+            sample = Sample(t, s.position_ned_m, s.velocity_ned_m_s, s.yaw_rad, hit.distance_m)
+            self.samples.append(sample)
+            if self.journal is not None:
+                self.journal.sample(sample)
         if s.on_ground:
             return
         self.min_clearance_m = min(self.min_clearance_m, hit.distance_m)
@@ -242,6 +248,13 @@ class SitlRunner:
         ):
             self.collisions.append(Collision(t, hit.label, s.position_ned_m))
             log.warning("collision with %s at t=%.2f s", hit.label, t)
+            if self.journal is not None:
+                self.journal.event(
+                    "collision",
+                    t,
+                    label=hit.label,
+                    position_ned_m=[round(v, 2) for v in s.position_ned_m],
+                )
             if self.stop_at_collision and self.end is None:
                 self.end = FlightEnd.COLLISION
         goal = self.world.goal
@@ -254,6 +267,8 @@ class SitlRunner:
             < goal.radius_m
         ):
             self.goal_reached_s = t
+            if self.journal is not None:
+                self.journal.event("goal", t)
             if self.end is None:
                 self.end = FlightEnd.GOAL_REACHED
             if self.on_goal is not None:
@@ -312,23 +327,12 @@ class SitlRunner:
         }
 
     def close(self) -> None:
+        if self.journal is not None:
+            self.journal.close()
         self.server.close()
         if self.mjpeg is not None:
             self.mjpeg.close()
             self.camera.release()
-
-
-TRAJECTORY_COLUMNS = (
-    "t_s",
-    "north_m",
-    "east_m",
-    "down_m",
-    "vn_m_s",
-    "ve_m_s",
-    "vd_m_s",
-    "yaw_rad",
-    "clearance_m",
-)
 
 
 def write_trajectory(path: Path, samples, t0_s: float = 0.0) -> None:
@@ -337,12 +341,4 @@ def write_trajectory(path: Path, samples, t0_s: float = 0.0) -> None:
         w = csv.writer(fh)
         w.writerow(TRAJECTORY_COLUMNS)
         for s in samples:
-            w.writerow(
-                [
-                    f"{s.t_s - t0_s:.2f}",
-                    *(f"{v:.3f}" for v in s.pos),
-                    *(f"{v:.3f}" for v in s.vel),
-                    f"{s.yaw:.4f}",
-                    f"{s.clearance_m:.3f}",
-                ]
-            )
+            w.writerow(trajectory_row(s, t0_s))
