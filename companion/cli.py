@@ -57,10 +57,11 @@ def _bench_flights(args: argparse.Namespace) -> int:
     import time
 
     from sitl.batch import run_batch
+    from sitl.world_file import builtin_world_names
 
     out = Path(args.out or f"runs/bench-flights-{time.strftime('%Y%m%d-%H%M%S')}")
     run_batch(
-        args.worlds,
+        args.worlds or list(builtin_world_names()),
         args.models,
         args.flows,
         args.seeds,
@@ -70,6 +71,7 @@ def _bench_flights(args: argparse.Namespace) -> int:
         args.ray,
         args.config,
         autopilots=args.autopilots,
+        nominal=args.nominal,
     )
     return 0
 
@@ -267,7 +269,9 @@ def _replay(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     from sitl.sim import configure, run_sim
 
-    cfg = configure(args.config, args.world, args.model, args.flow, args.seed, args.autopilot)
+    cfg = configure(
+        args.config, args.world, args.model, args.flow, args.seed, args.autopilot, args.nominal
+    )
     if args.processes:
         from sitl.processes import run_processes
 
@@ -344,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     bf.add_argument(
         "--worlds",
         nargs="+",
-        default=["straight_corridor", "tapered_corridor", "side_openings_corridor", "zigzag"],
+        default=None,
+        help="built-in worlds or paths (default: every built-in world)",
     )
     bf.add_argument(
         "--models", nargs="+", default=["center_flying", "center_flying_speed", "turn_at_threshold"]
@@ -355,7 +360,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=["lucas_kanade"],
         choices=["lucas_kanade", "horn_schunck", "farneback", "dis"],
     )
-    bf.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per combination")
+    bf.add_argument(
+        "--seeds", type=int, default=10, help="seeds 0..N-1 per combination (each draws conditions)"
+    )
+    bf.add_argument(
+        "--nominal", action="store_true", help="fly the worlds as written: no conditions drawn"
+    )
     bf.add_argument(
         "--autopilots",
         nargs="+",
@@ -388,7 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")
     sm.add_argument("--model", help="fuzzy model (default: [control] model)")
     sm.add_argument("--flow", choices=["lucas_kanade", "horn_schunck", "farneback", "dis"])
-    sm.add_argument("--seed", type=int)
+    sm.add_argument("--seed", type=int, help="draws the flight's conditions ([sitl.randomize])")
+    sm.add_argument(
+        "--nominal", action="store_true", help="fly the world as written: no conditions drawn"
+    )
     sm.add_argument(
         "--autopilot",
         choices=["ardupilot", "px4"],

@@ -25,12 +25,41 @@ SUMMARY_COLUMNS = (
     "model",
     "flow",
     "flights",
+    "success",
+    "collision",
+    "held_blocked",
+    "timeout",
     "success_rate",
-    "collisions",
+    "success_95ci",
     "mean_speed_m_s",
     "centring_error_m",
     "real_time_factor",
 )
+OUTCOMES = ("success", "held_blocked", "timeout", "collision")
+"""Each flight ends in exactly one: a collision (whatever else), the goal reached, held or
+blocked short of what is ahead, or the time up (or the companion ended) without the goal."""
+
+
+def outcome(r: dict) -> str:
+    if r["collided"]:
+        return "collision"
+    if r["goal_reached"]:
+        return "success"
+    if r["exit_reason"] == "blocked":
+        return "held_blocked"
+    return "timeout"
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a proportion k/n (95% for the default z): it stays inside
+    [0, 1] and is honest at 0/n and n/n, where the normal approximation claims certainty."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 @dataclass(frozen=True)
@@ -42,6 +71,7 @@ class FlightJob:
     duration_s: float
     config: str | None
     autopilot: str = "ardupilot"
+    nominal: bool = False
 
 
 def fly_job(job: FlightJob) -> dict:
@@ -53,7 +83,9 @@ def fly_job(job: FlightJob) -> dict:
     from sitl.world_file import load_world
 
     cv2.setNumThreads(1)
-    cfg = configure(job.config, job.world, job.model, job.flow, job.seed, job.autopilot)
+    cfg = configure(
+        job.config, job.world, job.model, job.flow, job.seed, job.autopilot, job.nominal
+    )
     result = LockstepFlight(cfg, load_world(job.world), job.duration_s).run()
     return {
         "autopilot": job.autopilot,
@@ -103,6 +135,10 @@ def summarise(results: list[dict]) -> list[dict]:
     rows = []
     for (autopilot, world, model, flow), rs in sorted(groups.items()):
         centring = [r["centring_error_m"] for r in rs if r["centring_error_m"] is not None]
+        counts = {o: 0 for o in OUTCOMES}
+        for r in rs:
+            counts[outcome(r)] += 1
+        lo, hi = wilson(counts["success"], len(rs))
         rows.append(
             {
                 "autopilot": autopilot,
@@ -110,10 +146,9 @@ def summarise(results: list[dict]) -> list[dict]:
                 "model": model,
                 "flow": flow,
                 "flights": len(rs),
-                "success_rate": round(
-                    sum(r["goal_reached"] and not r["collided"] for r in rs) / len(rs), 3
-                ),
-                "collisions": sum(r["collided"] for r in rs),
+                **counts,
+                "success_rate": round(counts["success"] / len(rs), 3),
+                "success_95ci": f"{lo:.2f}-{hi:.2f}",
                 "mean_speed_m_s": round(statistics.mean(r["mean_speed_m_s"] for r in rs), 3),
                 "centring_error_m": round(statistics.mean(centring), 3) if centring else None,
                 "real_time_factor": round(statistics.mean(r["real_time_factor"] for r in rs), 1),
@@ -131,31 +166,56 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+COLOURS = {
+    "success": "#2e7d32",
+    "held_blocked": "#f9a825",
+    "timeout": "#90a4ae",
+    "collision": "#d50000",
+}
+
+
 def _plot(rows: list[dict], path: Path) -> None:
+    """Per row, the flights' outcomes as stacked bars (collisions in red, first), and the mean
+    speed: the first thing the picture says is whether anything was hit."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    worlds = sorted({r["world"] for r in rows})
-    keys = sorted({(r["model"], r["flow"]) for r in rows})
-    fig, axes = plt.subplots(1, 2, figsize=(12, 0.5 * len(worlds) + 2.5), dpi=100)
-    h = 0.8 / max(1, len(keys))
-    for k, key in enumerate(keys):
-        by_world = {r["world"]: r for r in rows if (r["model"], r["flow"]) == key}
-        y = [i + k * h for i in range(len(worlds))]
-        axes[0].barh(
-            y,
-            [by_world.get(w, {}).get("success_rate", 0) for w in worlds],
-            h,
-            label=f"{key[0]} / {key[1]}",
-        )
-        axes[1].barh(y, [by_world.get(w, {}).get("mean_speed_m_s", 0) for w in worlds], h)
-    for ax, title in zip(axes, ("success rate", "mean speed (m/s)"), strict=True):
-        ax.set_yticks([i + 0.4 - h / 2 for i in range(len(worlds))], worlds)
-        ax.set_title(title)
+    labels = [
+        f"{r['world']} / {r['model']}"
+        + (f" / {r['flow']}" if r["flow"] != "lucas_kanade" else "")
+        + (f" / {r['autopilot']}" if r["autopilot"] != "ardupilot" else "")
+        for r in rows
+    ]
+    fig, axes = plt.subplots(
+        1, 2, figsize=(13, 0.28 * len(rows) + 2.0), dpi=100, gridspec_kw={"width_ratios": [3, 1]}
+    )
+    y = list(range(len(rows)))[::-1]
+    left = [0.0] * len(rows)
+    for o in ("collision", "success", "held_blocked", "timeout"):
+        share = [r[o] / r["flights"] for r in rows]
+        axes[0].barh(y, share, 0.8, left=left, color=COLOURS[o], label=o.replace("_", "/"))
+        for yi, li, si, r in zip(y, left, share, rows, strict=True):
+            if r[o]:
+                axes[0].text(
+                    li + si / 2, yi, str(r[o]), ha="center", va="center", fontsize=6, color="white"
+                )
+        left = [a + b for a, b in zip(left, share, strict=True)]
+    axes[0].set_yticks(y, labels, fontsize=7)
+    axes[0].set_xlim(0, 1)
+    axes[0].set_title("outcomes (share of flights; counts on the bars)")
+    axes[0].legend(fontsize=7, loc="lower right", ncol=4)
+    axes[1].barh(y, [r["mean_speed_m_s"] for r in rows], 0.8, color="#546e7a")
+    axes[1].set_yticks(y, [""] * len(rows))
+    axes[1].set_title("mean speed (m/s)")
+    for ax in axes:
         ax.grid(True, axis="x", lw=0.3)
-    axes[0].legend(fontsize=7, loc="lower right")
+    total = sum(r["collision"] for r in rows)
+    fig.suptitle(
+        f"{sum(r['flights'] for r in rows)} flights, {total} collision{'s' * (total != 1)}",
+        color=COLOURS["collision"] if total else "black",
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -173,9 +233,13 @@ def run_batch(
     config: str | None = None,
     progress: bool = True,
     autopilots=("ardupilot",),
+    nominal: bool = False,
 ) -> list[dict]:
+    import time
+
+    wall0 = time.monotonic()
     jobs = [
-        FlightJob(w, m, f, s, duration_s, config, a)
+        FlightJob(w, m, f, s, duration_s, config, a, nominal)
         for a, w, m, f, s in itertools.product(autopilots, worlds, models, flows, range(seeds))
     ]
     if ray:
@@ -196,6 +260,11 @@ def run_batch(
     (out / "summary.md").write_text(table + "\n")
     _plot(rows, out / "comparison.png")
     print(table)
+    n_coll = sum(r["collision"] for r in rows)
+    print(
+        f"\n{len(results)} flights ({'nominal' if nominal else 'randomized'} conditions), "
+        f"{n_coll} collisions, in {time.monotonic() - wall0:.0f} s wall"
+    )
     print(
         f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "
         f"{out / 'comparison.png'}"

@@ -37,6 +37,30 @@ class WindConfig(Section):
 
 
 @dataclass(frozen=True)
+class RandomizeConfig(Section):
+    """Conditions each seed draws (uniformly, within these bounds) on top of the world and
+    config as written (:mod:`sitl.randomize`); ``enabled = false`` (``--nominal``) flies them
+    as written."""
+
+    enabled: bool = setting(True)
+    start_position_m: float = setting(0.2, ge=0.0, le=5.0, help="± north and east")
+    start_yaw_deg: float = setting(2.0, ge=0.0, le=45.0, help="± heading")
+    noise_std_grey: tuple[float, ...] = setting((0.0, 3.0), ge=0.0, le=50.0, length=2)
+    exposure_gain: tuple[float, ...] = setting((0.85, 1.15), gt=0.0, le=5.0, length=2)
+    gust_std_m_s: tuple[float, ...] = setting((0.0, 0.3), ge=0.0, le=10.0, length=2)
+    texture_seeds: bool = setting(True, help="every material's texture seed drawn anew")
+    motion_delay_s: float = setting(
+        2.0, ge=0.0, le=60.0, help="moving obstacles start up to this late"
+    )
+
+    def validate(self) -> None:
+        for key in ("noise_std_grey", "exposure_gain", "gust_std_m_s"):
+            lo, hi = getattr(self, key)
+            if lo > hi:
+                raise ConfigError(f"must be [low, high] with low <= high; got {[lo, hi]}", key=key)
+
+
+@dataclass(frozen=True)
 class SitlConfig(Section):
     world: str = setting("straight_corridor", help="config/worlds/NAME.toml or a path")
     autopilot: Literal["ardupilot", "px4"] = setting(
@@ -68,6 +92,7 @@ class SitlConfig(Section):
     )
     camera: SimCameraConfig = setting(SimCameraConfig())
     wind: WindConfig = setting(WindConfig())
+    randomize: RandomizeConfig = setting(RandomizeConfig())
 
     def validate(self) -> None:
         ratio = self.physics_hz / self.control_hz

@@ -191,6 +191,7 @@ class LockstepFlight:
         )
         self.runner, clock, link, camera = rig.runner, rig.clock, rig.link, rig.camera
         runner = rig.runner
+        self.world = runner.world  # as the seed's conditions placed it
         self.measured_compute_s = rig.measured_compute_s
         self.charge_s = clock.charge_s
         wall0 = time.perf_counter()
@@ -276,6 +277,7 @@ class LockstepFlight:
             "charged_ms": round(1e3 * self.charge_s, 3),
         }
         result.companion["failsafe_frames"] = dict(Counter(f.reason for f in frames))
+        result.companion["conditions"] = runner.conditions.as_dict()
         result.companion["wall_s_total"] = round(time.perf_counter() - wall0, 3)
         return result
 

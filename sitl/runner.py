@@ -23,6 +23,7 @@ from sitl.journal import TRAJECTORY_COLUMNS, FlightJournal, trajectory_row
 from sitl.mavlink_server import MavlinkServer
 from sitl.mjpeg import MjpegServer
 from sitl.px4_autopilot import SimPx4Autopilot
+from sitl.randomize import randomized
 from sitl.vehicle import SimVehicle, Wind
 from sitl.world import World
 
@@ -117,6 +118,8 @@ class SitlRunner:
         with_camera: bool = False,
         journal: FlightJournal | None = None,
     ) -> None:
+        # the seed's conditions (start, camera, gusts, textures, obstacle timing)
+        cfg, world, self.conditions = randomized(cfg, world)
         self.world = world
         self.cfg = cfg
         self.vehicle = build_vehicle(world, cfg)
@@ -303,6 +306,7 @@ class SitlRunner:
         s = self.vehicle.state
         return {
             "world": self.world.name,
+            "conditions": self.conditions.as_dict(),
             "time_s": round(self.vehicle.time_s, 3),
             "collisions": [
                 {

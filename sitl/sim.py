@@ -21,8 +21,17 @@ def configure(
     flow: str | None,
     seed: int | None,
     autopilot: str | None = None,
+    nominal: bool = False,
 ) -> SimulationConfig:
+    """The run's config; ``nominal`` flies the world as written (no conditions drawn from the
+    seed, ``[sitl.randomize] enabled = false``)."""
     cfg = load_sim_config(config_path)
+    if nominal:
+        s = cfg.sitl
+        cfg = dataclasses.replace(
+            cfg,
+            sitl=dataclasses.replace(s, randomize=dataclasses.replace(s.randomize, enabled=False)),
+        )
     if autopilot:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=autopilot))
     if world:
@@ -86,7 +95,7 @@ def run_sim(
     write_run_folder(out, config_text(cfg), result)
     write_report(
         out,
-        world,
+        flight.world,
         result,
         cfg.vision.regions,
         f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / seed {cfg.sitl.seed}",
