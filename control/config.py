@@ -54,27 +54,44 @@ class NearnessConfig(Section):
 
 @dataclass(frozen=True)
 class FrontalConfig(Section):
-    """A surface straight ahead: brake so as to stop ``stop_distance_m`` short of it.
+    """The frontal stage (:mod:`control.frontal`), beesight's addition to the paper: brake
+    short of, sidestep around and re-measure what is ahead, from the surface points the vision
+    stage measures. ``enabled = false`` flies the paper's models alone (to reproduce the
+    paper's results)."""
 
-    The vision stage measures the time to contact of what the middle region sees; times the
-    forward speed it is the distance ahead (measured only while moving at least
-    ``min_forward_m_s``; in between it is dead-reckoned from the commanded speed). The
-    forward command is capped at the speed from which ``reaction_time_s`` (a frame, the
-    autopilot's response) and then braking at ``braking_m_s2`` stop at the stop distance; at the
-    stop distance the vehicle holds its forward position ("blocked_ahead") until it has
-    sidestepped ``release_sidestep_m`` or the controller is reset (a new engagement). The
-    paper's models have no rule for a wall straight ahead; this is the bound that keeps them
-    off it. Off by default: stopped, monocular flow cannot re-measure, so a hold in front of
-    a pillar can end a mission's progress for good (it is the safe state, but it is not yet
-    the behaviour a mission expects).
-    """
-
-    enabled: bool = setting(False)
-    stop_distance_m: float = setting(1.0, gt=0.0, le=20.0)
+    enabled: bool = setting(True)
+    stop_distance_m: float = setting(1.0, gt=0.0, le=20.0, help="held this far short")
     braking_m_s2: float = setting(1.0, gt=0.0, le=10.0)
-    reaction_time_s: float = setting(0.5, ge=0.0, le=5.0)
-    min_forward_m_s: float = setting(0.3, gt=0.0, le=5.0)
-    release_sidestep_m: float = setting(1.0, gt=0.0, le=20.0)
+    reaction_time_s: float = setting(0.5, ge=0.0, le=5.0, help="a frame, the autopilot's lag")
+    path_half_width_m: float = setting(
+        0.55, gt=0.0, le=5.0, help="the band the vehicle sweeps, each side (radius + margin)"
+    )
+    evade_distance_m: float = setting(3.0, gt=0.0, le=30.0, help="nearer in the path: sidestep")
+    lookahead_m: float = setting(6.0, gt=0.0, le=50.0, help="points farther are not kept")
+    evade_speed_m_s: float = setting(0.7, gt=0.0, le=5.0)
+    max_shift_m: float = setting(2.5, gt=0.0, le=20.0, help="farthest gap looked for")
+    memory_m: float = setting(
+        1.5, gt=0.0, le=20.0, help="points remembered over this much flight, moved along"
+    )
+    band_above_m: float = setting(1.0, gt=0.0, le=20.0, help="surfaces higher above are ignored")
+    band_below_m: float = setting(1.0, gt=0.0, le=20.0, help="and lower below the camera")
+    ground_margin_m: float = setting(0.35, ge=0.0, le=5.0, help="the ground is never ahead")
+    remeasure_speed_m_s: float = setting(0.25, gt=0.0, le=2.0, help="held: parallax sidestep")
+    remeasure_max_m: float = setting(1.5, gt=0.0, le=20.0, help="each side, then blocked")
+    return_speed_m_s: float = setting(
+        0.3, ge=0.0, le=2.0, help="the way clear: back toward the track it stepped off; 0 = stay"
+    )
+    looming_evade_s: float = setting(
+        1.5, ge=0.0, le=10.0, help="something this close to contact in the centre: sidestep"
+    )
+
+    def validate(self) -> None:
+        if self.evade_distance_m <= self.stop_distance_m:
+            raise ConfigError(
+                f"must exceed stop_distance_m ({self.stop_distance_m}); got "
+                f"{self.evade_distance_m}",
+                key="evade_distance_m",
+            )
 
 
 @dataclass(frozen=True)

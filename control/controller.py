@@ -14,9 +14,9 @@ import numpy as np
 from control.compiled import CompiledModel
 from control.config import ControlConfig
 from control.features import feature_vector
+from control.frontal import FrontalStage
 from control.model import FuzzyModel, load_model, model_path
 from control.shaping import (
-    FrontalBrake,
     altitude_down_m_s,
     apply_guard,
     clamp,
@@ -126,7 +126,7 @@ class AvoidanceController:
         self._forward_m_s = 0.0
         self._right_m_s = 0.0
         self._last_t_s: float | None = None
-        self.frontal = FrontalBrake(cfg.frontal)
+        self.frontal = FrontalStage(cfg.frontal)
 
     def reset(self) -> None:
         self._forward_m_s = self._right_m_s = 0.0
@@ -148,15 +148,10 @@ class AvoidanceController:
 
         dt_s = 0.0 if self._last_t_s is None else max(0.0, timestamp_s - self._last_t_s)
         if cfg.frontal.enabled:
-            frontal = self.frontal
-            if math.isfinite(dt_s):
-                frontal.advance(self._forward_m_s, self._right_m_s, dt_s)
-            frontal.update(rf, cfg.low_confidence.threshold)
-            cap = frontal.cap_m_s()
-            if forward > cap:
-                forward = cap
-                if guard is Guard.NORMAL:
-                    guard = Guard.BLOCKED_AHEAD if frontal.blocked else Guard.BRAKING_AHEAD
+            self.frontal.observe(rf, timestamp_s, height_m, (self._forward_m_s, self._right_m_s))
+            forward, right, guard = self.frontal.shape(
+                forward, right, guard, rf, dt_s if math.isfinite(dt_s) else 0.0
+            )
         sp = cfg.setpoint
         if math.isfinite(dt_s) and dt_s > 0.0:
             forward = lowpass(self._forward_m_s, forward, sp.lowpass_time_constant_s, dt_s)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from control.config import AltitudeConfig, FrontalConfig, LowConfidenceConfig, SetpointConfig
+from control.config import AltitudeConfig, LowConfidenceConfig, SetpointConfig
 from control.types import Guard
 from vision.types import RegionFlow
 
@@ -81,66 +81,3 @@ def altitude_down_m_s(height_m: float | None, cfg: AltitudeConfig) -> float:
     if not cfg.enabled or height_m is None or not math.isfinite(height_m):
         return 0.0
     return clamp(cfg.gain_per_s * (height_m - cfg.target_height_m), cfg.max_vertical_m_s)
-
-
-CREEP_M_S = 0.05  # a braking cap below this is a stop
-
-
-class FrontalBrake:
-    """Distance ahead and the forward speed cap that stops the vehicle short of it.
-
-    The distance is the median of the last three measurements (one noisy frame neither
-    stops the vehicle nor releases it), each dead-reckoned from the commands since it was
-    taken. Stateful, I/O-free.
-    """
-
-    def __init__(self, cfg: FrontalConfig) -> None:
-        self.cfg = cfg
-        self.reset()
-
-    def reset(self) -> None:
-        self._recent_m: list[float] = []
-        self.blocked = False
-        self._sidestep_m = 0.0
-
-    @property
-    def ahead_m(self) -> float:
-        r = sorted(self._recent_m)
-        return r[len(r) // 2] if r else math.inf
-
-    def update(self, rf: RegionFlow | None, min_confidence: float) -> None:
-        """Take this frame's measurement, if it has one (the middle region seen at least
-        ``min_confidence``, moving forward at least ``min_forward_m_s``)."""
-        if (
-            rf is None
-            or rf.middle.confidence < min_confidence
-            or rf.forward_m_s is None
-            or rf.forward_m_s < self.cfg.min_forward_m_s
-        ):
-            return
-        self._recent_m = [*self._recent_m[-2:], rf.ahead_time_to_contact_s * rf.forward_m_s]
-        self._sidestep_m = 0.0
-
-    def advance(self, forward_m_s: float, right_m_s: float, dt_s: float) -> None:
-        """Dead-reckon the last command over ``dt_s``."""
-        self._recent_m = [d - forward_m_s * dt_s for d in self._recent_m]
-        self._sidestep_m += abs(right_m_s) * dt_s
-        if self._sidestep_m >= self.cfg.release_sidestep_m:
-            self.reset()  # what was ahead is no longer ahead
-
-    def cap_m_s(self) -> float:
-        """The highest forward speed from which reacting (``reaction_time_s``) and then
-        braking (``braking_m_s2``) still stops at the stop distance."""
-        cfg = self.cfg
-        margin = self.ahead_m - cfg.stop_distance_m
-        if self.blocked or margin <= 0.0:
-            self.blocked = True
-            return 0.0
-        if math.isinf(margin):
-            return math.inf
-        bt = cfg.braking_m_s2 * cfg.reaction_time_s
-        cap = -bt + math.sqrt(bt * bt + 2.0 * cfg.braking_m_s2 * margin)
-        if cap < CREEP_M_S:  # the last centimetres would take ever longer: stop here
-            self.blocked = True
-            return 0.0
-        return cap

@@ -48,7 +48,9 @@ class Guard(enum.Enum):
     BLIND_SIDES = "blind_sides"  # both sides: the both-blind action
     BLIND_FRAME = "blind_frame"  # the whole frame: hold
     BRAKING_AHEAD = "braking_ahead"  # a surface ahead: forward speed capped to stop short
-    BLOCKED_AHEAD = "blocked_ahead"  # stopped short of it: no forward motion
+    EVADING_AHEAD = "evading_ahead"  # a surface in the path: sidestepping toward a clear way
+    REMEASURING = "remeasuring"  # held short: a slow sidestep re-measures it by parallax
+    BLOCKED_AHEAD = "blocked_ahead"  # boxed in (ahead and both sides): held
 
 
 @dataclass(frozen=True)

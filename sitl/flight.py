@@ -37,7 +37,8 @@ from vision.types import RegionFlow
 
 log = logging.getLogger("beesight.sim")
 CENTRING_EVERY = 5  # frames between centring probes (two sphere-traced rays each)
-BLOCKED_END_S = 5.0  # a frontal hold this long ends the flight (the controller holds for good)
+BLOCKED_END_S = 5.0  # blocked (boxed in, both sides re-measured) this long ends the flight
+HELD = (Guard.BLOCKED_AHEAD,)
 
 __all__ = ["FlightEnd", "FlightResult", "FrameRecord", "LockstepFlight", "Sample"]
 
@@ -158,7 +159,7 @@ class LockstepFlight:
             )
         )
         self._centring = {k: v for k, v in self._centring.items() if k > ev.index}
-        if ev.decision.guard is not Guard.BLOCKED_AHEAD:
+        if ev.decision.guard not in HELD:
             self._blocked_since = None
         elif self._blocked_since is None:
             self._blocked_since = ev.capture_s

@@ -3,6 +3,7 @@
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from control.config import (
@@ -16,6 +17,8 @@ from control.controller import AvoidanceController, build_evaluator
 from control.features import feature_vector
 from control.shaping import altitude_down_m_s, slew
 from control.types import Guard
+from vision.ahead import AheadPoints
+from vision.translation import CameraVelocity
 from vision.types import RegionFlow, RegionStats
 
 MODELS = ("center_flying", "center_flying_speed", "turn_at_threshold")
@@ -180,70 +183,101 @@ def test_near_inputs_read_flow_at_the_reference_speed():
     assert near(unknown) == (2.0, 2.0)
 
 
-def approaching(t, ahead_m, speed_m_s, left=2.0, right=2.0):
-    """A frame seen at ``speed_m_s`` with a surface ``ahead_m`` straight ahead."""
-    return replace(
-        flow(left, right, t=t), forward_m_s=speed_m_s, ahead_time_to_contact_s=ahead_m / speed_m_s
+def seen(t, surfaces, speed_m_s=1.0, right_m_s=0.0, left=2.0, right=2.0):
+    """A frame seen moving at ``speed_m_s`` (and ``right_m_s``) with surface points at
+    ``surfaces`` [(right m, forward m), ...], each seen in three rows (as a post or a wall)."""
+    pts = [(xr, z) for xr, z in surfaces for _ in range(3)]
+    xr = np.array([p[0] for p in pts], np.float32)
+    z = np.array([p[1] for p in pts], np.float32)
+    rows = np.tile(np.array([-0.3, -0.1, 0.2], np.float32), len(surfaces))
+    ahead = AheadPoints(
+        x=xr / z,
+        y=rows / z,
+        rho_per_m=1.0 / z,
+        sigma_per_m=np.full(z.size, 0.02, np.float32),
+        velocity=CameraVelocity(speed_m_s, right_m_s, 0.0),
+        timestamp_s=t,
     )
+    return replace(flow(left, right, t=t), forward_m_s=speed_m_s, ahead=ahead)
+
+
+def wall(distance_m, half_width_m=4.0):
+    return [(x, distance_m) for x in np.arange(-half_width_m, half_width_m + 1e-6, 0.1)]
 
 
 FRONTAL_ON = FrontalConfig(enabled=True)
 
 
-def test_frontal_brake_caps_the_speed_and_stops_short_of_the_wall():
+def test_frontal_stage_brakes_and_stops_short_of_a_wall():
     cfg = ControlConfig(model="turn_at_threshold", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
-    free = c.step(approaching(0.0, 20.0, 1.0), 0.0)
-    assert free.guard is Guard.NORMAL
+    assert c.step(seen(0.0, [], 1.0), 0.0, 1.5).guard is Guard.NORMAL
     ahead, speed, t, commands = 6.0, 1.0, 0.0, []
-    while ahead > 0.5 and t < 30.0:
+    while t < 30.0:
         t += 0.1
-        d = c.step(approaching(t, ahead, max(speed, 0.01)), t)
+        d = c.step(seen(t, wall(ahead), max(speed, 0.0)), t, 1.5)
         commands.append((ahead, d))
         speed = d.setpoint.forward_m_s  # the vehicle does as commanded
         ahead -= speed * 0.1
-        if speed == 0.0:
-            break
-    assert d.guard is Guard.BLOCKED_AHEAD and d.setpoint.forward_m_s == 0.0
     assert ahead > 0.8, "stopped about the stop distance (1 m) short"
-    assert any(x.guard is Guard.BRAKING_AHEAD for _, x in commands)
+    assert d.setpoint.forward_m_s == 0.0 and d.guard is Guard.BLOCKED_AHEAD, "boxed in"
+    guards = [x.guard for _, x in commands]
+    assert Guard.BRAKING_AHEAD in guards and Guard.REMEASURING in guards
+    # re-measured both ways (a slow sidestep each side), then blocked: never forward
+    sides = {
+        math.copysign(1, x.setpoint.right_m_s) for _, x in commands if x.guard is Guard.REMEASURING
+    }
+    assert sides == {1.0, -1.0}
 
-    # slowing with distance: no faster than reacting 0.5 s then braking at 1 m/s2 allows,
-    # with the distance the median of the last three frames (0.15 m behind at most here)
-    def cap(a):
-        return -0.5 + math.sqrt(0.25 + 2.0 * max(0.0, a + 0.15 - 1.0))
+    def cap(a):  # reacting 0.5 s, then braking at 1 m/s2, stops 1 m short
+        return -0.5 + math.sqrt(0.25 + 2.0 * max(0.0, a - 1.0))
 
-    assert all(x.setpoint.forward_m_s <= cap(a) + 1e-6 for a, x in commands)
-    assert cap(2.0 - 0.15) == pytest.approx(1.0)
+    assert all(x.setpoint.forward_m_s <= cap(a) + 0.05 for a, x in commands)
 
 
-def test_blocked_holds_until_sidestepped_clear_or_reset():
+def test_a_post_ahead_is_sidestepped_away_from_where_it_is():
     cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
-    c.step(approaching(0.0, 0.9, 0.5), 0.0)
-    d = c.step(flow(2.0, 2.0, t=0.1), 0.1)  # stopped: no measurement any more
-    assert d.guard is Guard.BLOCKED_AHEAD and d.setpoint.forward_m_s == 0.0
-    t = 0.1
-    for _ in range(30):  # lots of flow on the left: it sidesteps right while it holds
-        t += 0.1
-        d = c.step(replace(flow(9.0, 0.0, t=t), forward_m_s=0.0), t)
-    assert d.setpoint.right_m_s > 0.0 and d.guard is not Guard.BLOCKED_AHEAD
-    c.step(approaching(t + 0.1, 0.8, 0.5), t + 0.1)
-    c.reset()
-    assert c.step(flow(2.0, 2.0, t=0.0), 0.0).guard is Guard.NORMAL
+    post = [(0.2, 2.5), (0.3, 2.5)]  # a 0.2 m post, slightly right of the path, 2.5 m ahead
+    for i in range(4):
+        d = c.step(seen(0.1 * i, post), 0.1 * i, 1.5)
+    assert d.guard is Guard.EVADING_AHEAD and d.setpoint.right_m_s < -0.2, d
+    mirrored = AvoidanceController(cfg, build_evaluator(cfg))
+    for i in range(4):
+        d = mirrored.step(seen(0.1 * i, [(-x, z) for x, z in post]), 0.1 * i, 1.5)
+    assert d.setpoint.right_m_s > 0.2
 
 
-def test_one_noisy_distance_neither_stops_nor_releases():
+def test_one_mis_track_neither_stops_nor_swerves():
     cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
     c = AvoidanceController(cfg, build_evaluator(cfg))
-    for i, ahead in enumerate((8.0, 8.0, 0.3, 8.0)):  # one outlier at 0.3 m
-        d = c.step(approaching(0.1 * i, ahead, 0.9), 0.1 * i)
+    for i in range(5):
+        d = c.step(seen(0.1 * i, [(0.0, 1.2)] if i == 2 else []), 0.1 * i, 1.5)
     assert d.guard is Guard.NORMAL and d.setpoint.forward_m_s > 0.5
+
+
+def test_the_ground_is_not_ahead():
+    """Samples below the horizon whose depth is the ground's along their ray are dropped."""
+    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    for i in range(5):
+        y = np.array([0.3, 0.4, 0.5, 0.6], np.float32)  # rows below the horizon
+        rho = y / 1.5  # the ground 1.5 m below
+        ground = AheadPoints(
+            x=np.zeros(4, np.float32),
+            y=y,
+            rho_per_m=rho,
+            sigma_per_m=np.full(4, 0.02, np.float32),
+            velocity=CameraVelocity(1.0, 0.0, 0.0),
+            timestamp_s=0.1 * i,
+        )
+        d = c.step(replace(flow(2.0, 2.0, t=0.1 * i), forward_m_s=1.0, ahead=ground), 0.1 * i, 1.5)
+    assert d.guard is Guard.NORMAL and c.frontal.ahead_m == math.inf
 
 
 def test_frontal_brake_can_be_switched_off():
     cfg = replace(ControlConfig(model="center_flying"), frontal=FrontalConfig(enabled=False))
     c = AvoidanceController(cfg, build_evaluator(cfg))
     for i in range(3):
-        d = c.step(approaching(0.1 * i, 0.5, 0.9), 0.1 * i)
+        d = c.step(seen(0.1 * i, wall(0.8), 0.9), 0.1 * i, 1.5)
     assert d.guard is Guard.NORMAL and d.setpoint.forward_m_s > 0.0

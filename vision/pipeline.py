@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from vision.ahead import surface_points
 from vision.calibration import CameraModel, PointUndistorter, pinhole
 from vision.config import VisionConfig
 from vision.derotation import Derotator, check_rates
@@ -147,6 +148,11 @@ class VisionPipeline:
         derotated = self.config.derotation.enabled and rates is not None
         if derotated:
             field = derotator(field, rates)
+        ahead = (
+            surface_points(field, derotator.intrinsics, velocity)
+            if derotated and velocity is not None
+            else None
+        )
         compensated = self.config.sidestep_compensation.enabled and velocity is not None
         if compensated:
             field = forward_only_flow(field, derotator.intrinsics, velocity)
@@ -165,5 +171,10 @@ class VisionPipeline:
                 if derotated and compensated and velocity.forward_m_s >= MIN_FORWARD_M_S
                 else math.inf
             )
-            rf = replace(rf, forward_m_s=float(velocity.forward_m_s), ahead_time_to_contact_s=ttc)
+            rf = replace(
+                rf,
+                forward_m_s=float(velocity.forward_m_s),
+                ahead_time_to_contact_s=ttc,
+                ahead=ahead,
+            )
         return rf

@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from vision.ahead import AheadPoints
 
 
 @dataclass(frozen=True)
@@ -121,6 +125,8 @@ class RegionFlow:
     # time until the camera reaches what the middle region sees (s); inf when unknown (no
     # velocity, no derotation, barely moving forward) or nothing ahead is approaching
     ahead_time_to_contact_s: float = math.inf
+    # surface points measured ahead (vision.ahead.AheadPoints), when derotated with a velocity
+    ahead: AheadPoints | None = None
 
     @property
     def confidence(self) -> float:

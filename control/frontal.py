@@ -1,0 +1,332 @@
+"""The frontal stage: never fly into what is ahead (beesight's addition to the paper).
+
+The paper's fuzzy models read three flow magnitudes; a pillar, a post or a wall straight ahead
+barely changes them (it sits at the focus of expansion), and none of the three models has a
+rule for it. This stage keeps a short memory of the surface points the vision stage measures
+ahead (:mod:`vision.ahead`: looming while flying forward, parallax while sidestepping), moved
+with the vehicle's own motion, and reads from it a depth profile: for each lateral offset,
+the nearest surface ahead. Then, after the fuzzy model:
+
+- **brake**: forward speed capped so that reacting (``reaction_time_s``) and braking
+  (``braking_m_s2``) stops ``stop_distance_m`` short of the nearest surface in the path (the
+  lateral band the vehicle sweeps, ``path_half_width_m`` each side);
+- **evade**: a surface in the path nearer than ``evade_distance_m`` is sidestepped, toward the
+  nearest lateral offset whose path is clear (so away from the side where what is ahead
+  concentrates), never into a surface beside the vehicle;
+- **re-measure**: held short with no clear offset known, the vehicle sidesteps slowly
+  (``remeasure_speed_m_s``) toward the more open side; its parallax measures what is ahead
+  again, and it goes on when a way opens. Only when it has tried ``remeasure_max_m`` each side
+  (or a side is closed) is it ``blocked`` (boxed in: ahead and both sides).
+- **head-on**: something expanding in the centre of the image faster than
+  ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
+  sidestepped the same way.
+
+Stateful, I/O-free; the heading is held throughout (the paper's sidestep).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+
+from control.config import FrontalConfig
+from control.types import Guard
+from vision.types import RegionFlow
+
+BIN_M = 0.15  # lateral resolution of the depth profile
+SPAN_M = 4.0  # the profile covers +-SPAN_M
+MAX_POINTS = 4000
+MEMORY_MAX_S = 12.0  # however still the vehicle, a point older than this is forgotten
+CONFIRM_POINTS = 4  # points of a bin that must agree on a depth for a surface to be there
+CONFIRM_SPREAD = 0.3  # ... within this fraction of it
+SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
+CREEP_M_S = 0.05  # a braking cap below this is a stop
+LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
+RETURN_DEADBAND_M = 0.15
+MIN_AHEAD_M = 0.3  # nearer surfaces are beside the camera (out of view), not in the path
+NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
+PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
+GROUND_FACTOR = 1.1
+
+
+class Phase(enum.Enum):
+    CLEAR = "clear"
+    BRAKING = "braking"
+    EVADING = "evading"
+    REMEASURING = "remeasuring"
+    RETURNING = "returning"
+    BLOCKED = "blocked"
+
+
+class DepthProfile:
+    """Nearest surface ahead per lateral offset (bins of ``BIN_M`` over +-``SPAN_M``)."""
+
+    def __init__(self, nearest_m: np.ndarray) -> None:
+        self.nearest_m = nearest_m
+        self.offsets_m = (np.arange(nearest_m.size) + 0.5) * BIN_M - SPAN_M
+
+    @classmethod
+    def of(cls, right_m: np.ndarray, forward_m: np.ndarray) -> DepthProfile:
+        """Per bin, the nearest depth at which ``CONFIRM_POINTS`` points agree (within
+        ``CONFIRM_SPREAD`` of it): a surface seen over frames piles up, a mis-track does not."""
+        n_bins = int(round(2 * SPAN_M / BIN_M))
+        nearest = np.full(n_bins, np.inf)
+        b = np.floor((right_m + SPAN_M) / BIN_M).astype(np.intp)
+        keep = (b >= 0) & (b < n_bins) & (forward_m > -0.5)
+        if int(keep.sum()) >= CONFIRM_POINTS:
+            b, z = b[keep], np.maximum(forward_m[keep].astype(np.float64), 0.0)
+            key = np.sort(b * 1000.0 + z)
+            upto = np.searchsorted(key, key * 1.0 + (key % 1000.0) * CONFIRM_SPREAD + 0.1, "right")
+            bins = (key // 1000.0).astype(np.intp)
+            same = np.minimum(upto, key.size) - np.arange(key.size)
+            confirmed = same >= CONFIRM_POINTS
+            # the confirmation window must stay within the bin
+            last = np.minimum(upto, key.size) - 1
+            confirmed &= bins[last] == bins
+            if confirmed.any():
+                zc = key[confirmed] % 1000.0
+                bc = bins[confirmed]
+                np.minimum.at(nearest, bc, zc)
+        return cls(nearest)
+
+    def band(self, lo_m: float, hi_m: float) -> float:
+        """Nearest surface over lateral offsets [lo, hi]."""
+        sel = (self.offsets_m >= lo_m - BIN_M / 2) & (self.offsets_m <= hi_m + BIN_M / 2)
+        return float(self.nearest_m[sel].min()) if sel.any() else math.inf
+
+    def path(self, shift_m: float, half_width_m: float) -> float:
+        """Nearest surface in the band swept at ``shift_m``."""
+        return self.band(shift_m - half_width_m, shift_m + half_width_m)
+
+    def gap(self, cfg: FrontalConfig, prefer: int, beside: DepthProfile) -> float | None:
+        """The smallest lateral shift whose swept band is clear beyond the evade distance and
+        whose way there passes nothing nearer than ``SIDE_SAFE_M``; ties go to ``prefer``
+        (+1 right, -1 left). None: no such shift within ``max_shift_m``."""
+        hw = cfg.path_half_width_m
+        steps = int(round(cfg.max_shift_m / BIN_M))
+        for i in range(steps + 1):
+            for sign in (prefer, -prefer) if i else (1,):
+                s = sign * i * BIN_M
+                if self.path(s, hw) <= cfg.evade_distance_m:
+                    continue
+                lo, hi = (min(0.0, s) - hw, max(0.0, s) + hw)
+                if beside.band(lo, hi) > SIDE_SAFE_M:
+                    return s
+        return None
+
+    def side_closed(self, direction: int, half_width_m: float) -> bool:
+        """Something within ``SIDE_SAFE_M`` just beyond the swept band on that side."""
+        if direction > 0:
+            return self.band(half_width_m, half_width_m + 0.4) < SIDE_SAFE_M
+        return self.band(-half_width_m - 0.4, -half_width_m) < SIDE_SAFE_M
+
+
+class FrontalStage:
+    """See the module docstring. ``observe`` each frame, then ``shape`` the command."""
+
+    def __init__(self, cfg: FrontalConfig) -> None:
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = np.empty(0, np.float32)
+        self._z = np.empty(0, np.float32)
+        self._t = np.empty(0, np.float64)
+        self._seen_at_m = np.empty(0, np.float64)
+        self._travel_m = 0.0
+        self._last_s: float | None = None
+        self.phase = Phase.CLEAR
+        self.profile = DepthProfile(np.full(int(round(2 * SPAN_M / BIN_M)), np.inf))
+        self.beside = self.profile
+        self.ahead_m = math.inf
+        self.looming_s = math.inf
+        self._side = 0  # re-measuring toward (+1 right, -1 left)
+        self._offset_m = 0.0  # sidestepped since it was held (signed, + right)
+        self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
+        self._looming_frames = 0
+        self._tried: set[int] = set()
+
+    # ------------------------------------------------------------------ the memory
+    def observe(
+        self,
+        rf: RegionFlow | None,
+        timestamp_s: float,
+        height_m: float | None,
+        commanded_m_s: tuple[float, float],
+    ) -> None:
+        """Move the remembered points by the vehicle's motion since the last frame (the
+        measured velocity when the frame has it, else the last command), forget old ones, add
+        this frame's within the height band, and rebuild the profile."""
+        cfg = self.cfg
+        ahead = rf.ahead if rf is not None else None
+        dt = 0.0 if self._last_s is None else max(0.0, timestamp_s - self._last_s)
+        self._last_s = timestamp_s
+        if ahead is not None:
+            fwd, right = ahead.velocity.forward_m_s, ahead.velocity.right_m_s
+        else:
+            fwd, right = commanded_m_s
+        if dt > 0.0 and self.phase in (Phase.EVADING, Phase.REMEASURING, Phase.RETURNING):
+            self.off_track_m += right * dt
+        if dt > 0.0:
+            self._travel_m += math.hypot(fwd, right) * dt
+        if dt > 0.0 and self._z.size:
+            self._x = self._x - np.float32(right * dt)
+            self._z = self._z - np.float32(fwd * dt)
+            # points are forgotten by the distance flown since they were seen (a held vehicle
+            # measures nothing new, and what it saw is still there), or after MEMORY_MAX_S
+            keep = (self._travel_m - self._seen_at_m <= cfg.memory_m) & (self._z > -0.5)
+            keep &= timestamp_s - self._t <= MEMORY_MAX_S
+            self._x, self._z, self._t = self._x[keep], self._z[keep], self._t[keep]
+            self._seen_at_m = self._seen_at_m[keep]
+        self.looming_s = math.inf
+        if ahead is not None and ahead.count:
+            x, z = self._surfaces(ahead, height_m)
+            self._x = np.concatenate([self._x, x])[-MAX_POINTS:]
+            self._z = np.concatenate([self._z, z])[-MAX_POINTS:]
+            self._t = np.concatenate([self._t, np.full(z.size, timestamp_s)])[-MAX_POINTS:]
+            self._seen_at_m = np.concatenate([self._seen_at_m, np.full(z.size, self._travel_m)])[
+                -MAX_POINTS:
+            ]
+        if (
+            ahead is not None
+            and fwd < LOOMING_MAX_FORWARD_M_S
+            and ahead.looming_s < cfg.looming_evade_s
+        ):
+            # slow or held, a static-world depth cannot see an obstacle coming head-on; its
+            # looming can (two frames running: one noisy frame is not a threat)
+            self._looming_frames += 1
+            if self._looming_frames >= 2:
+                self.looming_s = ahead.looming_s
+        else:
+            self._looming_frames = 0
+        front = self._z >= MIN_AHEAD_M
+        self.profile = DepthProfile.of(self._x[front], self._z[front])
+        self.beside = DepthProfile.of(self._x, self._z)
+        self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
+
+    def _surfaces(self, ahead, height_m: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """(X right, Z forward) of the samples that are surely in the way: measured
+        significantly (inverse depth ``NOISE_K`` sigma above zero), within the height band,
+        and, below the horizon, surely nearer than the ground along their ray (the ground at
+        ``height_m``, the horizon allowed ``PITCH_MARGIN`` for the vehicle's tilt): the
+        ground's far, poorly measured samples would otherwise read as something ahead."""
+        cfg = self.cfg
+        rho, x, y = ahead.rho_per_m, ahead.x, ahead.y
+        sure = rho - np.float32(NOISE_K) * ahead.sigma_per_m
+        z = np.float32(1.0) / rho
+        down = y * z
+        sel = (sure > 0.0) & (down > -cfg.band_above_m) & (down < cfg.band_below_m)
+        sel &= z < cfg.lookahead_m
+        if height_m is not None and math.isfinite(height_m) and height_m > 0.05:
+            ground = np.maximum(y + np.float32(PITCH_MARGIN), 0.0) / np.float32(height_m)
+            sel &= sure > np.float32(GROUND_FACTOR) * ground
+            sel &= down < np.float32(height_m - cfg.ground_margin_m)
+        return (x * z)[sel], z[sel]
+
+    # ------------------------------------------------------------------ the command
+    def cap_m_s(self) -> float:
+        """The highest forward speed from which reacting and then braking still stops at the
+        stop distance."""
+        cfg = self.cfg
+        margin = self.ahead_m - cfg.stop_distance_m
+        if math.isinf(margin):
+            return math.inf
+        if margin <= 0.0:
+            return 0.0
+        bt = cfg.braking_m_s2 * cfg.reaction_time_s
+        cap = -bt + math.sqrt(bt * bt + 2.0 * cfg.braking_m_s2 * margin)
+        return 0.0 if cap < CREEP_M_S else cap
+
+    def _open_side(self, rf: RegionFlow | None) -> int:
+        """+1 right, -1 left: the side whose nearest surface beside the path is farther (the
+        profile), else whose region flow is lower (the paper's nearness)."""
+        hw = self.cfg.path_half_width_m
+        right = self.profile.band(hw, hw + 1.5)
+        left = self.profile.band(-hw - 1.5, -hw)
+        if right != left:
+            return 1 if right > left else -1
+        if rf is not None and rf.right.scaled != rf.left.scaled:
+            return 1 if rf.right.scaled < rf.left.scaled else -1
+        return 1
+
+    def shape(
+        self, forward_m_s: float, right_m_s: float, guard: Guard, rf: RegionFlow | None, dt_s: float
+    ) -> tuple[float, float, Guard]:
+        """The fuzzy model's command after the frontal stage, and the guard that explains it."""
+        cfg = self.cfg
+        threat = self.ahead_m <= cfg.evade_distance_m or self.looming_s <= cfg.looming_evade_s
+        cap = self.cap_m_s()
+        if not threat and math.isinf(cap):
+            self._tried, self._side, self._offset_m = set(), 0, 0.0
+            return forward_m_s, self._keep_off_sides(self._return(right_m_s)), guard
+        forward = min(forward_m_s, cap)
+        if threat:
+            prefer = self._side or self._open_side(rf)
+            shift = self.profile.gap(cfg, prefer, self.beside)
+            if shift is not None and abs(shift) >= BIN_M / 2:
+                self.phase = Phase.EVADING
+                speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
+                right = math.copysign(speed, shift)
+                self._side, self._offset_m = 0, 0.0
+                return forward, right, Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
+            if shift is not None:  # the path itself reads clear: only looming remains
+                self.phase = Phase.BRAKING
+                return forward, self._keep_off_sides(right_m_s), self._braking(guard)
+            if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
+                return 0.0, self._remeasure(rf, dt_s), self._held_guard(guard)
+        braking = forward < forward_m_s
+        self.phase = Phase.BRAKING if braking else Phase.CLEAR
+        return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
+
+    def _return(self, right_m_s: float) -> float:
+        """The way clear, come back toward the track this stage stepped off (a lane change
+        undone), at ``return_speed_m_s``, when the way back is clear as well."""
+        cfg = self.cfg
+        back = -self.off_track_m
+        if abs(back) < RETURN_DEADBAND_M or cfg.return_speed_m_s <= 0.0:
+            self.phase = Phase.CLEAR
+            return right_m_s
+        step = math.copysign(min(cfg.return_speed_m_s, abs(back)), back)
+        shift = math.copysign(min(abs(back), 1.0), back)
+        if self.profile.path(shift, cfg.path_half_width_m) <= cfg.evade_distance_m:
+            self.phase = Phase.CLEAR
+            return right_m_s
+        self.phase = Phase.RETURNING
+        return right_m_s + step
+
+    def _braking(self, guard: Guard) -> Guard:
+        return Guard.BRAKING_AHEAD if guard is Guard.NORMAL else guard
+
+    def _held_guard(self, guard: Guard) -> Guard:
+        if guard is not Guard.NORMAL:
+            return guard
+        return Guard.BLOCKED_AHEAD if self.phase is Phase.BLOCKED else Guard.REMEASURING
+
+    def _keep_off_sides(self, right_m_s: float) -> float:
+        """Never sidestep into a surface just beside the swept band."""
+        d = 1 if right_m_s > 0 else -1
+        if right_m_s != 0.0 and self.beside.side_closed(d, self.cfg.path_half_width_m):
+            return 0.0
+        return right_m_s
+
+    def _remeasure(self, rf: RegionFlow | None, dt_s: float) -> float:
+        """Held short: sidestep slowly toward the open side, at most ``remeasure_max_m`` each
+        way from where it stopped; then the other side; then blocked."""
+        cfg = self.cfg
+        if self.phase is Phase.BLOCKED:
+            return 0.0  # boxed in: held until the pilot or a mission takes over
+        if self._side == 0:
+            self._side = self._open_side(rf)
+            self._offset_m = 0.0
+        self.phase = Phase.REMEASURING
+        self._offset_m += cfg.remeasure_speed_m_s * dt_s * self._side
+        exhausted = self._side * self._offset_m >= cfg.remeasure_max_m
+        if exhausted or self.beside.side_closed(self._side, cfg.path_half_width_m):
+            self._tried.add(self._side)
+            if -self._side in self._tried:
+                self.phase = Phase.BLOCKED
+                return 0.0
+            self._side = -self._side
+        return self._side * cfg.remeasure_speed_m_s

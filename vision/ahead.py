@@ -1,0 +1,125 @@
+"""What is ahead, in metres: surface points from the translational flow (beesight's frontal
+stage; the paper's models read only the L/M/R flow magnitudes).
+
+With the rotation removed (derotation), the flow of a point at depth Z seen at normalised
+image position (x, y) is (1/Z) * a, with a = (fx (x Tz - Tx), fy (y Tz - Ty)) for the camera's
+translation T = (Tx right, Ty down, Tz forward): Longuet-Higgins & Prazdny's translational
+field. Each tracked sample whose ``a`` is large enough to measure (away from the focus of
+expansion) gives its inverse depth by least squares, rho = (f . a) / |a|^2, and so a point
+(X, Y, Z) = (x, y, 1) / rho in the camera frame. Forward motion measures what is ahead
+(looming) except near the image centre; a sidestep measures it by parallax, everywhere,
+which is how a vehicle held short of something re-measures it.
+
+Separately, the looming rate of each sample, (f . d) / |d|^2 with d its offset from the
+principal point, is the inverse of its time to contact whatever moves: an obstacle coming
+head-on at a hovering vehicle expands although the vehicle's own translation is zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.translation import CameraVelocity
+from vision.types import CameraIntrinsics, FlowField
+
+
+@dataclass(frozen=True, eq=False)
+class AheadPoints:
+    """Samples whose depth one frame measured: normalised image position (``x`` right, ``y``
+    down), inverse depth ``rho_per_m`` and its one-sigma noise ``sigma_per_m`` (from the flow
+    noise over the sample's translational sensitivity |a|). ``velocity``: the camera's
+    translation they were measured with. ``looming_s``: time to contact of what expands
+    fastest in the central third of the image (inf when nothing does)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    rho_per_m: np.ndarray
+    sigma_per_m: np.ndarray
+    velocity: CameraVelocity
+    timestamp_s: float
+    looming_s: float = math.inf
+
+    @property
+    def count(self) -> int:
+        return int(self.rho_per_m.shape[0])
+
+    @property
+    def forward_m(self) -> np.ndarray:
+        return np.float32(1.0) / self.rho_per_m
+
+    @property
+    def right_m(self) -> np.ndarray:
+        return self.x / self.rho_per_m
+
+    @property
+    def down_m(self) -> np.ndarray:
+        return self.y / self.rho_per_m
+
+
+MIN_TRANSLATION_PX_S = 30.0
+"""|a| below which a sample's depth is not measured: at 1 m/s a sample must lie ~0.2 fx from
+the focus of expansion."""
+FLOW_NOISE_PX = 0.3
+"""One-sigma tracking noise of a flow sample, pixels per frame (LK on the paper's 320x200)."""
+MAX_RANGE_M = 12.0
+MAX_RESIDUAL = 0.35
+"""The part of a sample's flow across the translational direction it may have, relative to
+its translational flow (plus twice the tracking noise)."""
+LOOMING_MIN_RADIUS = 0.15  # of fx: nearer the centre the expansion is too small to time
+LOOMING_MIN_SAMPLES = 4
+
+
+def surface_points(
+    field: FlowField, intrinsics: CameraIntrinsics, velocity: CameraVelocity
+) -> AheadPoints:
+    """The samples of ``field`` (derotated, not yet made forward-only) whose depth the
+    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``."""
+    p = field.points_xy_px
+    fx, fy = np.float32(intrinsics.fx_px), np.float32(intrinsics.fy_px)
+    x = (p[:, 0] - np.float32(intrinsics.cx_px)) / fx
+    y = (p[:, 1] - np.float32(intrinsics.cy_px)) / fy
+    tz = np.float32(velocity.forward_m_s)
+    tx, ty = np.float32(velocity.right_m_s), np.float32(velocity.down_m_s)
+    au = fx * (x * tz - tx)
+    av = fy * (y * tz - ty)
+    n2 = au * au + av * av
+    f = field.flow_px_s
+    ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
+    fu, fv, au, av, n2 = f[ok, 0], f[ok, 1], au[ok], av[ok], n2[ok]
+    rho = (fu * au + fv * av) / n2
+    noise = np.float32(FLOW_NOISE_PX / field.dt_s)
+    sigma = noise / np.sqrt(n2)
+    # the flow must be what a static surface shows: along a, the residual within the noise
+    # (a mis-track, noise in the sky, a moving object's own motion point elsewhere)
+    ru, rv = fu - rho * au, fv - rho * av
+    model2 = (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
+    near = (rho > np.float32(1.0 / MAX_RANGE_M)) & (ru * ru + rv * rv < model2)
+    return AheadPoints(
+        x=x[ok][near],
+        y=y[ok][near],
+        rho_per_m=rho[near],
+        sigma_per_m=sigma[near],
+        velocity=velocity,
+        timestamp_s=field.timestamp_s,
+        looming_s=_looming_s(field, intrinsics),
+    )
+
+
+def _looming_s(field: FlowField, k: CameraIntrinsics) -> float:
+    """Time to contact of the fastest-expanding part of the central third: the second
+    largest looming rate among its samples (one mis-track is not a threat)."""
+    p = field.points_xy_px
+    dx = p[:, 0] - np.float32(k.cx_px)
+    dy = p[:, 1] - np.float32(k.cy_px)
+    r2 = dx * dx + dy * dy
+    central = np.abs(dx) < np.float32(k.width_px / 6.0)
+    ok = field.valid & central & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
+    if int(ok.sum()) < LOOMING_MIN_SAMPLES:
+        return math.inf
+    f = field.flow_px_s[ok]
+    rate = (f[:, 0] * dx[ok] + f[:, 1] * dy[ok]) / r2[ok]
+    top = np.partition(rate, rate.size - 2)[rate.size - 2]
+    return 1.0 / float(top) if top > 1e-3 else math.inf
