@@ -64,7 +64,7 @@ class FrontalConfig(Section):
     braking_m_s2: float = setting(1.0, gt=0.0, le=10.0)
     reaction_time_s: float = setting(0.5, ge=0.0, le=5.0, help="a frame, the autopilot's lag")
     path_half_width_m: float = setting(
-        0.55, gt=0.0, le=5.0, help="the band the vehicle sweeps, each side (radius + margin)"
+        0.45, gt=0.0, le=5.0, help="the band the vehicle sweeps, each side (radius + margin)"
     )
     evade_distance_m: float = setting(3.0, gt=0.0, le=30.0, help="nearer in the path: sidestep")
     lookahead_m: float = setting(6.0, gt=0.0, le=50.0, help="points farther are not kept")

@@ -39,8 +39,8 @@ BIN_M = 0.15  # lateral resolution of the depth profile
 SPAN_M = 4.0  # the profile covers +-SPAN_M
 MAX_POINTS = 4000
 MEMORY_MAX_S = 12.0  # however still the vehicle, a point older than this is forgotten
-CONFIRM_POINTS = 4  # points of a bin that must agree on a depth for a surface to be there
-CONFIRM_SPREAD = 0.3  # ... within this fraction of it
+CONFIRM_POINTS = 6  # points of a bin that must agree on a depth for a surface to be there
+CONFIRM_SPREAD = 0.2  # ... within this fraction of it
 SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
 CREEP_M_S = 0.05  # a braking cap below this is a stop
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
@@ -93,7 +93,7 @@ class DepthProfile:
 
     def band(self, lo_m: float, hi_m: float) -> float:
         """Nearest surface over lateral offsets [lo, hi]."""
-        sel = (self.offsets_m >= lo_m - BIN_M / 2) & (self.offsets_m <= hi_m + BIN_M / 2)
+        sel = (self.offsets_m >= lo_m) & (self.offsets_m <= hi_m)  # bins centred inside
         return float(self.nearest_m[sel].min()) if sel.any() else math.inf
 
     def path(self, shift_m: float, half_width_m: float) -> float:

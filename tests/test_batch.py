@@ -2,7 +2,7 @@
 
 import csv
 
-from sitl.batch import FlightJob, fly_job, markdown, run_batch, summarise
+from sitl.batch import FlightJob, fly_job, markdown, run_batch, summarise, wilson
 
 
 def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp_path):
@@ -32,7 +32,7 @@ def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp
     assert (tmp_path / "flights.csv").is_file()
 
 
-def test_summary_counts_success_and_collisions():
+def test_summary_counts_each_outcome_with_a_wilson_interval():
     base = {
         "world": "w",
         "model": "m",
@@ -40,15 +40,30 @@ def test_summary_counts_success_and_collisions():
         "mean_speed_m_s": 1.0,
         "centring_error_m": None,
         "real_time_factor": 10.0,
+        "exit_reason": "timeout",
     }
     rows = summarise(
         [
-            dict(base, goal_reached=True, collided=False),
-            dict(base, goal_reached=False, collided=True),
+            dict(base, goal_reached=True, collided=False, exit_reason="goal_reached"),
+            dict(base, goal_reached=False, collided=True, exit_reason="collision"),
+            dict(base, goal_reached=True, collided=True, exit_reason="collision"),  # hit first
+            dict(base, goal_reached=False, collided=False, exit_reason="blocked"),
+            dict(base, goal_reached=False, collided=False),
         ]
     )
-    assert rows[0]["success_rate"] == 0.5 and rows[0]["collisions"] == 1
-    assert "| w | m | f | 2 | 0.5 | 1 |" in markdown(rows)
+    r = rows[0]
+    assert (r["success"], r["collision"], r["held_blocked"], r["timeout"]) == (1, 2, 1, 1)
+    assert r["success_rate"] == 0.2 and r["success_95ci"] == "0.04-0.62"
+    assert "| w | m | f | 5 | 1 | 2 | 1 | 1 | 0.2 | 0.04-0.62 |" in markdown(rows)
+
+
+def test_wilson_interval_is_honest_at_the_ends():
+    lo, hi = wilson(10, 10)
+    assert hi == 1.0 and round(lo, 3) == 0.722, "10 of 10 does not prove 100%"
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and round(hi, 3) == 0.278
+    lo, hi = wilson(9, 10)
+    assert round(lo, 3) == 0.596 and round(hi, 3) == 0.982
 
 
 def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
