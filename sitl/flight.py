@@ -55,6 +55,7 @@ class FrameRecord:
     reason: str = "engaged"  # the companion's failsafe state
     latency_ms: float | None = None  # frame to setpoint, on the companion's clock
     process_ms: float = 0.0  # wall time of its vision + control (not part of the flight)
+    free_m: tuple[float, float, float] | None = None  # left, right, ahead at a sidestep's start
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,15 @@ class LockstepFlight:
             return None
         return abs(left - right) / 2.0
 
+    def _free_m(self) -> tuple[float, float, float]:
+        """Free distance left, right and ahead of the vehicle now (truth)."""
+        s = self.runner.vehicle.state
+        g, t = self.runner.geometry, self.runner.time_s
+        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        left = free_distance_m(g, s.position_ned_m, (sn, -c), t)
+        right = free_distance_m(g, s.position_ned_m, (-sn, c), t)
+        return left, right, free_distance_m(g, s.position_ned_m, (c, sn), t)
+
     def _ended(self) -> bool:
         return self.runner.end is not None or self._blocked
 
@@ -146,6 +156,13 @@ class LockstepFlight:
     def _on_frame(self, ev: FrameEvent) -> None:
         """A listener on the companion's loop: what it computed and sent, per frame."""
         t = ev.capture_s - self._t0
+        sent = ev.setpoint
+        was = self._frames[-1].sent if self._frames else None
+        starts = (
+            sent is not None
+            and abs(sent.right_m_s) > 0.3
+            and (was is None or abs(was.right_m_s) <= 0.3)
+        )
         self._frames.append(
             FrameRecord(
                 t,
@@ -156,6 +173,7 @@ class LockstepFlight:
                 ev.reason.value,
                 ev.latency_ms,
                 ev.process_ms,
+                self._free_m() if starts else None,
             )
         )
         self._centring = {k: v for k, v in self._centring.items() if k > ev.index}
@@ -335,13 +353,9 @@ def flight_metrics(
         progress = 1.0 if end is FlightEnd.GOAL_REACHED else max(0.0, 1.0 - d1 / d0)
     centring = [f.centring_m for f in frames if f.centring_m is not None]
     right_cmd = np.array([f.sent.right_m_s if f.sent else 0.0 for f in frames])
-    clearance_at_frames = (
-        np.interp(
-            [f.t_s for f in frames], [s.t_s for s in samples], [s.clearance_m for s in samples]
-        )
-        if samples and frames
-        else np.zeros(len(frames))
-    )
+    free_at_frames = np.array(
+        [f.free_m if f.free_m is not None else (math.inf, math.inf, 0.0) for f in frames]
+    ).reshape(-1, 3)
     hit = collisions[0] if collisions else None
     return FlightMetrics(
         exit_reason=end.value,
@@ -358,7 +372,7 @@ def flight_metrics(
         max_speed_m_s=float(speed.max()) if speed.size else 0.0,
         centring_error_m=float(np.mean(centring)) if centring else None,
         lateral_effort_m_s=float(np.mean(np.abs(right_cmd))) if right_cmd.size else 0.0,
-        needless_sidesteps=count_sidesteps(right_cmd, clearance_at_frames),
+        needless_sidesteps=count_sidesteps(right_cmd, free_at_frames),
         real_time_factor=flown_s / wall_s if wall_s > 0 else 0.0,
     )
 

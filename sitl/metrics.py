@@ -53,13 +53,24 @@ class FlightMetrics:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
 
 
-def count_sidesteps(
-    right_cmd: np.ndarray, clearance: np.ndarray, threshold_m_s: float = 0.3, clear_m: float = 1.5
-) -> int:
-    """Sidestep commands (|right| above ``threshold``) begun while nothing was within
-    ``clear_m``: moves the paper's 'turn at threshold' was made to avoid."""
+CENTRE_FRACTION = 0.25  # within this share of the half free width of the middle: centred
+AHEAD_CLEAR_M = 3.0  # nothing nearer ahead: no frontal reason to sidestep
+
+
+def count_sidesteps(right_cmd: np.ndarray, free_m: np.ndarray, threshold_m_s: float = 0.3) -> int:
+    """Sidesteps (|right| above ``threshold``) begun while the vehicle was centred in the
+    free width across it and nothing was within ``AHEAD_CLEAR_M`` ahead: swerves nothing
+    asked for. ``free_m`` (N, 3): free distance left, right and ahead at each frame (inf past
+    the probe's range, read as the range). Relative to the free width, so it can fail in a 3 m
+    corridor, where no point is 1.5 m from both walls."""
     active = np.abs(right_cmd) > threshold_m_s
     starts = np.flatnonzero(active[1:] & ~active[:-1]) + 1
     if active.size and active[0]:
         starts = np.concatenate([[0], starts])
-    return int(sum(clearance[i] > clear_m for i in starts))
+    free = np.minimum(np.asarray(free_m, float), PROBE_RANGE_M)
+    count = 0
+    for i in starts:
+        left, right, ahead = free[i]
+        centred = abs(left - right) / 2.0 <= CENTRE_FRACTION * (left + right) / 2.0
+        count += bool(centred and ahead > AHEAD_CLEAR_M)
+    return count

@@ -21,14 +21,16 @@ BOARD_LATENCY_MS = 20.0
 
 
 def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0, frontal=False):
-    cfg = configure(None, world_name, model, None, seed)
+    """The paper's models (``frontal=False``: the frontal stage off, as the paper flew them;
+    tests/test_frontal.py flies them with it), at the board's latency, in the world as written
+    (``--nominal``: these characterise the models; the benchmark draws conditions)."""
+    cfg = configure(None, world_name, model, None, seed, nominal=True)
     sitl = dataclasses.replace(
         cfg.sitl, compute_latency="fixed", compute_latency_ms=BOARD_LATENCY_MS
     )
     cfg = dataclasses.replace(cfg, sitl=sitl)
-    if frontal:
-        control = dataclasses.replace(cfg.control, frontal=FrontalConfig(enabled=True))
-        cfg = dataclasses.replace(cfg, control=control)
+    control = dataclasses.replace(cfg.control, frontal=FrontalConfig(enabled=frontal))
+    cfg = dataclasses.replace(cfg, control=control)
     world = load_world(world_name)
     if start_east_m is not None:
         n, _, d = world.start.position_ned_m
@@ -84,15 +86,14 @@ def test_turn_at_threshold_gets_through_the_steep_turn():
 
 
 def test_turn_at_threshold_stops_short_of_the_wall_at_a_blind_corner():
-    """A 90-degree corner cannot be flown with a fixed heading: the frontal brake stops the
-    vehicle about its stop distance (1 m) short of the far wall (surface at north 16.9 m)."""
+    """A 90-degree corner cannot be flown with a fixed heading: the frontal stage brakes short
+    of the far wall (surface at north 16.9 m) and never reaches it; held there it re-measures
+    by sidestepping slowly, along the wall."""
     r = fly("corner", "turn_at_threshold", duration_s=25.0, frontal=True)
     assert not r.metrics.collided and r.metrics.min_clearance_m > 0.6, r.metrics
-    assert r.metrics.exit_reason == "blocked", "held 5 s short of the wall: the flight ends"
     guards = [f.decision.guard.value for f in r.frames]
-    assert "braking_ahead" in guards and guards[-1] == "blocked_ahead"
-    last = r.samples[-1]
-    assert 16.9 - last.pos[0] > 0.7 and abs(last.vel[0]) < 0.05, last
+    assert "braking_ahead" in guards and {"remeasuring", "evading_ahead"} & set(guards)
+    assert max(s.pos[0] for s in r.samples) < 16.9 - 0.6, "stayed short of the far wall"
 
 
 def test_center_flying_evades_the_moving_obstacles():
