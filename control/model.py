@@ -169,8 +169,7 @@ def _parse_term(name: str, spec: Any, universe: tuple[float, float], key: str, s
         raise _err(f"gaussmf sigma must be > 0; got {params_t[1]}", f"{key}.params", source)
     term = Term(name, mf, params_t)
     lo, hi = universe
-    probe = term.membership(np.linspace(lo, hi, 401))
-    if not probe.max() > 0:
+    if not kind.positive_within(params_t, lo, hi):
         raise _err("membership is zero over the whole universe", key, source)
     return term
 
