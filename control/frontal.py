@@ -43,12 +43,23 @@ CONFIRM_POINTS = 6  # points of a bin that must agree on a depth for a surface t
 CONFIRM_SPREAD = 0.2  # ... within this fraction of it
 SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
 CREEP_M_S = 0.05  # a braking cap below this is a stop
+MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running: hold
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
 RETURN_DEADBAND_M = 0.15
 MIN_AHEAD_M = 0.3  # nearer surfaces are beside the camera (out of view), not in the path
 NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
 PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
 GROUND_FACTOR = 1.1
+
+
+def _blind_toward(guard: Guard, direction: float) -> bool:
+    """Whether moving sideways in ``direction`` (+ right) goes toward a side that cannot be
+    seen (the low-confidence guards)."""
+    if direction > 0:
+        return guard in (Guard.BLIND_RIGHT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
+    if direction < 0:
+        return guard in (Guard.BLIND_LEFT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
+    return False
 
 
 class Phase(enum.Enum):
@@ -146,6 +157,8 @@ class FrontalStage:
         self._offset_m = 0.0  # sidestepped since it was held (signed, + right)
         self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
         self._looming_frames = 0
+        self._moving_frames = 0
+        self.moving_ahead = False
         self._tried: set[int] = set()
 
     # ------------------------------------------------------------------ the memory
@@ -189,6 +202,9 @@ class FrontalStage:
             self._seen_at_m = np.concatenate([self._seen_at_m, np.full(z.size, self._travel_m)])[
                 -MAX_POINTS:
             ]
+        moving = ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES
+        self._moving_frames = self._moving_frames + 1 if moving else 0
+        self.moving_ahead = self._moving_frames >= 2
         if (
             ahead is not None
             and fwd < LOOMING_MAX_FORWARD_M_S
@@ -258,6 +274,11 @@ class FrontalStage:
         cfg = self.cfg
         threat = self.ahead_m <= cfg.evade_distance_m or self.looming_s <= cfg.looming_evade_s
         cap = self.cap_m_s()
+        if self.moving_ahead and self.looming_s > cfg.looming_evade_s:
+            # something moves across the way at a depth the static model cannot give: stop
+            # (hold the way it is clear of) until it has gone
+            self.phase = Phase.BRAKING
+            return 0.0, self._keep_off_sides(right_m_s), self._braking(guard)
         if not threat and math.isinf(cap):
             self._tried, self._side, self._offset_m = set(), 0, 0.0
             return forward_m_s, self._keep_off_sides(self._return(right_m_s)), guard
@@ -265,6 +286,8 @@ class FrontalStage:
         if threat:
             prefer = self._side or self._open_side(rf)
             shift = self.profile.gap(cfg, prefer, self.beside)
+            if shift is not None and _blind_toward(guard, shift):
+                shift = None  # never sidestep toward a side the camera cannot see
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
@@ -275,7 +298,8 @@ class FrontalStage:
                 self.phase = Phase.BRAKING
                 return forward, self._keep_off_sides(right_m_s), self._braking(guard)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
-                return 0.0, self._remeasure(rf, dt_s), self._held_guard(guard)
+                right = self._remeasure(rf, dt_s)
+                return 0.0, 0.0 if _blind_toward(guard, right) else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
@@ -329,4 +353,6 @@ class FrontalStage:
                 self.phase = Phase.BLOCKED
                 return 0.0
             self._side = -self._side
-        return self._side * cfg.remeasure_speed_m_s
+        # something coming closer (looming): get out of its way at the evade speed
+        coming = self.looming_s <= cfg.looming_evade_s
+        return self._side * (cfg.evade_speed_m_s if coming else cfg.remeasure_speed_m_s)

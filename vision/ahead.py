@@ -41,6 +41,7 @@ class AheadPoints:
     velocity: CameraVelocity
     timestamp_s: float
     looming_s: float = math.inf
+    moving_ahead: int = 0  # samples in the image centre moving as no static surface does
 
     @property
     def count(self) -> int:
@@ -68,6 +69,7 @@ MAX_RANGE_M = 12.0
 MAX_RESIDUAL = 0.35
 """The part of a sample's flow across the translational direction it may have, relative to
 its translational flow (plus twice the tracking noise)."""
+MOVING_MIN_PX_S = 25.0  # a moving sample's flow: 2.5 px a frame at 10 fps
 LOOMING_MIN_RADIUS = 0.15  # of fx: nearer the centre the expansion is too small to time
 LOOMING_MIN_SAMPLES = 4
 
@@ -86,6 +88,7 @@ def surface_points(
     au = fx * (x * tz - tx)
     av = fy * (y * tz - ty)
     n2 = au * au + av * av
+    au_all, av_all, n2_all = au, av, n2
     f = field.flow_px_s
     ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
     fu, fv, au, av, n2 = f[ok, 0], f[ok, 1], au[ok], av[ok], n2[ok]
@@ -98,6 +101,7 @@ def surface_points(
     model2 = (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     near = (rho > np.float32(1.0 / MAX_RANGE_M)) & (ru * ru + rv * rv < model2)
     return AheadPoints(
+        moving_ahead=_moving_ahead(field, x, y, au_all, av_all, n2_all, intrinsics),
         x=x[ok][near],
         y=y[ok][near],
         rho_per_m=rho[near],
@@ -106,6 +110,31 @@ def surface_points(
         timestamp_s=field.timestamp_s,
         looming_s=_looming_s(field, intrinsics),
     )
+
+
+def _moving_ahead(field, x, y, au, av, n2, k: CameraIntrinsics) -> int:
+    """Samples in the centre of the image (its middle third, within the height band) whose
+    flow is large, not what any static surface shows, and not expanding: something moving
+    across the way (a sliding door, a crossing obstacle), whose depth the static model
+    cannot give. (What expands is coming closer: the looming cue's.)"""
+    f = field.flow_px_s
+    fu, fv = f[:, 0], f[:, 1]
+    mag2 = fu * fu + fv * fv
+    rho = np.maximum((fu * au + fv * av) / np.maximum(n2, np.float32(1e-6)), 0.0)
+    ru, rv = fu - rho * au, fv - rho * av
+    central = (np.abs(x) < np.float32(k.width_px / 6.0 / k.fx_px)) & (y > -0.6) & (y < 0.35)
+    # expanding away from the image centre is something approaching: looming, not crossing
+    radial = fu * x * np.float32(k.fx_px) + fv * y * np.float32(k.fy_px)
+    r = np.sqrt((x * np.float32(k.fx_px)) ** 2 + (y * np.float32(k.fy_px)) ** 2)
+    expanding = radial > np.float32(0.7) * np.sqrt(mag2) * r
+    moving = (
+        field.valid
+        & central
+        & ~expanding
+        & (mag2 > np.float32(MOVING_MIN_PX_S**2))
+        & (ru * ru + rv * rv > np.float32(0.25) * mag2)
+    )
+    return int(moving.sum())
 
 
 def _looming_s(field: FlowField, k: CameraIntrinsics) -> float:
