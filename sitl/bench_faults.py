@@ -109,7 +109,7 @@ SAFE_WITHIN_S = {"link": 3.5, "camera": 0.5, "autopilot_restart": 3.5}
 heartbeat holds after ``link_degraded_s`` (1.5 s) and is lost at 3 s; a bad camera holds at
 the next frame (0.1 s) or the stale-frame hold (0.3 s)."""
 SIDESTEP_M_S = 0.25  # a setpoint this far sideways is "mid-sidestep"
-KILL_WAIT_S = 6.0  # after the onset, kill the companion anyway if it never sidestepped
+KILL_WAIT_S = 10.0  # after the onset, kill the companion anyway if it never sidestepped
 UNCOMMANDED_LIMIT_M = 0.5  # flown with no companion alive: over this the cell fails
 STOPPED_M_S = 0.1
 

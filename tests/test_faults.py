@@ -130,6 +130,7 @@ def test_the_matrix_can_say_no(tmp_path):
     GUID_TIMEOUT (3 s), so the vehicle flies on with nothing watching. The cell is judged from
     the SITL's records and must come out failed."""
     fault = next(f for f in FAULTS if f.name == "companion_killed")
-    row = run_cell(fault, "straight_corridor", 20.0, tmp_path)
+    row = run_cell(fault, "pillars", 24.0, tmp_path)
+    assert row["killed_mid_sidestep"] is True, row
     assert row["verdict"] == "FAIL (expected)", row
     assert row["uncommanded_m"] > 1.0 and 2.5 <= row["time_to_safe_s"] <= 4.5, row
