@@ -159,6 +159,9 @@ class FrontalStage:
         self._looming_frames = 0
         self._moving_frames = 0
         self.moving_ahead = False
+        self._moving_side_frames = 0
+        self._last_moving_side = 0
+        self.moving_side = 0
         self._tried: set[int] = set()
 
     # ------------------------------------------------------------------ the memory
@@ -205,6 +208,20 @@ class FrontalStage:
         moving = ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES
         self._moving_frames = self._moving_frames + 1 if moving else 0
         self.moving_ahead = self._moving_frames >= 2
+        # which side something moves on (two frames running): keep away from it
+        side = 0
+        if ahead is not None and ahead.moving_left + ahead.moving_right >= MOVING_SAMPLES:
+            if ahead.moving_left >= 2 * ahead.moving_right:
+                side = -1
+            elif ahead.moving_right >= 2 * ahead.moving_left:
+                side = 1
+        self._moving_side_frames = (
+            self._moving_side_frames + 1
+            if side and side == self._last_moving_side
+            else (1 if side else 0)
+        )
+        self._last_moving_side = side
+        self.moving_side = side if self._moving_side_frames >= 2 else 0
         if (
             ahead is not None
             and fwd < LOOMING_MAX_FORWARD_M_S
@@ -274,11 +291,16 @@ class FrontalStage:
         cfg = self.cfg
         threat = self.ahead_m <= cfg.evade_distance_m or self.looming_s <= cfg.looming_evade_s
         cap = self.cap_m_s()
+        away = self._away_from_moving(right_m_s, guard)
         if self.moving_ahead and self.looming_s > cfg.looming_evade_s:
             # something moves across the way at a depth the static model cannot give: stop
-            # (hold the way it is clear of) until it has gone
+            # (hold the way it is clear of) until it has gone, stepping away from its side
             self.phase = Phase.BRAKING
-            return 0.0, self._keep_off_sides(right_m_s), self._braking(guard)
+            return 0.0, away, self._braking(guard)
+        if away != right_m_s and not (self.ahead_m <= cfg.evade_distance_m):
+            self.phase = Phase.EVADING
+            g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
+            return min(forward_m_s, cap), away, g
         if not threat and math.isinf(cap):
             self._tried, self._side, self._offset_m = set(), 0, 0.0
             return forward_m_s, self._keep_off_sides(self._return(right_m_s)), guard
@@ -303,6 +325,16 @@ class FrontalStage:
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
+
+    def _away_from_moving(self, right_m_s: float, guard: Guard) -> float:
+        """Something moving on one side (a sliding wall, a door): sidestep away from it at
+        the evade speed, unless that way is closed or blind."""
+        d = -self.moving_side
+        if d == 0 or _blind_toward(guard, d):
+            return right_m_s
+        if self.beside.side_closed(d, self.cfg.path_half_width_m):
+            return right_m_s
+        return d * max(abs(right_m_s) if right_m_s * d > 0 else 0.0, self.cfg.evade_speed_m_s)
 
     def _return(self, right_m_s: float) -> float:
         """The way clear, come back toward the track this stage stepped off (a lane change

@@ -42,6 +42,8 @@ class AheadPoints:
     timestamp_s: float
     looming_s: float = math.inf
     moving_ahead: int = 0  # samples in the image centre moving as no static surface does
+    moving_left: int = 0  # ... and anywhere left and right of the centre line
+    moving_right: int = 0
 
     @property
     def count(self) -> int:
@@ -100,8 +102,13 @@ def surface_points(
     ru, rv = fu - rho * au, fv - rho * av
     model2 = (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     near = (rho > np.float32(1.0 / MAX_RANGE_M)) & (ru * ru + rv * rv < model2)
+    moving_centre, moving_left, moving_right = _moving_ahead(
+        field, x, y, au_all, av_all, n2_all, intrinsics
+    )
     return AheadPoints(
-        moving_ahead=_moving_ahead(field, x, y, au_all, av_all, n2_all, intrinsics),
+        moving_ahead=moving_centre,
+        moving_left=moving_left,
+        moving_right=moving_right,
         x=x[ok][near],
         y=y[ok][near],
         rho_per_m=rho[near],
@@ -112,11 +119,12 @@ def surface_points(
     )
 
 
-def _moving_ahead(field, x, y, au, av, n2, k: CameraIntrinsics) -> int:
+def _moving_ahead(field, x, y, au, av, n2, k: CameraIntrinsics) -> tuple[int, int, int]:
     """Samples in the centre of the image (its middle third, within the height band) whose
     flow is large, not what any static surface shows, and not expanding: something moving
     across the way (a sliding door, a crossing obstacle), whose depth the static model
-    cannot give. (What expands is coming closer: the looming cue's.)"""
+    cannot give. (What expands is coming closer: the looming cue's.) Returns the count in the
+    centre, and over the whole width left and right of it."""
     f = field.flow_px_s
     fu, fv = f[:, 0], f[:, 1]
     mag2 = fu * fu + fv * fv
@@ -129,12 +137,17 @@ def _moving_ahead(field, x, y, au, av, n2, k: CameraIntrinsics) -> int:
     expanding = radial > np.float32(0.7) * np.sqrt(mag2) * r
     moving = (
         field.valid
-        & central
+        & (y > -0.6)
+        & (y < 0.35)
         & ~expanding
         & (mag2 > np.float32(MOVING_MIN_PX_S**2))
         & (ru * ru + rv * rv > np.float32(0.25) * mag2)
     )
-    return int(moving.sum())
+    return (
+        int((moving & central).sum()),
+        int((moving & (x < 0.0)).sum()),
+        int((moving & (x > 0.0)).sum()),
+    )
 
 
 def _looming_s(field: FlowField, k: CameraIntrinsics) -> float:
