@@ -308,8 +308,10 @@ class FrontalStage:
         if threat:
             prefer = self._side or self._open_side(rf)
             shift = self.profile.gap(cfg, prefer, self.beside)
-            if shift is not None and _blind_toward(guard, shift):
-                shift = None  # never sidestep toward a side the camera cannot see
+            coming = self.looming_s <= cfg.looming_evade_s
+            if shift is not None and not coming and _blind_toward(guard, shift):
+                shift = None  # never sidestep toward a side the camera cannot see, unless
+                # something is coming at the vehicle: then being hit is the surer harm
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
@@ -321,7 +323,8 @@ class FrontalStage:
                 return forward, self._keep_off_sides(right_m_s), self._braking(guard)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
-                return 0.0, 0.0 if _blind_toward(guard, right) else right, self._held_guard(guard)
+                blind = _blind_toward(guard, right) and not coming
+                return 0.0, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
