@@ -41,6 +41,8 @@ from vision.pipeline import VisionPipeline
 from vision.translation import CameraVelocity
 from vision.types import BodyRates, Frame, RegionFlow
 
+BURST_FRACTION = 0.5
+"""Frames closer together than this share of the camera's frame period come in a burst."""
 log = logging.getLogger("beesight.companion")
 STATS_FRAMES = 10_000
 
@@ -127,6 +129,7 @@ class AvoidanceLoop:
         self.process_ms: deque[float] = deque(maxlen=STATS_FRAMES)
         self.frames = 0
         self.bad_frames = 0
+        self.burst_frames = 0
         self.stop_requested = False
         self.peak_rss_mb = rss_mb()
         self.record_path = record_path
@@ -167,6 +170,14 @@ class AvoidanceLoop:
             self._record(frame)
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
         st = self.link.state
+        burst = frame.timestamp_s - self.last_capture_s < BURST_FRACTION / self.cfg.camera.fps
+        if burst:
+            # frames in a burst (a stream's buffer draining): a stream stamps frames as they
+            # arrive, so the one before was older than its time says and the flow between
+            # them would read many times too fast (near): start the flow again from this one
+            self.burst_frames += 1
+            self.pipeline.reset()
+            self._prev_frame_boot_s = None
         try:
             velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
             rf = self.pipeline.process(frame, self._frame_rates(frame), velocity)
@@ -178,9 +189,11 @@ class AvoidanceLoop:
                 self._prev_frame_boot_s = None
             return
         self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
+        self.last_capture_s = frame.timestamp_s
+        if burst and rf is None and self.decision is not None:
+            return  # no flow for this frame: the last decision stands until the next one
         self.last_flow = rf
         self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
-        self.last_capture_s = frame.timestamp_s
         self.seen_frame = True
         self.frames += 1
         compute_s = time.perf_counter() - wall0
@@ -390,6 +403,7 @@ class AvoidanceLoop:
             "exit_reason": reason.value if reason else None,
             "frames": self.frames,
             "bad_frames": self.bad_frames,
+            "burst_frames": self.burst_frames,
             "setpoints_sent": self.setpoints_sent,
             "latency_ms_median": statistics.median(lat) if lat else None,
             "latency_ms_p99": p99,

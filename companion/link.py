@@ -318,10 +318,12 @@ class MavlinkLink:
         )
 
     def command_ack(
-        self, command: int, *params: float, timeout_s: float = 5.0, attempts: int = 5
+        self, command: int, *params: float, timeout_s: float = 5.0, attempts: int = 10
     ) -> int:
         """Send a command and wait for its COMMAND_ACK, resending (with the MAVLink
-        confirmation count) when a lossy link ate it or its ACK; the MAV_RESULT."""
+        confirmation count) when a lossy link ate it or its ACK; the MAV_RESULT. Every 0.5 s
+        by default, MAVSDK's command timeout (``MavlinkCommandSender``): at 30% loss each way
+        a try fails half the time, and ten fail together once in a thousand commands."""
         p = list(params) + [0.0] * (7 - len(params))
         for confirmation in range(attempts):
             self._acks.pop(command, None)

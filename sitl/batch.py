@@ -37,7 +37,11 @@ SUMMARY_COLUMNS = (
 )
 OUTCOMES = ("success", "held_blocked", "timeout", "collision")
 """Each flight ends in exactly one: a collision (whatever else), the goal reached, held or
-blocked short of what is ahead, or the time up (or the companion ended) without the goal."""
+blocked (blocked short of what is ahead, or held still all flight because it could not see),
+or the time up (or the companion ended) without the goal."""
+
+
+HELD_MEAN_SPEED_M_S = 0.05  # a flight that timed out at this mean speed held still throughout
 
 
 def outcome(r: dict) -> str:
@@ -47,6 +51,8 @@ def outcome(r: dict) -> str:
         return "success"
     if r["exit_reason"] == "blocked":
         return "held_blocked"
+    if r["exit_reason"] == "timeout" and float(r["mean_speed_m_s"]) < HELD_MEAN_SPEED_M_S:
+        return "held_blocked"  # it could not see and held (a blank or dark world)
     return "timeout"
 
 

@@ -49,12 +49,13 @@ def test_summary_counts_each_outcome_with_a_wilson_interval():
             dict(base, goal_reached=True, collided=True, exit_reason="collision"),  # hit first
             dict(base, goal_reached=False, collided=False, exit_reason="blocked"),
             dict(base, goal_reached=False, collided=False),
+            dict(base, goal_reached=False, collided=False, mean_speed_m_s=0.001),  # held, blind
         ]
     )
     r = rows[0]
-    assert (r["success"], r["collision"], r["held_blocked"], r["timeout"]) == (1, 2, 1, 1)
-    assert r["success_rate"] == 0.2 and r["success_95ci"] == "0.04-0.62"
-    assert "| w | m | f | 5 | 1 | 2 | 1 | 1 | 0.2 | 0.04-0.62 |" in markdown(rows)
+    assert (r["success"], r["collision"], r["held_blocked"], r["timeout"]) == (1, 2, 2, 1)
+    assert r["success_rate"] == 0.167 and r["success_95ci"] == "0.03-0.56"
+    assert "| w | m | f | 6 | 1 | 2 | 2 | 1 | 0.167 | 0.03-0.56 |" in markdown(rows)
 
 
 def test_wilson_interval_is_honest_at_the_ends():
