@@ -261,3 +261,55 @@ def test_what_a_device_refuses_is_reported():
         "pixel format MJPG asked, YUYV given",
     ]
     assert fourcc_text(cv2.VideoWriter_fourcc(*"MJPG")) == "MJPG"
+
+
+def _two_frames_then_a_burst(burst_fraction=None):
+    """Hovering in the corridor: the loop takes a frame, then the next one stamped 13 ms later
+    (a stream's buffer draining at start-up: both arrive at once, though captured a frame
+    period apart). The loop's flow for the second frame."""
+    import dataclasses
+
+    from companion import avoidance
+    from companion.avoidance import AvoidanceLoop
+    from companion.mission import Mission
+    from sitl.lockstep import build_rig
+    from sitl.sim import configure
+    from sitl.world_file import load_world
+
+    cfg = configure(None, "straight_corridor", None, None, 0, nominal=True)
+    rig = build_rig(cfg, load_world("straight_corridor"))
+    mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)
+    mission.wait_ready()
+    mission.set_mode("GUIDED")
+    mission.arm()
+    mission.takeoff(1.5)
+    loop = AvoidanceLoop(cfg, rig.link, rig.camera, print_status=False)
+    frames = []
+    while len(frames) < 3:
+        rig.camera.wait(0.2)
+        f = rig.camera.latest()
+        if f is not None:
+            frames.append(f)
+    saved = avoidance.BURST_FRACTION
+    if burst_fraction is not None:
+        avoidance.BURST_FRACTION = burst_fraction
+    try:
+        loop._process(frames[0])
+        loop._process(frames[1])  # a normal interval: flow
+        normal = loop.last_flow
+        loop._process(dataclasses.replace(frames[2], timestamp_s=frames[1].timestamp_s + 0.013))
+        burst = loop.last_flow
+    finally:
+        avoidance.BURST_FRACTION = saved
+        mission.close()
+        rig.runner.close()
+    return loop, normal, burst
+
+
+def test_frames_in_a_burst_restart_the_flow():
+    loop, normal, burst = _two_frames_then_a_burst()
+    assert loop.burst_frames == 1 and burst is normal, "the burst frame measures no flow"
+    # without the rule the flow over the 13 ms the stamps say reads ~8x too fast
+    loop, normal, burst = _two_frames_then_a_burst(burst_fraction=0.0)
+    assert loop.burst_frames == 0
+    assert burst.middle.magnitude_px_s > 4.0 * max(normal.middle.magnitude_px_s, 1.0)
