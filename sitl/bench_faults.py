@@ -112,6 +112,7 @@ SIDESTEP_M_S = 0.25  # a setpoint this far sideways is "mid-sidestep"
 KILL_WAIT_S = 10.0  # after the onset, kill the companion anyway if it never sidestepped
 UNCOMMANDED_LIMIT_M = 0.5  # flown with no companion alive: over this the cell fails
 STOPPED_M_S = 0.1
+MIN_FLOWN_M = 4.0  # every cell flies at least this far (the fault comes 9 s in)
 
 
 class SidestepWatch:
@@ -167,6 +168,14 @@ class Track:
 
     def between(self, t0: float, t1: float) -> list[dict]:
         return [r for t, r in self.points if t0 <= t <= t1]
+
+    def flown_m(self) -> float:
+        """Horizontal path length flown (all processes' journals)."""
+        pts = [r for _, r in self.points]
+        return sum(
+            math.hypot(b["north_m"] - a["north_m"], b["east_m"] - a["east_m"])
+            for a, b in itertools.pairwise(pts)
+        )
 
     def min_clearance_m(self) -> float | None:
         air = [r["clearance_m"] for _, r in self.points if -r["down_m"] > 0.3]
@@ -294,6 +303,7 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
         "collided": bool(track.collisions),
         "collisions": [f"{c['label']}@{c['t_s']:.1f}s" for c in track.collisions],
         "min_clearance_m": track.min_clearance_m(),
+        "flown_m": round(track.flown_m(), 2),
         "max_speed_degraded_m_s": round(max(degraded), 3) if degraded else None,
         "time_to_safe_s": round(safe, 2) if safe is not None else None,
         "recovered": recovered if fault.transient and fault_unix is not None else None,
@@ -320,6 +330,8 @@ def failures(fault: Fault, row: dict) -> list[str]:
         return out
     if row["exit"] != "ok":
         out.append(f"companion exit {row['exit']}")
+    if row["flown_m"] < MIN_FLOWN_M:  # a cell that never flew tests nothing
+        out.append(f"flew only {row['flown_m']:.1f} m")
     if fault.onset_s is not None:
         kind = "camera" if fault.camera is not None else "link"
         limit = SAFE_WITHIN_S.get(fault.name, SAFE_WITHIN_S[kind])

@@ -97,7 +97,7 @@ def test_a_collision_is_journalled_as_it_happens(tmp_path):
         fh.write('{"event": "goal", "t_')
     track = Track.read([tmp_path])
     assert [c["label"] for c in track.collisions] == ["pillar 4"] and not track.goal
-    row = {"collided": True, "collisions": ["pillar 4@3.2s"], "exit": "ok"}
+    row = {"collided": True, "collisions": ["pillar 4@3.2s"], "exit": "ok", "flown_m": 9.0}
     row |= {"time_to_safe_s": 0.3, "recovered": True, "setpoints_after_restart": None}
     fault = next(f for f in FAULTS if f.name == "link_outage_4s")
     assert failures(fault, row) == ["collided pillar 4@3.2s"] and verdict(fault, ["x"]) == "FAIL"
