@@ -191,7 +191,8 @@ class AvoidanceLoop:
         self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
         self.last_capture_s = frame.timestamp_s
         if burst and rf is None and self.decision is not None:
-            return  # no flow for this frame: the last decision stands until the next one
+            self.last_flow = None  # logged as no flow; the last decision stands until the next
+            return
         self.last_flow = rf
         self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
         self.seen_frame = True

@@ -69,9 +69,13 @@ def test_wilson_interval_is_honest_at_the_ends():
 
 def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
     """On a local Ray instance (the ray extra, installed by .ci/install)."""
+    # a fixed latency: the measured one is this machine's, and may round differently per run
+    cfg = tmp_path / "fixed.toml"
+    cfg.write_text('[sitl]\ncompute_latency = "fixed"\ncompute_latency_ms = 20.0\n')
     args = (["straight_corridor"], ["center_flying"], ["lucas_kanade"], 2)
-    local = run_batch(*args, tmp_path / "local", duration_s=4.0, workers=2, progress=False)
-    remote = run_batch(*args, tmp_path / "ray", duration_s=4.0, ray="local", progress=False)
+    kw = {"duration_s": 4.0, "config": str(cfg), "progress": False}
+    local = run_batch(*args, tmp_path / "local", workers=2, **kw)
+    remote = run_batch(*args, tmp_path / "ray", ray="local", **kw)
 
     def comparable(rows):
         return sorted(

@@ -248,13 +248,16 @@ def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
         sitl.stop()
     assert proc.returncode == 0, out
     with open(log_dir / "frames.csv") as fh:
-        live = [r for r in csv.DictReader(fh) if r["left"]]
-    rows = [r for r in replay(str(video), load_config(cfg_file)) if "left" in r]
+        live = list(csv.DictReader(fh))  # a row per frame processed, recorded in that order
+    rows = replay(str(video), load_config(cfg_file))
     assert abs(len(rows) - len(live)) <= 1 and len(rows) > 60
     diffs = []
     for a, b in zip(live, rows, strict=False):
+        if not a["left"] or "left" not in b:  # no flow (first frame, a burst restart)
+            continue
         for k in ("left", "middle", "right"):
             diffs.append(abs(float(a[k]) - b[k]))
+    assert len(diffs) > 3 * 60
     diffs = np.array(diffs)
     assert np.percentile(diffs, 95) <= 0.5 and np.median(diffs) <= 0.15, (
         np.percentile(diffs, 95),
