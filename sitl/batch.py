@@ -1,8 +1,9 @@
-"""``beesight bench flights``: every world x model x flow x seed under identical conditions.
+"""``beesight bench flights``: every world x model x flow x seed, each seed drawing its own
+conditions (:mod:`sitl.randomize`; the same for every model and flow method).
 
 Flights are independent and deterministic, so they run in parallel over the local cores (a
 process pool) or on a Ray cluster (``--ray ADDRESS``, or ``--ray local``), with results
-identical for the same seeds.
+identical for the same seeds (with a fixed compute latency: a measured one is the machine's).
 """
 
 from __future__ import annotations
