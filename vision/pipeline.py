@@ -15,13 +15,7 @@ from vision.errors import FrameError
 from vision.flow import FlowMethod, make_flow_method
 from vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
 from vision.regions import RegionSplitter
-from vision.translation import (
-    MIN_FORWARD_M_S,
-    CameraVelocity,
-    check_velocity,
-    forward_only_flow,
-    time_to_contact_s,
-)
+from vision.translation import CameraVelocity, check_velocity, forward_only_flow
 from vision.types import BodyRates, CameraIntrinsics, FlowField, Frame, RegionFlow
 
 
@@ -160,21 +154,5 @@ class VisionPipeline:
         profile = texture_profile(pre.gray, self.config.regions.rows)
         rf = self.splitter(field, profile, derotated=derotated)
         if velocity is not None:
-            # the flow is forward-only only when derotated, compensated and moving forward
-            ttc = (
-                time_to_contact_s(
-                    field,
-                    derotator.intrinsics,
-                    self.splitter.in_region(field, 1),
-                    self.config.regions.trim_count,
-                )
-                if derotated and compensated and velocity.forward_m_s >= MIN_FORWARD_M_S
-                else math.inf
-            )
-            rf = replace(
-                rf,
-                forward_m_s=float(velocity.forward_m_s),
-                ahead_time_to_contact_s=ttc,
-                ahead=ahead,
-            )
+            rf = replace(rf, forward_m_s=float(velocity.forward_m_s), ahead=ahead)
         return rf

@@ -122,9 +122,6 @@ class RegionFlow:
     derotated: bool
     # the camera's forward speed the flow was measured at (m/s), when the velocity was given
     forward_m_s: float | None = None
-    # time until the camera reaches what the middle region sees (s); inf when unknown (no
-    # velocity, no derotation, barely moving forward) or nothing ahead is approaching
-    ahead_time_to_contact_s: float = math.inf
     # surface points measured ahead (vision.ahead.AheadPoints), when derotated with a velocity
     ahead: AheadPoints | None = None
 
