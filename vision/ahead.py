@@ -80,85 +80,78 @@ def surface_points(
     field: FlowField, intrinsics: CameraIntrinsics, velocity: CameraVelocity
 ) -> AheadPoints:
     """The samples of ``field`` (derotated, not yet made forward-only) whose depth the
-    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``."""
+    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``; with the counts of
+    samples moving as no static surface does and the looming time of the centre. The sample
+    geometry, inverse depths and residuals are computed once, for all three."""
+    k = intrinsics
     p = field.points_xy_px
-    fx, fy = np.float32(intrinsics.fx_px), np.float32(intrinsics.fy_px)
-    x = (p[:, 0] - np.float32(intrinsics.cx_px)) / fx
-    y = (p[:, 1] - np.float32(intrinsics.cy_px)) / fy
+    fx, fy = np.float32(k.fx_px), np.float32(k.fy_px)
+    dx = p[:, 0] - np.float32(k.cx_px)  # offsets from the principal point, px
+    dy = p[:, 1] - np.float32(k.cy_px)
+    x, y = dx / fx, dy / fy
     tz = np.float32(velocity.forward_m_s)
     tx, ty = np.float32(velocity.right_m_s), np.float32(velocity.down_m_s)
     au = fx * (x * tz - tx)
     av = fy * (y * tz - ty)
     n2 = au * au + av * av
-    au_all, av_all, n2_all = au, av, n2
-    f = field.flow_px_s
-    ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
-    fu, fv, au, av, n2 = f[ok, 0], f[ok, 1], au[ok], av[ok], n2[ok]
-    rho = (fu * au + fv * av) / n2
-    noise = np.float32(FLOW_NOISE_PX / field.dt_s)
-    sigma = noise / np.sqrt(n2)
-    # the flow must be what a static surface shows: along a, the residual within the noise
-    # (a mis-track, noise in the sky, a moving object's own motion point elsewhere)
+    fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
+    # least-squares inverse depth of every sample (>= 0), and what of its flow is left over
+    rho = np.maximum((fu * au + fv * av) / np.maximum(n2, np.float32(1e-6)), 0.0)
     ru, rv = fu - rho * au, fv - rho * av
-    model2 = (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
-    near = (rho > np.float32(1.0 / MAX_RANGE_M)) & (ru * ru + rv * rv < model2)
-    moving_centre, moving_left, moving_right = _moving_ahead(
-        field, x, y, au_all, av_all, n2_all, intrinsics
-    )
+    res2 = ru * ru + rv * rv
+    noise = np.float32(FLOW_NOISE_PX / field.dt_s)
+    # measurable (away from the focus of expansion), near enough, and what a static surface
+    # shows: along a, the residual within the noise (a mis-track, noise in the sky, a moving
+    # object's own motion point elsewhere)
+    ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
+    ok &= rho > np.float32(1.0 / MAX_RANGE_M)
+    ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
+    centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
+    r2 = dx * dx + dy * dy
+    moving_centre, moving_left, moving_right = _moving(field, x, y, dx, dy, r2, res2, centre)
     return AheadPoints(
         moving_ahead=moving_centre,
         moving_left=moving_left,
         moving_right=moving_right,
-        x=x[ok][near],
-        y=y[ok][near],
-        rho_per_m=rho[near],
-        sigma_per_m=sigma[near],
+        x=x[ok],
+        y=y[ok],
+        rho_per_m=rho[ok],
+        sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, intrinsics),
+        looming_s=_looming_s(field, dx, dy, r2, centre, k),
     )
 
 
-def _moving_ahead(field, x, y, au, av, n2, k: CameraIntrinsics) -> tuple[int, int, int]:
-    """Samples in the centre of the image (its middle third, within the height band) whose
-    flow is large, not what any static surface shows, and not expanding: something moving
-    across the way (a sliding door, a crossing obstacle), whose depth the static model
-    cannot give. (What expands is coming closer: the looming cue's.) Returns the count in the
-    centre, and over the whole width left and right of it."""
-    f = field.flow_px_s
-    fu, fv = f[:, 0], f[:, 1]
+def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
+    """Samples within the height band whose flow is large, not what any static surface shows,
+    and not expanding: something moving across the way (a sliding door, a crossing
+    obstacle), whose depth the static model cannot give. (What expands is coming closer: the
+    looming cue's.) The count in the image's middle third, and over the whole width left and
+    right of its centre line."""
+    fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     mag2 = fu * fu + fv * fv
-    rho = np.maximum((fu * au + fv * av) / np.maximum(n2, np.float32(1e-6)), 0.0)
-    ru, rv = fu - rho * au, fv - rho * av
-    central = (np.abs(x) < np.float32(k.width_px / 6.0 / k.fx_px)) & (y > -0.6) & (y < 0.35)
     # expanding away from the image centre is something approaching: looming, not crossing
-    radial = fu * x * np.float32(k.fx_px) + fv * y * np.float32(k.fy_px)
-    r = np.sqrt((x * np.float32(k.fx_px)) ** 2 + (y * np.float32(k.fy_px)) ** 2)
-    expanding = radial > np.float32(0.7) * np.sqrt(mag2) * r
+    expanding = fu * dx + fv * dy > np.float32(0.7) * np.sqrt(mag2 * r2)
     moving = (
         field.valid
         & (y > -0.6)
         & (y < 0.35)
         & ~expanding
         & (mag2 > np.float32(MOVING_MIN_PX_S**2))
-        & (ru * ru + rv * rv > np.float32(0.25) * mag2)
+        & (res2 > np.float32(0.25) * mag2)
     )
     return (
-        int((moving & central).sum()),
+        int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
         int((moving & (x > 0.0)).sum()),
     )
 
 
-def _looming_s(field: FlowField, k: CameraIntrinsics) -> float:
+def _looming_s(field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics) -> float:
     """Time to contact of the fastest-expanding part of the central third: the second
     largest looming rate among its samples (one mis-track is not a threat)."""
-    p = field.points_xy_px
-    dx = p[:, 0] - np.float32(k.cx_px)
-    dy = p[:, 1] - np.float32(k.cy_px)
-    r2 = dx * dx + dy * dy
-    central = np.abs(dx) < np.float32(k.width_px / 6.0)
-    ok = field.valid & central & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
+    ok = field.valid & centre & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
     if int(ok.sum()) < LOOMING_MIN_SAMPLES:
         return math.inf
     f = field.flow_px_s[ok]
