@@ -62,6 +62,21 @@ def _blind_toward(guard: Guard, direction: float) -> bool:
     return False
 
 
+class Streak:
+    """Whether the same non-empty observation came ``frames`` frames running (one noisy frame
+    is not a threat)."""
+
+    def __init__(self, frames: int = 2) -> None:
+        self.frames = frames
+        self._last: object = None
+        self._count = 0
+
+    def __call__(self, seen: object) -> bool:
+        self._count = self._count + 1 if seen and seen == self._last else (1 if seen else 0)
+        self._last = seen
+        return self._count >= self.frames
+
+
 class Phase(enum.Enum):
     CLEAR = "clear"
     BRAKING = "braking"
@@ -88,18 +103,12 @@ class DepthProfile:
         keep = (b >= 0) & (b < n_bins) & (forward_m > -0.5)
         if int(keep.sum()) >= CONFIRM_POINTS:
             b, z = b[keep], np.maximum(forward_m[keep].astype(np.float64), 0.0)
-            key = np.sort(b * 1000.0 + z)
-            upto = np.searchsorted(key, key * 1.0 + (key % 1000.0) * CONFIRM_SPREAD + 0.1, "right")
-            bins = (key // 1000.0).astype(np.intp)
-            same = np.minimum(upto, key.size) - np.arange(key.size)
-            confirmed = same >= CONFIRM_POINTS
-            # the confirmation window must stay within the bin
-            last = np.minimum(upto, key.size) - 1
-            confirmed &= bins[last] == bins
-            if confirmed.any():
-                zc = key[confirmed] % 1000.0
-                bc = bins[confirmed]
-                np.minimum.at(nearest, bc, zc)
+            key = np.sort(b * 1000.0 + z)  # by bin, then depth (depths are under 1000 m)
+            bins, z = (key // 1000.0).astype(np.intp), key % 1000.0
+            # the points from each one to CONFIRM_SPREAD (and 0.1 m) deeper, within its bin
+            upto = np.searchsorted(key, key + z * CONFIRM_SPREAD + 0.1, "right")
+            confirmed = (upto - np.arange(key.size) >= CONFIRM_POINTS) & (bins[upto - 1] == bins)
+            np.minimum.at(nearest, bins[confirmed], z[confirmed])
         return cls(nearest)
 
     def band(self, lo_m: float, hi_m: float) -> float:
@@ -156,11 +165,10 @@ class FrontalStage:
         self._side = 0  # re-measuring toward (+1 right, -1 left)
         self._offset_m = 0.0  # sidestepped since it was held (signed, + right)
         self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
-        self._looming_frames = 0
-        self._moving_frames = 0
+        self._looming = Streak()
+        self._moving = Streak()
+        self._moving_side = Streak()
         self.moving_ahead = False
-        self._moving_side_frames = 0
-        self._last_moving_side = 0
         self.moving_side = 0
         self._tried: set[int] = set()
 
@@ -205,35 +213,24 @@ class FrontalStage:
             self._seen_at_m = np.concatenate([self._seen_at_m, np.full(z.size, self._travel_m)])[
                 -MAX_POINTS:
             ]
-        moving = ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES
-        self._moving_frames = self._moving_frames + 1 if moving else 0
-        self.moving_ahead = self._moving_frames >= 2
-        # which side something moves on (two frames running): keep away from it
+        self.moving_ahead = self._moving(ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES)
+        # which side something moves on: keep away from it
         side = 0
         if ahead is not None and ahead.moving_left + ahead.moving_right >= MOVING_SAMPLES:
             if ahead.moving_left >= 2 * ahead.moving_right:
                 side = -1
             elif ahead.moving_right >= 2 * ahead.moving_left:
                 side = 1
-        self._moving_side_frames = (
-            self._moving_side_frames + 1
-            if side and side == self._last_moving_side
-            else (1 if side else 0)
-        )
-        self._last_moving_side = side
-        self.moving_side = side if self._moving_side_frames >= 2 else 0
-        if (
+        self.moving_side = side if self._moving_side(side) else 0
+        # slow or held, a static-world depth cannot see an obstacle coming head-on; its
+        # looming can
+        looming = (
             ahead is not None
             and fwd < LOOMING_MAX_FORWARD_M_S
             and ahead.looming_s < cfg.looming_evade_s
-        ):
-            # slow or held, a static-world depth cannot see an obstacle coming head-on; its
-            # looming can (two frames running: one noisy frame is not a threat)
-            self._looming_frames += 1
-            if self._looming_frames >= 2:
-                self.looming_s = ahead.looming_s
-        else:
-            self._looming_frames = 0
+        )
+        if self._looming(looming):
+            self.looming_s = ahead.looming_s
         front = self._z >= MIN_AHEAD_M
         self.profile = DepthProfile.of(self._x[front], self._z[front])
         self.beside = DepthProfile.of(self._x, self._z)
@@ -259,6 +256,11 @@ class FrontalStage:
         return (x * z)[sel], z[sel]
 
     # ------------------------------------------------------------------ the command
+    @property
+    def coming(self) -> bool:
+        """Something looms: coming at the vehicle."""
+        return self.looming_s <= self.cfg.looming_evade_s
+
     def cap_m_s(self) -> float:
         """The highest forward speed from which reacting and then braking still stops at the
         stop distance."""
@@ -289,15 +291,17 @@ class FrontalStage:
     ) -> tuple[float, float, Guard]:
         """The fuzzy model's command after the frontal stage, and the guard that explains it."""
         cfg = self.cfg
-        threat = self.ahead_m <= cfg.evade_distance_m or self.looming_s <= cfg.looming_evade_s
+        in_path = self.ahead_m <= cfg.evade_distance_m
+        coming = self.coming
+        threat = in_path or coming
         cap = self.cap_m_s()
         away = self._away_from_moving(right_m_s, guard)
-        if self.moving_ahead and self.looming_s > cfg.looming_evade_s:
+        if self.moving_ahead and not coming:
             # something moves across the way at a depth the static model cannot give: stop
             # (hold the way it is clear of) until it has gone, stepping away from its side
             self.phase = Phase.BRAKING
             return 0.0, away, self._braking(guard)
-        if away != right_m_s and not (self.ahead_m <= cfg.evade_distance_m):
+        if away != right_m_s and not in_path:
             self.phase = Phase.EVADING
             g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             return min(forward_m_s, cap), away, g
@@ -308,7 +312,6 @@ class FrontalStage:
         if threat:
             prefer = self._side or self._open_side(rf)
             shift = self.profile.gap(cfg, prefer, self.beside)
-            coming = self.looming_s <= cfg.looming_evade_s
             if shift is not None and not coming and _blind_toward(guard, shift):
                 shift = None  # never sidestep toward a side the camera cannot see, unless
                 # something is coming at the vehicle: then being hit is the surer harm
@@ -389,5 +392,4 @@ class FrontalStage:
                 return 0.0
             self._side = -self._side
         # something coming closer (looming): get out of its way at the evade speed
-        coming = self.looming_s <= cfg.looming_evade_s
-        return self._side * (cfg.evade_speed_m_s if coming else cfg.remeasure_speed_m_s)
+        return self._side * (cfg.evade_speed_m_s if self.coming else cfg.remeasure_speed_m_s)
