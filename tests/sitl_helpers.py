@@ -100,3 +100,19 @@ class InProcessSitl:
             ticks["n"] += 1
 
         self.run(seconds, every=send)
+
+
+def hovering(cfg, world_name: str = "straight_corridor"):
+    """A lockstep rig with the companion's mission taken off to 1.5 m in GUIDED: (rig,
+    mission). Close both when done (``mission.close()``, ``rig.runner.close()``)."""
+    from companion.mission import Mission
+    from sitl.lockstep import build_rig
+    from sitl.world_file import load_world
+
+    rig = build_rig(cfg, load_world(world_name))
+    mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)
+    mission.wait_ready()
+    mission.set_mode("GUIDED")
+    mission.arm()
+    mission.takeoff(1.5)
+    return rig, mission

@@ -271,18 +271,11 @@ def _two_frames_then_a_burst(burst_fraction=None):
 
     from companion import avoidance
     from companion.avoidance import AvoidanceLoop
-    from companion.mission import Mission
-    from sitl.lockstep import build_rig
     from sitl.sim import configure
-    from sitl.world_file import load_world
+    from tests.sitl_helpers import hovering
 
-    cfg = configure(None, "straight_corridor", None, None, 0, nominal=True)
-    rig = build_rig(cfg, load_world("straight_corridor"))
-    mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)
-    mission.wait_ready()
-    mission.set_mode("GUIDED")
-    mission.arm()
-    mission.takeoff(1.5)
+    rig, mission = hovering(configure(None, "straight_corridor", None, None, 0, nominal=True))
+    cfg = mission.cfg
     loop = AvoidanceLoop(cfg, rig.link, rig.camera, print_status=False)
     frames = []
     while len(frames) < 3:

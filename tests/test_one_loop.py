@@ -18,6 +18,7 @@ from sitl.ports import free_port
 from sitl.runner import SitlRunner
 from sitl.sim import configure, run_sim
 from sitl.world_file import load_world
+from tests.sitl_helpers import hovering
 
 
 def _cfg(world, latency="fixed", ms=2.5, **sitl):
@@ -150,12 +151,7 @@ class YawStep:
 def _fly_yaw_step(window_shift_s: float = 0.0):
     """Hover in the corridor and step the yaw rate to YAW_RATE_RAD_S; the loop's frames."""
     cfg = _cfg("straight_corridor")
-    rig = build_rig(cfg, load_world("straight_corridor"))
-    mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)
-    mission.wait_ready()
-    mission.set_mode("GUIDED")
-    mission.arm()
-    mission.takeoff(1.5)
+    rig, mission = hovering(cfg)
     t_step = rig.clock.now() + 2.0
     loop = AvoidanceLoop(cfg, rig.link, rig.camera, print_status=False)
     loop.controller = YawStep(loop.controller, t_step, YAW_RATE_RAD_S)
