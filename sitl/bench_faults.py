@@ -272,22 +272,18 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
         recovered = any(new == "engaged" and t > fault_unix + window for t, _, new in trans)
         # ... and the control stage's low-confidence guard (frames.csv, monotonic clock)
         frames_csv = tmp / "fly" / "frames.csv"
-        rows = []
+        guards = []  # (seconds after the fault, guard)
         if frames_csv.exists():
+            mono_offset = time.time() - time.monotonic()
             with open(frames_csv) as fh:
-                rows = list(csv.DictReader(fh))
-        mono_offset = time.time() - time.monotonic()
-        guarded = [
-            float(r["time_s"]) + mono_offset - fault_unix
-            for r in rows
-            if r["guard"].startswith("blind") and float(r["time_s"]) + mono_offset >= fault_unix
-        ]
+                guards = [
+                    (float(r["time_s"]) + mono_offset - fault_unix, r["guard"])
+                    for r in csv.DictReader(fh)
+                ]
+        guarded = [t for t, g in guards if g.startswith("blind") and t >= 0.0]
         if guarded and (safe is None or guarded[0] < safe):
             safe = guarded[0]
-            recovered = recovered or any(
-                r["guard"] == "normal" and float(r["time_s"]) + mono_offset > fault_unix + window
-                for r in rows
-            )
+            recovered = recovered or any(g == "normal" and t > window for t, g in guards)
     if len(folders) > 1:
         second = tmp / "sitl2" / "sitl_summary.json"
         rebooted = json.loads(second.read_text()) if second.exists() else {"autopilot": {}}
