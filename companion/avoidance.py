@@ -32,10 +32,10 @@ from companion.flight_log import (
     flow_columns,
     rss_mb,
 )
-from companion.link import Autopilot, MavlinkLink
+from companion.link import Autopilot, AutopilotState, MavlinkLink
 from companion.stream import SetpointStream
 from control.controller import AvoidanceController, build_evaluator
-from control.types import ControlDecision, VelocitySetpoint
+from control.types import ControlDecision, Course, VelocitySetpoint
 from vision.errors import BeesightError
 from vision.pipeline import VisionPipeline
 from vision.translation import CameraVelocity
@@ -93,12 +93,18 @@ class AvoidanceLoop:
         listeners: tuple[FrameListener, ...] = (),
         controller: AvoidanceController | None = None,
         stream: SetpointStream | None = None,
+        course: Callable[[AutopilotState], Course] | None = None,
+        append_logs: bool = False,
     ) -> None:
         """``controller``: the control stage (default: the configured fuzzy controller);
         anything with ``step(region_flow, t_s, height_m) -> ControlDecision`` and
         ``reset()``, e.g. a mission's own wrapper around it. ``stream``: the setpoint stream
         (a mission's, which runs for as long as the companion does; default: the loop's own,
-        for the time it runs)."""
+        for the time it runs). ``course``: a mission leg's line, read from the autopilot's
+        state each frame and handed to the controller (``step(..., course=)``), which pulls
+        the vehicle back to it when the way is clear and slows into the target.
+        ``append_logs``: add to the run folder's frames.csv and timing.csv (a mission's
+        later legs) instead of starting them."""
         self.cfg = cfg
         self.link = link
         self.camera = camera
@@ -114,8 +120,13 @@ class AvoidanceLoop:
         self.stream = stream or SetpointStream(link, cfg.companion.setpoint_rate_hz, self.clock)
         self._stream_sent0 = self.stream.sent
         self.listeners = list(listeners)
-        self.frame_log = FrameLog(log_dir / "frames.csv") if log_dir else None
-        self.timing_log = FrameLog(log_dir / "timing.csv", TIMING_COLUMNS) if log_dir else None
+        self.course = course
+        self.frame_log = FrameLog(log_dir / "frames.csv", append=append_logs) if log_dir else None
+        self.timing_log = (
+            FrameLog(log_dir / "timing.csv", TIMING_COLUMNS, append=append_logs)
+            if log_dir
+            else None
+        )
         self._prev_frame_boot_s: float | None = None  # autopilot time of the previous frame
         self.log_dir = log_dir
         self.decision: ControlDecision | None = None
@@ -194,7 +205,11 @@ class AvoidanceLoop:
             self.last_flow = None  # logged as no flow; the last decision stands until the next
             return
         self.last_flow = rf
-        self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
+        if self.course is None:
+            self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
+        else:
+            course = self.course(st)
+            self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m, course=course)
         self.seen_frame = True
         self.frames += 1
         compute_s = time.perf_counter() - wall0

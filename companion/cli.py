@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from vision.errors import BeesightError
+from vision.errors import BeesightError, ConfigError
 
 STARTED_S = time.monotonic()  # when the command began (after the interpreter's start)
 
@@ -72,6 +72,31 @@ def _bench_flights(args: argparse.Namespace) -> int:
         args.config,
         autopilots=args.autopilots,
         nominal=args.nominal,
+    )
+    return 0
+
+
+def _bench_missions(args: argparse.Namespace) -> int:
+    import time
+
+    from companion.script import example_missions
+    from sitl.batch import run_batch
+    from sitl.sim import configure
+
+    model = args.model or configure(args.config, None, None, None, None).control.model
+    out = Path(args.out or f"runs/bench-missions-{time.strftime('%Y%m%d-%H%M%S')}")
+    run_batch(
+        [],
+        [model],
+        ["lucas_kanade"],
+        args.seeds,
+        out,
+        args.duration,
+        args.jobs,
+        None,
+        args.config,
+        autopilots=args.autopilots,
+        missions=args.missions or [str(p) for p in example_missions()],
     )
     return 0
 
@@ -269,16 +294,30 @@ def _replay(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     from sitl.sim import configure, run_sim
 
+    script = None
+    if args.mission:
+        from companion.script import load_script
+
+        script = load_script(args.mission)
+        if args.processes:
+            raise ConfigError("--mission flies in the lockstep SITL (not with --processes)")
+    world = args.world or (script.world if script is not None else None)
     cfg = configure(
-        args.config, args.world, args.model, args.flow, args.seed, args.autopilot, args.nominal
+        args.config, world, args.model, args.flow, args.seed, args.autopilot, args.nominal
     )
+    if args.duration is None:
+        args.duration = 300.0 if script is not None else 40.0
     if args.processes:
         from sitl.processes import run_processes
 
         out, metrics = run_processes(cfg, Path(args.out) if args.out else None, args.duration)
     else:
         out, metrics = run_sim(
-            cfg, Path(args.out) if args.out else None, args.duration, video=args.video
+            cfg,
+            Path(args.out) if args.out else None,
+            args.duration,
+            video=args.video,
+            script=script,
         )
     print(
         f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
@@ -379,6 +418,20 @@ def build_parser() -> argparse.ArgumentParser:
     bf.add_argument("--config", help="TOML file overriding config/default.toml")
     bf.add_argument("--out", help="output folder (default runs/bench-flights-TIMESTAMP)")
     bf.set_defaults(func=_bench_flights)
+    bmi = bench_sub.add_parser(
+        "missions", help="mission scripts over randomized seeds: legs arrived, collisions"
+    )
+    bmi.add_argument(
+        "--missions", nargs="+", help="mission scripts (default: the example missions/*.py)"
+    )
+    bmi.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per mission")
+    bmi.add_argument("--autopilots", nargs="+", choices=["ardupilot", "px4"], default=["ardupilot"])
+    bmi.add_argument("--model", default=None, help="fuzzy model (default: [control] model)")
+    bmi.add_argument("--duration", type=float, default=300.0, help="seconds per mission at most")
+    bmi.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    bmi.add_argument("--config", help="TOML file overriding config/default.toml")
+    bmi.add_argument("--out", help="output folder (default runs/bench-missions-TIMESTAMP)")
+    bmi.set_defaults(func=_bench_missions)
     bfa = bench_sub.add_parser("faults", help="fault matrix: each fault, separate processes")
     bfa.add_argument("--worlds", nargs="+", default=["straight_corridor", "pillars"])
     bfa.add_argument("--faults", nargs="+", help="subset of fault names (default: all)")
@@ -388,8 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     bso = bench_sub.add_parser("soak", help="a long lockstep flight, memory and time sampled")
     bso.add_argument(
         "--world",
-        default="dark_room",
-        help="a world the vehicle can stay in for long (default dark_room)",
+        default="straight_corridor",
+        help="flown there and back (default straight_corridor)",
     )
     bso.add_argument("--minutes", type=float, default=30.0, help="simulated minutes")
     bso.set_defaults(func=_bench_soak)
@@ -407,9 +460,18 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["ardupilot", "px4"],
         help="the simulated autopilot (default: [sitl] autopilot, ardupilot)",
     )
-    sm.add_argument("--duration", type=float, default=40.0, help="avoidance seconds at most")
+    sm.add_argument(
+        "--duration",
+        type=float,
+        help="avoidance seconds at most (default 40; a mission: 300 for the whole mission)",
+    )
     sm.add_argument("--config", help="TOML file overriding config/default.toml")
     sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")
+    sm.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="fly a mission script (run(m); its WORLD unless --world) instead of plain avoidance",
+    )
     sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
     sm.add_argument(
         "--processes",

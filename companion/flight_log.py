@@ -58,12 +58,17 @@ def cells(values: dict, columns: tuple[str, ...]) -> list[str]:
 
 
 class FrameLog:
-    def __init__(self, path: Path, columns: tuple[str, ...] = FRAME_COLUMNS) -> None:
+    def __init__(
+        self, path: Path, columns: tuple[str, ...] = FRAME_COLUMNS, append: bool = False
+    ) -> None:
+        """``append``: go on with an existing file (its header is kept), else start it."""
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
+        go_on = append and path.is_file() and path.stat().st_size > 0
+        self._fh = open(path, "a" if go_on else "w", newline="")  # noqa: SIM115 - close()
         self._w = csv.writer(self._fh)
         self.columns = columns
-        self._w.writerow(columns)
+        if not go_on:
+            self._w.writerow(columns)
         self.path = path
 
     def row(self, values: dict) -> None:

@@ -143,6 +143,9 @@ class AutopilotState:
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
+    # the latest GLOBAL_POSITION_INT fix and the local position at that moment (a mission's
+    # latitude/longitude targets are placed in the local frame from it); None before one
+    global_fix: tuple[float, float, tuple[float, float]] | None = None
     statustexts: list[str] = field(default_factory=list)
 
     def add_rates(self, boot_s: float, rates: BodyRates) -> None:
@@ -538,6 +541,10 @@ class MavlinkLink:
                 st.position_ned_m = (msg.x, msg.y, msg.z)
                 st.velocity_ned_m_s = (msg.vx, msg.vy, msg.vz)
                 st.last_position_s = now
+        elif kind == "GLOBAL_POSITION_INT":
+            if msg.lat or msg.lon:  # 0/0: no fix yet
+                ne = (st.position_ned_m[0], st.position_ned_m[1])
+                st.global_fix = (msg.lat * 1e-7, msg.lon * 1e-7, ne)
         elif kind == "COMMAND_ACK":
             self._acks[msg.command] = msg.result
         elif kind == "STATUSTEXT":

@@ -32,6 +32,8 @@ from companion.clock import Clock, MonotonicClock
 from companion.config import BeesightConfig, load_config
 from companion.link import Autopilot, LinkError, MavlinkLink
 from companion.mavlink import mavlink
+from companion.navigation import Callback, Navigator
+from companion.outcomes import LegResult, MissionEvent
 from companion.stream import SetpointStream
 from control.types import VelocitySetpoint
 from vision.errors import BeesightError
@@ -73,8 +75,18 @@ class Mission:
         print_status: bool = True,
         write_logs: bool = True,
         clock: Clock | None = None,
+        on_event: Callback | None = None,
     ) -> None:
+        """``on_event``: called with each :class:`MissionEvent` (engaged, held, blocked,
+        arrived, pilot took over, ...) as it happens; all are kept in ``events``."""
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
+        self.events: list[MissionEvent] = []
+        self.on_event = on_event
+        # the harness's "the flight is over" (a collision in the SITL); None on a board
+        self.should_stop: Callable[[], bool] | None = None
+        self.listeners: tuple[FrameListener, ...] = ()  # on every avoidance loop it runs
+        self.nav = Navigator(self)
+        self._loops = 0
         self.startup: list[tuple[str, float]] = []  # (step, seconds) as the mission started
         self.first_setpoint_s: float | None = None
         self._upkeep = None
@@ -205,6 +217,7 @@ class Mission:
             self.clock.sleep(0.5)
         self.link.request_heartbeat()
         self._wait("armed", lambda: self.state.armed, 5.0)
+        self.nav.home_ne_m = self.nav.ne_m()
 
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
         """ArduPilot: MAV_CMD_NAV_TAKEOFF in GUIDED. PX4: NAV_TAKEOFF would switch to
@@ -251,9 +264,11 @@ class Mission:
         record: Path | None = None,
         listeners: tuple[FrameListener, ...] = (),
         controller=None,
+        course: Callable | None = None,
     ) -> ExitReason:
         """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints); ``listeners`` see
-        every processed frame; ``controller`` replaces the configured control stage."""
+        every processed frame (and the mission's own ``listeners``); ``controller`` replaces
+        the configured control stage; ``course``: a leg's line (see :meth:`fly_to`)."""
         if self.camera is None:
             if self.camera_source is None:
                 raise MissionError("avoid: no camera source given")
@@ -275,10 +290,13 @@ class Mission:
             clock=self.clock,
             print_status=self.print_status,
             record_path=record,
-            listeners=listeners,
+            listeners=(*self.listeners, *listeners),
             controller=controller,
             stream=self.stream,
+            course=course,
+            append_logs=self._loops > 0,
         )
+        self._loops += 1
         self._step("vision and control ready", t0)
 
         def first_setpoint() -> None:
@@ -306,6 +324,28 @@ class Mission:
                 signal.signal(s, h)
         self.last_summary = self.loop.summary(reason)
         return reason
+
+    # ------------------------------------------------------------------ going somewhere
+    def fly_to(self, target, **kwargs) -> LegResult:
+        """Fly to ``target`` with avoidance; see :meth:`Navigator.fly_to` and
+        :mod:`companion.navigation`. Returns a :class:`LegResult` whose ``end`` names why
+        the leg ended (arrived, blocked, timeout, pilot took over, link or camera lost)."""
+        return self.nav.fly_to(target, **kwargs)
+
+    def fly_route(self, targets, **kwargs) -> list[LegResult]:
+        return self.nav.fly_route(targets, **kwargs)
+
+    def return_home(self, **kwargs) -> LegResult:
+        return self.nav.return_home(**kwargs)
+
+    def turn_to(self, heading_deg: float, timeout_s: float = 30.0) -> LegResult:
+        return self.nav.turn_to(heading_deg, timeout_s)
+
+    def turn_by(self, degrees: float, timeout_s: float = 30.0) -> LegResult:
+        return self.nav.turn_by(degrees, timeout_s)
+
+    def hold(self, seconds: float) -> LegResult:
+        return self.nav.hold(seconds)
 
     @property
     def stopped_by_signal(self) -> bool:
@@ -348,4 +388,4 @@ class Mission:
         self.close()
 
 
-__all__ = ["LinkError", "Mission", "MissionError"]
+__all__ = ["LegResult", "LinkError", "Mission", "MissionError", "MissionEvent"]

@@ -84,6 +84,12 @@ class FrontalConfig(Section):
     looming_evade_s: float = setting(
         1.5, ge=0.0, le=10.0, help="something this close to contact in the centre: sidestep"
     )
+    retreat_speed_m_s: float = setting(
+        0.5, ge=0.0, le=2.0, help="something coming and no side free: back away this fast"
+    )
+    retreat_max_m: float = setting(
+        2.0, ge=0.0, le=10.0, help="at most this far back along the way it came; 0 = never"
+    )
 
     def validate(self) -> None:
         if self.evade_distance_m <= self.stop_distance_m:

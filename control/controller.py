@@ -25,7 +25,7 @@ from control.shaping import (
     lowpass,
     slew,
 )
-from control.types import ControlDecision, FuzzyOutput, Guard, VelocitySetpoint
+from control.types import ControlDecision, Course, FuzzyOutput, Guard, VelocitySetpoint
 from vision.types import RegionFlow
 
 log = logging.getLogger("beesight.control")
@@ -39,6 +39,7 @@ class FuzzyEvaluator(Protocol):
 
 _COMPILED: dict[tuple, CompiledModel] = {}  # compiled surfaces are read-only once built
 CACHE_FORMAT = 1  # bump when the compiled tables change meaning
+ARRIVAL_BRAKING_M_S2 = 0.5  # a mission leg slows into its target at this deceleration
 
 
 def surface_cache_dir() -> Path:
@@ -134,8 +135,15 @@ class AvoidanceController:
         self.frontal.reset()
 
     def step(
-        self, rf: RegionFlow | None, timestamp_s: float, height_m: float | None = None
+        self,
+        rf: RegionFlow | None,
+        timestamp_s: float,
+        height_m: float | None = None,
+        course: Course | None = None,
     ) -> ControlDecision:
+        """``course``: a mission leg (see :class:`Course`): the frontal stage pulls the vehicle
+        back to its line when the way is clear, and the forward speed slows into the target
+        (braking at ``ARRIVAL_BRAKING_M_S2`` to stop on it)."""
         cfg = self.cfg
         guard = guard_for(rf, cfg.low_confidence)
         fuzzy = None
@@ -150,8 +158,10 @@ class AvoidanceController:
         if cfg.frontal.enabled:
             self.frontal.observe(rf, timestamp_s, height_m, (self._forward_m_s, self._right_m_s))
             forward, right, guard = self.frontal.shape(
-                forward, right, guard, rf, dt_s if math.isfinite(dt_s) else 0.0
+                forward, right, guard, rf, dt_s if math.isfinite(dt_s) else 0.0, course
             )
+        if course is not None:
+            forward = min(forward, math.sqrt(2.0 * ARRIVAL_BRAKING_M_S2 * course.to_go_m))
         sp = cfg.setpoint
         if math.isfinite(dt_s) and dt_s > 0.0:
             forward = lowpass(self._forward_m_s, forward, sp.lowpass_time_constant_s, dt_s)
@@ -164,7 +174,9 @@ class AvoidanceController:
             right = slew(0.0, right, sp.max_lateral_accel_m_s2, 0.1)
         else:
             forward, right = self._forward_m_s, self._right_m_s
-        forward = min(sp.max_forward_m_s, max(0.0, forward))
+        # never backwards, but for the frontal stage's bounded retreat from something coming
+        backward = cfg.frontal.retreat_speed_m_s if guard is Guard.RETREATING else 0.0
+        forward = min(sp.max_forward_m_s, max(-backward, forward))
         right = clamp(right, sp.max_lateral_m_s)
         self._forward_m_s, self._right_m_s, self._last_t_s = forward, right, timestamp_s
         down = altitude_down_m_s(height_m, cfg.altitude)

@@ -19,7 +19,13 @@ the nearest surface ahead. Then, after the fuzzy model:
   (or a side is closed) is it ``blocked`` (boxed in: ahead and both sides).
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
-  sidestepped the same way.
+  sidestepped the same way; with no side free, the vehicle backs away along the way it came
+  (``retreat_speed_m_s``, at most ``retreat_max_m``): the only move the paper's forward-only
+  robot lacks against "a car coming toward the robot".
+- **moving things**: something moving across the image centre holds the vehicle until it has
+  passed; something moving on one side is stepped away from; and a vehicle boxed in by
+  something that moved forgets what it measured (a static-world depth of a moving thing is
+  wrong) once nothing has moved for ``MOVED_QUIET_S``, and measures again at a creep.
 
 Stateful, I/O-free; the heading is held throughout (the paper's sidestep).
 """
@@ -32,7 +38,7 @@ import math
 import numpy as np
 
 from control.config import FrontalConfig
-from control.types import Guard
+from control.types import Course, Guard
 from vision.types import RegionFlow
 
 BIN_M = 0.15  # lateral resolution of the depth profile
@@ -47,6 +53,12 @@ MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
 RETURN_DEADBAND_M = 0.15
 MIN_AHEAD_M = 0.3  # nearer surfaces are beside the camera (out of view), not in the path
+BESIDE_KEEP_M = 1.5  # points this near, outside the swept band, are kept until passed: they
+# are leaving the view, cannot be measured again, and are what closes a side
+MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long,
+MOVED_RECENT_S = 8.0  # (and it moved within this), what is remembered is not trusted: start over
+MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
+CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
 NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
 PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
 GROUND_FACTOR = 1.1
@@ -83,6 +95,7 @@ class Phase(enum.Enum):
     EVADING = "evading"
     REMEASURING = "remeasuring"
     RETURNING = "returning"
+    RETREATING = "retreating"
     BLOCKED = "blocked"
 
 
@@ -120,14 +133,23 @@ class DepthProfile:
         """Nearest surface in the band swept at ``shift_m``."""
         return self.band(shift_m - half_width_m, shift_m + half_width_m)
 
-    def gap(self, cfg: FrontalConfig, prefer: int, beside: DepthProfile) -> float | None:
+    def gap(
+        self,
+        cfg: FrontalConfig,
+        prefer: int,
+        beside: DepthProfile,
+        closed: frozenset[int] = frozenset(),
+    ) -> float | None:
         """The smallest lateral shift whose swept band is clear beyond the evade distance and
         whose way there passes nothing nearer than ``SIDE_SAFE_M``; ties go to ``prefer``
-        (+1 right, -1 left). None: no such shift within ``max_shift_m``."""
+        (+1 right, -1 left); never toward a side in ``closed`` (one the camera cannot see).
+        None: no such shift within ``max_shift_m``."""
         hw = cfg.path_half_width_m
         steps = int(round(cfg.max_shift_m / BIN_M))
         for i in range(steps + 1):
             for sign in (prefer, -prefer) if i else (1,):
+                if i and sign in closed:
+                    continue
                 s = sign * i * BIN_M
                 if self.path(s, hw) <= cfg.evade_distance_m:
                     continue
@@ -135,6 +157,17 @@ class DepthProfile:
                 if beside.band(lo, hi) > SIDE_SAFE_M:
                     return s
         return None
+
+    def away_from_nearest(self, half_width_m: float) -> int:
+        """-1 (left) or +1 (right): away from the side where the nearest surface within
+        +-``half_width_m`` lies (a surface's lateral side survives a misread depth); 0: none."""
+        sel = np.abs(self.offsets_m) <= half_width_m
+        near = self.nearest_m[sel]
+        if not np.isfinite(near).any():
+            return 0
+        close = near <= near.min() + 0.5
+        centre = float(self.offsets_m[sel][close].mean())
+        return -1 if centre > 0 else 1
 
     def side_closed(self, direction: int, half_width_m: float) -> bool:
         """Something within ``SIDE_SAFE_M`` just beyond the swept band on that side."""
@@ -170,6 +203,11 @@ class FrontalStage:
         self._moving_side = Streak()
         self.moving_ahead = False
         self.moving_side = 0
+        # (side, distance flown, time) where and when something last moved on one side
+        self._moved_at: tuple[int, float, float] = (0, -math.inf, -math.inf)
+        self._moved_s = -math.inf  # when something last moved (across or beside)
+        self._careful_until_m = -math.inf
+        self.retreated_m = 0.0  # backed away from what is coming, since it last was
         self._tried: set[int] = set()
 
     # ------------------------------------------------------------------ the memory
@@ -195,12 +233,16 @@ class FrontalStage:
             self.off_track_m += right * dt
         if dt > 0.0:
             self._travel_m += math.hypot(fwd, right) * dt
+            if fwd < 0.0:
+                self.retreated_m -= fwd * dt
         if dt > 0.0 and self._z.size:
             self._x = self._x - np.float32(right * dt)
             self._z = self._z - np.float32(fwd * dt)
             # points are forgotten by the distance flown since they were seen (a held vehicle
             # measures nothing new, and what it saw is still there), or after MEMORY_MAX_S
-            keep = (self._travel_m - self._seen_at_m <= cfg.memory_m) & (self._z > -0.5)
+            fresh = self._travel_m - self._seen_at_m <= cfg.memory_m
+            leaving = (self._z < BESIDE_KEEP_M) & (np.abs(self._x) > cfg.path_half_width_m)
+            keep = (fresh | leaving) & (self._z > -0.5)
             keep &= timestamp_s - self._t <= MEMORY_MAX_S
             self._x, self._z, self._t = self._x[keep], self._z[keep], self._t[keep]
             self._seen_at_m = self._seen_at_m[keep]
@@ -222,6 +264,8 @@ class FrontalStage:
             elif ahead.moving_right >= 2 * ahead.moving_left:
                 side = 1
         self.moving_side = side if self._moving_side(side) else 0
+        if self.moving_side:
+            self._moved_at = (self.moving_side, self._travel_m, timestamp_s)
         # slow or held, a static-world depth cannot see an obstacle coming head-on; its
         # looming can
         looming = (
@@ -231,10 +275,28 @@ class FrontalStage:
         )
         if self._looming(looming):
             self.looming_s = ahead.looming_s
+        if self.moving_ahead or self.moving_side:
+            self._moved_s = timestamp_s
+        elif (
+            self.phase is Phase.BLOCKED
+            and MOVED_QUIET_S <= timestamp_s - self._moved_s <= MOVED_RECENT_S
+        ):
+            # boxed in by something that moved (an obstacle coming past): its points were
+            # placed by a static-world depth and are wrong; forget them, measure again
+            self._forget()
         front = self._z >= MIN_AHEAD_M
         self.profile = DepthProfile.of(self._x[front], self._z[front])
         self.beside = DepthProfile.of(self._x, self._z)
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
+
+    def _forget(self) -> None:
+        keep = self._z < -1e9
+        self._x, self._z, self._t, self._seen_at_m = (
+            a[keep] for a in (self._x, self._z, self._t, self._seen_at_m)
+        )
+        self._moved_s = -math.inf
+        self.phase, self._tried, self._side, self._offset_m = Phase.CLEAR, set(), 0, 0.0
+        self._careful_until_m = self._travel_m + CAREFUL_M  # nothing known ahead: creep
 
     def _surfaces(self, ahead, height_m: float | None) -> tuple[np.ndarray, np.ndarray]:
         """(X right, Z forward) of the samples that are surely in the way: measured
@@ -265,14 +327,15 @@ class FrontalStage:
         """The highest forward speed from which reacting and then braking still stops at the
         stop distance."""
         cfg = self.cfg
+        careful = cfg.remeasure_speed_m_s if self._travel_m < self._careful_until_m else math.inf
         margin = self.ahead_m - cfg.stop_distance_m
         if math.isinf(margin):
-            return math.inf
+            return careful
         if margin <= 0.0:
             return 0.0
         bt = cfg.braking_m_s2 * cfg.reaction_time_s
         cap = -bt + math.sqrt(bt * bt + 2.0 * cfg.braking_m_s2 * margin)
-        return 0.0 if cap < CREEP_M_S else cap
+        return 0.0 if cap < CREEP_M_S else min(cap, careful)
 
     def _open_side(self, rf: RegionFlow | None) -> int:
         """+1 right, -1 left: the side whose nearest surface beside the path is farther (the
@@ -287,9 +350,17 @@ class FrontalStage:
         return 1
 
     def shape(
-        self, forward_m_s: float, right_m_s: float, guard: Guard, rf: RegionFlow | None, dt_s: float
+        self,
+        forward_m_s: float,
+        right_m_s: float,
+        guard: Guard,
+        rf: RegionFlow | None,
+        dt_s: float,
+        course: Course | None = None,
     ) -> tuple[float, float, Guard]:
-        """The fuzzy model's command after the frontal stage, and the guard that explains it."""
+        """The fuzzy model's command after the frontal stage, and the guard that explains it.
+        ``course``: a mission's leg; the way clear, the vehicle is pulled back to its line
+        (instead of to the track this stage stepped off)."""
         cfg = self.cfg
         in_path = self.ahead_m <= cfg.evade_distance_m
         coming = self.coming
@@ -305,16 +376,20 @@ class FrontalStage:
             self.phase = Phase.EVADING
             g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             return min(forward_m_s, cap), away, g
+        if not threat:
+            self.retreated_m = 0.0
         if not threat and math.isinf(cap):
             self._tried, self._side, self._offset_m = set(), 0, 0.0
-            return forward_m_s, self._keep_off_sides(self._return(right_m_s)), guard
+            return forward_m_s, self._keep_off_sides(self._return(right_m_s, guard, course)), guard
         forward = min(forward_m_s, cap)
         if threat:
             prefer = self._side or self._open_side(rf)
-            shift = self.profile.gap(cfg, prefer, self.beside)
-            if shift is not None and not coming and _blind_toward(guard, shift):
-                shift = None  # never sidestep toward a side the camera cannot see, unless
-                # something is coming at the vehicle: then being hit is the surer harm
+            # never sidestep toward a side the camera cannot see, unless something is coming
+            # at the vehicle: then being hit is the surer harm
+            closed = (
+                frozenset() if coming else frozenset(d for d in (1, -1) if _blind_toward(guard, d))
+            )
+            shift = self.profile.gap(cfg, prefer, self.beside, closed)
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
@@ -324,13 +399,38 @@ class FrontalStage:
             if shift is not None:  # the path itself reads clear: only looming remains
                 self.phase = Phase.BRAKING
                 return forward, self._keep_off_sides(right_m_s), self._braking(guard)
+            if shift is None and coming:
+                return self._escape(prefer)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
                 blind = _blind_toward(guard, right) and not coming
                 return 0.0, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
+        if not threat and course is not None:
+            # something farther ahead than the evade distance: a mission's pull-back goes on
+            right_m_s = self._return(right_m_s, guard, course)
+            self.phase = Phase.BRAKING if braking else self.phase
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
+
+    def _escape(self, prefer: int) -> tuple[float, float, Guard]:
+        """Something coming at the vehicle and no clear way known: step aside at the evade
+        speed toward a side not closed beside it (away from where the nearest of it lies,
+        else ``prefer``, first; held or blocked
+        alike: being hit is the surer harm than a side unseen); with both closed, back away
+        along the way it came (flown a moment ago, so free), at most ``retreat_max_m``."""
+        cfg = self.cfg
+        away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
+        prefer = away or prefer
+        for d in (prefer, -prefer):
+            if not self.beside.side_closed(d, cfg.path_half_width_m):
+                self.phase, self._side = Phase.REMEASURING, d
+                return 0.0, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
+        if self.retreated_m < cfg.retreat_max_m:
+            self.phase = Phase.RETREATING
+            return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
+        self.phase = Phase.BLOCKED
+        return 0.0, 0.0, Guard.BLOCKED_AHEAD
 
     def _away_from_moving(self, right_m_s: float, guard: Guard) -> float:
         """Something moving on one side (a sliding wall, a door): sidestep away from it at
@@ -342,17 +442,29 @@ class FrontalStage:
             return right_m_s
         return d * max(abs(right_m_s) if right_m_s * d > 0 else 0.0, self.cfg.evade_speed_m_s)
 
-    def _return(self, right_m_s: float) -> float:
+    def _return(self, right_m_s: float, guard: Guard, course: Course | None = None) -> float:
         """The way clear, come back toward the track this stage stepped off (a lane change
-        undone), at ``return_speed_m_s``, when the way back is clear as well."""
+        undone), or to a mission leg's line, at ``return_speed_m_s`` at most (and 1 m/s per
+        metre off it), when the way back is clear as well: nothing ahead on it, nothing
+        beside on the way there, the camera seeing that side, and nothing moved there lately."""
         cfg = self.cfg
-        back = -self.off_track_m
-        if abs(back) < RETURN_DEADBAND_M or cfg.return_speed_m_s <= 0.0:
+        back = -self.off_track_m if course is None else -course.offset_right_m
+        if (
+            abs(back) < RETURN_DEADBAND_M
+            or cfg.return_speed_m_s <= 0.0
+            or _blind_toward(guard, back)
+        ):
             self.phase = Phase.CLEAR
             return right_m_s
         step = math.copysign(min(cfg.return_speed_m_s, abs(back)), back)
         shift = math.copysign(min(abs(back), 1.0), back)
-        if self.profile.path(shift, cfg.path_half_width_m) <= cfg.evade_distance_m:
+        side, moved_at_m, _ = self._moved_at
+        hw = cfg.path_half_width_m
+        if (
+            self.profile.path(shift, hw) <= cfg.evade_distance_m
+            or self.beside.band(min(0.0, shift) - hw, max(0.0, shift) + hw) <= SIDE_SAFE_M
+            or (side * back > 0 and self._travel_m - moved_at_m <= MOVED_KEEP_M)
+        ):
             self.phase = Phase.CLEAR
             return right_m_s
         self.phase = Phase.RETURNING
@@ -382,6 +494,14 @@ class FrontalStage:
         if self._side == 0:
             self._side = self._open_side(rf)
             self._offset_m = 0.0
+        moved, _, moved_s = self._moved_at
+        if (
+            moved
+            and self._side == moved
+            and self._last_s - moved_s <= MOVED_RECENT_S
+            and -moved not in self._tried
+        ):
+            self._side, self._offset_m = -moved, 0.0  # not toward what moves there
         self.phase = Phase.REMEASURING
         self._offset_m += cfg.remeasure_speed_m_s * dt_s * self._side
         exhausted = self._side * self._offset_m >= cfg.remeasure_max_m

@@ -51,6 +51,17 @@ class Guard(enum.Enum):
     EVADING_AHEAD = "evading_ahead"  # a surface in the path: sidestepping toward a clear way
     REMEASURING = "remeasuring"  # held short: a slow sidestep re-measures it by parallax
     BLOCKED_AHEAD = "blocked_ahead"  # boxed in (ahead and both sides): held
+    RETREATING = "retreating"  # something coming and no side free: backing away the way it came
+
+
+@dataclass(frozen=True)
+class Course:
+    """A mission's leg as the controller reads it each frame (see companion.course): how far
+    right of the leg's line the vehicle is, along its own right axis, and how far ahead the
+    target still is, in metres."""
+
+    offset_right_m: float
+    to_go_m: float
 
 
 @dataclass(frozen=True)

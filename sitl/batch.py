@@ -46,8 +46,13 @@ HELD_MEAN_SPEED_M_S = 0.05  # a flight that timed out at this mean speed held st
 
 
 def outcome(r: dict) -> str:
+    """A mission flight succeeds when every leg arrived; a plain one at the world's goal."""
     if r["collided"]:
         return "collision"
+    if r.get("mission"):
+        if r["exit_reason"] == "mission_complete":
+            return "success"
+        return "held_blocked" if r.get("last_leg") == "blocked" else "timeout"
     if r["goal_reached"]:
         return "success"
     if r["exit_reason"] == "blocked":
@@ -79,12 +84,14 @@ class FlightJob:
     config: str | None
     autopilot: str = "ardupilot"
     nominal: bool = False
+    mission: str | None = None  # a mission script's path: flown instead of plain avoidance
 
 
 def fly_job(job: FlightJob) -> dict:
     """One flight's metrics (runs in a worker process)."""
     import cv2
 
+    from companion.script import load_script
     from sitl.flight import LockstepFlight
     from sitl.sim import configure
     from sitl.world_file import load_world
@@ -93,14 +100,25 @@ def fly_job(job: FlightJob) -> dict:
     cfg = configure(
         job.config, job.world, job.model, job.flow, job.seed, job.autopilot, job.nominal
     )
-    result = LockstepFlight(cfg, load_world(job.world), job.duration_s).run()
+    script = load_script(job.mission) if job.mission else None
+    result = LockstepFlight(cfg, load_world(job.world), job.duration_s, script=script).run()
+    extra = {}
+    if result.mission is not None:
+        legs = result.mission.legs
+        extra = {
+            "mission": Path(job.mission).stem,
+            "legs_arrived": sum(leg.ok for leg in legs),
+            "legs": len(legs),
+            "last_leg": legs[-1].end.value if legs else "",
+        }
     return {
         "autopilot": job.autopilot,
-        "world": job.world,
+        "world": f"{job.world} ({extra['mission']})" if extra else job.world,
         "model": job.model,
         "flow": job.flow,
         "seed": job.seed,
         **result.metrics.as_dict(),
+        **extra,
     }
 
 
@@ -241,13 +259,24 @@ def run_batch(
     progress: bool = True,
     autopilots=("ardupilot",),
     nominal: bool = False,
+    missions=(),
 ) -> list[dict]:
+    """``missions``: mission script paths, each flown in its own ``WORLD`` (then ``worlds``
+    is not used)."""
     import time
 
     wall0 = time.monotonic()
+    if missions:
+        from companion.script import load_script
+
+        flown = [(load_script(p).world, str(p)) for p in missions]
+    else:
+        flown = [(w, None) for w in worlds]
     jobs = [
-        FlightJob(w, m, f, s, duration_s, config, a, nominal)
-        for a, w, m, f, s in itertools.product(autopilots, worlds, models, flows, range(seeds))
+        FlightJob(w, m, f, s, duration_s, config, a, nominal, mission)
+        for a, (w, mission), m, f, s in itertools.product(
+            autopilots, flown, models, flows, range(seeds)
+        )
     ]
     if ray:
         results = _run_ray(jobs, ray)
@@ -255,7 +284,7 @@ def run_batch(
         results = _run_local(jobs, workers or os.cpu_count() or 1, progress)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "flights.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, list(results[0]))
+        w = csv.DictWriter(fh, list(results[0]), extrasaction="ignore")
         w.writeheader()
         w.writerows(results)
     rows = summarise(results)

@@ -1,21 +1,50 @@
 """``beesight bench soak``: one long lockstep flight with memory and per-frame time sampled
-each simulated minute; growth beyond noise would show a leak."""
+each simulated minute; growth beyond noise would show a leak.
+
+It flies: the corridor there and back, over and over (a mission script: to the far end,
+turn round, home, turn round, ...), through the deployed loop, so the soak exercises vision,
+the frontal stage, the turns and the legs, not a vehicle hovering where it cannot see."""
 
 from __future__ import annotations
 
 import dataclasses
 import statistics
+from pathlib import Path
 
 from companion.flight_log import rss_mb
+from companion.script import MissionScript
 from sitl.flight import LockstepFlight
 from sitl.sim import configure
 from sitl.world_file import load_world
 
+FAR_END_M = 24.0  # straight_corridor: its end wall is at 30 m
 
-def run(world_name: str = "pillars", minutes: float = 30.0) -> list[dict]:
+
+def there_and_back(m) -> list:
+    """The soak's mission: the corridor there and back until the harness ends it."""
+    legs = []
+    while m.should_stop is None or not m.should_stop():
+        for step in (
+            lambda: m.fly_to((FAR_END_M, 0.0), timeout_s=90.0),
+            lambda: m.turn_by(180.0),
+            lambda: m.return_home(timeout_s=90.0),
+            lambda: m.turn_by(180.0),
+        ):
+            legs.append(step())
+            if not legs[-1].ok:
+                return legs
+    return legs
+
+
+def run(
+    world_name: str = "straight_corridor", minutes: float = 30.0, mission: bool = True
+) -> list[dict]:
+    """``mission``: fly the corridor there and back (default); off, plain avoidance along the
+    heading (for a world with no far end to turn at)."""
     cfg = configure(None, world_name, None, None, None)
     world = dataclasses.replace(load_world(world_name), goal=None)  # fly on, never "arrive"
-    flight = LockstepFlight(cfg, world, duration_s=60.0 * minutes)
+    script = MissionScript(Path(__file__), there_and_back, world_name, None) if mission else None
+    flight = LockstepFlight(cfg, world, duration_s=60.0 * minutes, script=script)
     flight.keep_frames = 100  # bounded records: growth would then be a leak
     samples: list[dict] = []
     state = {"next": 0.0}
@@ -35,10 +64,15 @@ def run(world_name: str = "pillars", minutes: float = 30.0) -> list[dict]:
 
     flight.on_frame = sample
     result = flight.run()
+    what = "there and back" if mission else "no goal"
     print(
-        f"beesight bench soak: {world_name} (no goal), {minutes:g} simulated minutes, "
-        f"ended: {result.metrics.exit_reason} at {result.metrics.flight_time_s / 60:.1f} min"
+        f"beesight bench soak: {world_name} ({what}), {minutes:g} simulated minutes, "
+        f"ended: {result.metrics.exit_reason} at {result.metrics.flight_time_s / 60:.1f} min; "
+        f"collided: {result.metrics.collided}; path {result.metrics.path_length_m:.0f} m"
     )
+    if result.mission is not None:
+        ends = [leg.end.value for leg in result.mission.legs]
+        print(f"legs: {len(ends)}, {ends.count('arrived')} arrived; last: {ends[-1:]}")
     print(f"{'t (min)':>8}{'RSS MB':>9}{'frame ms':>10}")
     for s in samples:
         print(f"{s['t_min']:>8}{s['rss_mb']:>9}{s['frame_ms_median'] or float('nan'):>10.3f}")

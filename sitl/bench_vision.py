@@ -85,7 +85,9 @@ def bench_method(
     pipe.process(Frame(pair_bgr[1], 0.1))
     field, gray = pipe.last_field, pipe.last_preprocessed.gray
     regions_ms = _median_ms(
-        lambda: pipe.splitter(field, texture_profile(gray, cfg.regions.rows), derotated=False),
+        lambda: pipe.splitter(
+            field, texture_profile(gray, cfg.regions.confidence_rows), derotated=False
+        ),
         frames,
     )
     pipe.reset()

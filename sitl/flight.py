@@ -24,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.avoidance import FrameEvent
+from companion.avoidance import ExitReason, FrameEvent
 from companion.mission import Mission
+from companion.script import MissionScript
 from control.types import ControlDecision, Guard, VelocitySetpoint
 from sitl.config import SimulationConfig
 from sitl.lockstep import SimCamera, build_rig
@@ -68,6 +69,52 @@ class FlowSnapshot:
     t_s: float
 
 
+@dataclass(frozen=True)
+class MissionRecord:
+    """What a mission script flew: the targets it was given, how each leg ended, its events,
+    and whether the world's goal region was reached on the way."""
+
+    script: str
+    targets: list
+    legs: list
+    events: list
+    goal_reached: bool
+    origin_ne_m: tuple[float, float] = (0.0, 0.0)  # the local frame's origin in the world
+
+    def as_dict(self) -> dict:
+        def ne(p):
+            return [round(p[0], 3), round(p[1], 3)]
+
+        return {
+            "script": self.script,
+            "goal_reached": self.goal_reached,
+            "origin_ne_m": ne(self.origin_ne_m),
+            "targets": [
+                {"north_m": t.north_m, "east_m": t.east_m, "radius_m": t.radius_m, "label": t.label}
+                for t in self.targets
+            ],
+            "legs": [
+                {
+                    "end": leg.end.value,
+                    "position_ne_m": ne(leg.position_ne_m),
+                    "duration_s": round(leg.duration_s, 2),
+                    "to_go_m": None if leg.to_go_m is None else round(leg.to_go_m, 3),
+                    "turns": leg.turns,
+                }
+                for leg in self.legs
+            ],
+            "events": [
+                {
+                    "kind": e.kind.value,
+                    "time_s": round(e.time_s, 2),
+                    "position_ne_m": ne(e.position_ne_m),
+                    "detail": e.detail,
+                }
+                for e in self.events
+            ],
+        }
+
+
 @dataclass
 class FlightResult:
     metrics: FlightMetrics
@@ -76,6 +123,7 @@ class FlightResult:
     snapshot: FlowSnapshot | None = None
     wall_s: float = 0.0
     companion: dict = field(default_factory=dict)  # the companion's summary (latency, link)
+    mission: MissionRecord | None = None
 
 
 class LockstepFlight:
@@ -92,8 +140,13 @@ class LockstepFlight:
         out: Path | None = None,
         video_path: Path | None = None,
         progress: bool = False,
+        script: MissionScript | None = None,
     ) -> None:
+        """``script``: a mission script flown after take-off instead of plain avoidance (its
+        legs end the flight, ``duration_s`` bounds it, a collision stops it; the world's
+        goal is recorded when reached, and does not stop it)."""
         self.cfg = cfg
+        self.script = script
         self.world = world
         self.duration_s = duration_s
         self.takeoff_m = takeoff_m or cfg.control.altitude.target_height_m
@@ -237,6 +290,8 @@ class LockstepFlight:
             self._next_progress = 0.0
             wall_avoid0 = time.perf_counter()
             stage0 = dict(runner.stage_wall_s)
+            if self.script is not None:
+                return self._fly_script(mission, clock, wall_avoid0, wall0, stage0)
             exit_reason = mission.avoid(
                 seconds=self.duration_s, until=self._ended, listeners=(self._on_frame,)
             )
@@ -260,6 +315,37 @@ class LockstepFlight:
                 self._writer.release()
             if self.progress:
                 sys.stderr.write("\n")
+
+    def _fly_script(self, mission: Mission, clock, wall_avoid0: float, wall0: float, stage0):
+        runner = self.runner
+        runner.stop_at_goal = False  # a mission decides where it ends
+        deadline = clock.now() + self.duration_s
+        mission.listeners = (self._on_frame,)
+        mission.should_stop = lambda: runner.end is FlightEnd.COLLISION or clock.now() >= deadline
+        try:
+            self.script.run(mission)
+        except BeesightError as exc:
+            log.warning("mission script %s: %s", self.script.path, exc)
+        self.stage_wall_s = {k: v - stage0[k] for k, v in runner.stage_wall_s.items()}
+        legs = mission.nav.legs
+        if runner.end is FlightEnd.COLLISION:
+            end = FlightEnd.COLLISION
+        elif legs and all(leg.ok for leg in legs):
+            end = FlightEnd.MISSION_COMPLETE
+        else:
+            end = FlightEnd.MISSION_INCOMPLETE
+        result = self._finish(end, ExitReason.CONDITION, wall_avoid0, wall0)
+        home = runner.autopilot.home_ned_m
+        result.mission = MissionRecord(
+            str(self.script.path),
+            list(mission.nav.targets),
+            list(legs),
+            list(mission.events),
+            runner.goal_reached_s is not None,
+            (home[0], home[1]),
+        )
+        clock.sleep(0.05)
+        return result
 
     def _finish(self, end: FlightEnd, exit_reason, wall_avoid0: float, wall0: float):
         wall = time.perf_counter() - wall_avoid0
@@ -286,6 +372,7 @@ class LockstepFlight:
             flown_s,
             wall,
             self._start_ne(samples),
+            None if self.script is None else runner.goal_reached_s is not None,
         )
         result = FlightResult(metrics, samples, frames, self._snapshot, wall, companion)
         result.companion["compute_latency"] = {
@@ -337,8 +424,13 @@ def flight_metrics(
     flown_s: float,
     wall_s: float,
     start_ne: tuple[float, float] | None,
+    goal_reached: bool | None = None,
 ) -> FlightMetrics:
-    """The flight's metrics from the truth samples and the companion's frames. Pure."""
+    """The flight's metrics from the truth samples and the companion's frames. Pure.
+    ``goal_reached``: whether the world's goal was reached, when the end does not say (a
+    mission script flies on through it)."""
+    if goal_reached is None:
+        goal_reached = end is FlightEnd.GOAL_REACHED
     pos = np.array([s.pos for s in samples]) if samples else np.zeros((0, 3))
     vel = np.array([s.vel for s in samples]) if samples else np.zeros((0, 3))
     speed = np.hypot(vel[:, 0], vel[:, 1]) if len(vel) else np.zeros(0)
@@ -348,9 +440,9 @@ def flight_metrics(
     goal = world.goal
     progress = 0.0
     if goal is not None and start_ne is not None and len(pos):
-        d0 = math.hypot(goal.center_ne_m[0] - start_ne[0], goal.center_ne_m[1] - start_ne[1])
-        d1 = math.hypot(goal.center_ne_m[0] - pos[-1, 0], goal.center_ne_m[1] - pos[-1, 1])
-        progress = 1.0 if end is FlightEnd.GOAL_REACHED else max(0.0, 1.0 - d1 / d0)
+        d0 = goal.remaining_m(start_ne) or 1.0
+        d1 = goal.remaining_m(pos[-1])
+        progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
     centring = [f.centring_m for f in frames if f.centring_m is not None]
     right_cmd = np.array([f.sent.right_m_s if f.sent else 0.0 for f in frames])
     free_at_frames = np.array(
@@ -364,7 +456,7 @@ def flight_metrics(
         collision_with=hit.label if hit else "",
         collision_ne_m=(hit.position_ned_m[0], hit.position_ned_m[1]) if hit else None,
         min_clearance_m=float(min((s.clearance_m for s in samples), default=math.inf)),
-        goal_reached=end is FlightEnd.GOAL_REACHED,
+        goal_reached=goal_reached,
         progress_fraction=progress,
         flight_time_s=flown_s,
         path_length_m=path,
@@ -384,4 +476,6 @@ def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
     (out / "config.toml").write_text(cfg_text)
     (out / "metrics.json").write_text(json.dumps(result.metrics.as_dict(), indent=2))
     (out / "summary.json").write_text(json.dumps(result.companion, indent=2))
+    if result.mission is not None:
+        (out / "mission.json").write_text(json.dumps(result.mission.as_dict(), indent=2))
     write_trajectory(out / "trajectory.csv", result.samples)

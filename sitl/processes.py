@@ -156,11 +156,11 @@ def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> 
     progress = None
     goal_reached = False
     if world.goal is not None and airborne:
-        g = world.goal.center_ne_m
-        d0 = math.hypot(g[0] - airborne[0]["north_m"], g[1] - airborne[0]["east_m"])
-        dists = [math.hypot(g[0] - r["north_m"], g[1] - r["east_m"]) for r in airborne]
+        g = world.goal
+        d0 = g.remaining_m((airborne[0]["north_m"], airborne[0]["east_m"])) or 1.0
+        d1 = g.remaining_m((airborne[-1]["north_m"], airborne[-1]["east_m"]))
         goal_reached = sitl_summary.get("goal_reached_s") is not None
-        progress = 1.0 if goal_reached else max(0.0, 1.0 - dists[-1] / d0)
+        progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
     return {
         "exit_reason": "goal_reached" if goal_reached else fly_summary["exit_reason"],
         "companion_exit_reason": fly_summary["exit_reason"],

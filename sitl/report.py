@@ -31,6 +31,26 @@ def _path_plot(world: World, result: FlightResult, path: Path) -> None:
         speed = np.hypot(vel[:, 0], vel[:, 1])
         sc = ax.scatter(pos[:, 1], pos[:, 0], c=speed, cmap="viridis", s=6, zorder=5)
         fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
+    mission = result.mission
+    if mission is not None and mission.targets:
+        on, oe = mission.origin_ne_m  # targets are in the autopilot's local frame
+        tn = [on + t.north_m for t in mission.targets]
+        te = [oe + t.east_m for t in mission.targets]
+        ax.plot([oe, *te], [on, *tn], "--", color="tab:orange", lw=1.2, zorder=4, label="route")
+        for k, (n, e, t) in enumerate(zip(tn, te, mission.targets, strict=True), 1):
+            done = k <= len(mission.legs) and mission.legs[k - 1].ok
+            ax.add_patch(
+                plt.Circle((e, n), t.radius_m, fill=False, color="tab:orange", lw=1.2, zorder=4)
+            )
+            ax.annotate(
+                f"{k}{'' if done else ' (not reached)'}",
+                (e, n),
+                fontsize=8,
+                color="tab:orange",
+                zorder=7,
+                xytext=(4, 4),
+                textcoords="offset points",
+            )
     m = result.metrics
     if m.collision_ne_m is not None:
         ax.plot(
@@ -144,6 +164,19 @@ def write_report(
         for k, v in result.metrics.as_dict().items()
     )
     figs = "".join(f'<figure><img src="{i}"><figcaption>{i}</figcaption></figure>' for i in images)
+    legs = ""
+    if result.mission is not None:
+        legs = "<h2>Mission legs</h2><table><tr><td>#</td><td>target (local N, E)</td><td>end</td>"
+        legs += "<td>at (local N, E)</td><td>s</td><td>to go m</td><td>turns</td></tr>"
+        for k, (t, leg) in enumerate(
+            zip(result.mission.targets, result.mission.legs, strict=False), 1
+        ):
+            legs += (
+                f"<tr><td>{k}</td><td>{t.north_m:.1f}, {t.east_m:.1f}</td><td>{leg.end.value}"
+                f"</td><td>{leg.position_ne_m[0]:.1f}, {leg.position_ne_m[1]:.1f}</td>"
+                f"<td>{leg.duration_s:.1f}</td><td>{leg.to_go_m:.2f}</td><td>{leg.turns}</td></tr>"
+            )
+        legs += "</table>"
     video = (
         '<p><a href="camera.mp4">camera with flow overlay (MP4)</a></p>'
         if (out / "camera.mp4").exists()
@@ -153,7 +186,7 @@ def write_report(
 <style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse}}
 td{{border:1px solid #ccc;padding:2px 8px;font-size:13px}} figure{{display:inline-block;
 margin:8px;vertical-align:top}} img{{max-width:640px}}</style></head><body>
-<h1>{html.escape(title)}</h1><table>{rows}</table>
+<h1>{html.escape(title)}</h1><table>{rows}</table>{legs}
 <h2>What the companion knew</h2><table>{_companion_rows(result.companion)}</table>{video}{figs}
 <p>Files: config.toml, metrics.json, trajectory.csv (truth), and the companion's own logs as on
 a board: frames.csv, timing.csv, summary.json, companion.tlog, companion.log; sim.tlog (the

@@ -71,6 +71,8 @@ class FlightEnd(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     BLOCKED = "blocked"  # held short of a surface ahead: it will not move on
     COMPANION_ENDED = "companion_ended"  # the companion's loop stopped (its exit reason says why)
+    MISSION_COMPLETE = "mission_complete"  # a mission script: every leg arrived
+    MISSION_INCOMPLETE = "mission_incomplete"  # a mission script ended with a leg that did not
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,7 @@ class SitlRunner:
         self.collisions: list[Collision] = []
         self.samples: deque[Sample] = deque(maxlen=max_samples)
         self.stop_at_collision = stop_at_collision
+        self.stop_at_goal = True  # the goal ends the run (a mission script decides instead)
         self.journal = journal
         self.on_goal = on_goal
         self.end: FlightEnd | None = None
@@ -261,18 +264,11 @@ class SitlRunner:
             if self.stop_at_collision and self.end is None:
                 self.end = FlightEnd.COLLISION
         goal = self.world.goal
-        if (
-            goal is not None
-            and self.goal_reached_s is None
-            and math.hypot(
-                s.position_ned_m[0] - goal.center_ne_m[0], s.position_ned_m[1] - goal.center_ne_m[1]
-            )
-            < goal.radius_m
-        ):
+        if goal is not None and self.goal_reached_s is None and goal.reached(s.position_ned_m):
             self.goal_reached_s = t
             if self.journal is not None:
                 self.journal.event("goal", t)
-            if self.end is None:
+            if self.end is None and self.stop_at_goal:
                 self.end = FlightEnd.GOAL_REACHED
             if self.on_goal is not None:
                 self.on_goal()

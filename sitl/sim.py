@@ -8,6 +8,7 @@ import json
 import time
 from pathlib import Path
 
+from companion.script import MissionScript
 from sitl.config import SimulationConfig, load_sim_config
 from sitl.flight import LockstepFlight, write_run_folder
 from sitl.report import write_report
@@ -75,7 +76,10 @@ def run_sim(
     duration_s: float = 40.0,
     video: bool = False,
     progress: bool = True,
+    script: MissionScript | None = None,
 ) -> tuple[Path, dict]:
+    """One lockstep flight written to ``out`` with its report; ``script``: a mission script
+    flown instead of plain avoidance (its targets and legs drawn and tabled, mission.json)."""
     world = load_world(cfg.sitl.world)
     name = (
         f"sim-{world.name}-{cfg.sitl.autopilot}-{cfg.control.model}-{cfg.vision.flow.method}"
@@ -90,6 +94,7 @@ def run_sim(
         out=out,
         video_path=(out / "camera.mp4") if video else None,
         progress=progress,
+        script=script,
     )
     result = flight.run()
     write_run_folder(out, config_text(cfg), result)
@@ -98,6 +103,7 @@ def run_sim(
         flight.world,
         result,
         cfg.vision.regions,
-        f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / seed {cfg.sitl.seed}",
+        f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / seed {cfg.sitl.seed}"
+        + (f" / mission {script.path.name}" if script is not None else ""),
     )
     return out, result.metrics.as_dict()

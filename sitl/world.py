@@ -162,10 +162,47 @@ class Start:
 
 @dataclass(frozen=True)
 class Goal:
-    """Reached when the vehicle is within ``radius_m`` (horizontally) of the centre."""
+    """Where a flight succeeds. A circle: reached within ``radius_m`` (horizontally) of the
+    centre. A gate (``gate_half_width_m`` set): a finish line through the centre, square to
+    the line from ``from_ne_m`` (the world's start), reached when the vehicle crosses it
+    within ``gate_half_width_m`` of the centre; for open ground, where the task is to cross a
+    field, not to find a point (a vehicle holding its heading ends wherever its sidesteps
+    took it; going to a point is a mission's ``fly_to``)."""
 
     center_ne_m: tuple[float, float]
     radius_m: float = 1.5
+    gate_half_width_m: float | None = None
+    from_ne_m: tuple[float, float] = (0.0, 0.0)
+
+    def _axes(self, position_ne_m) -> tuple[float, float]:
+        """(to go along the start-to-centre line, across it) from ``position_ne_m``, m."""
+        dn = self.center_ne_m[0] - self.from_ne_m[0]
+        de = self.center_ne_m[1] - self.from_ne_m[1]
+        length = math.hypot(dn, de) or 1.0
+        rn, re_ = self.center_ne_m[0] - position_ne_m[0], self.center_ne_m[1] - position_ne_m[1]
+        return (rn * dn + re_ * de) / length, (rn * de - re_ * dn) / length
+
+    def reached(self, position_ne_m) -> bool:
+        if self.gate_half_width_m is None:
+            return self.remaining_m(position_ne_m) < self.radius_m
+        along, across = self._axes(position_ne_m)
+        return along <= 0.0 and abs(across) <= self.gate_half_width_m
+
+    def gate_ends_ne_m(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The finish line's two ends (a gate)."""
+        dn = self.center_ne_m[0] - self.from_ne_m[0]
+        de = self.center_ne_m[1] - self.from_ne_m[1]
+        k = (self.gate_half_width_m or 0.0) / (math.hypot(dn, de) or 1.0)
+        (n, e) = self.center_ne_m
+        return (n - de * k, e + dn * k), (n + de * k, e - dn * k)
+
+    def remaining_m(self, position_ne_m) -> float:
+        """How far the goal still is: to the centre (circle), along the track (gate)."""
+        if self.gate_half_width_m is None:
+            return math.hypot(
+                self.center_ne_m[0] - position_ne_m[0], self.center_ne_m[1] - position_ne_m[1]
+            )
+        return max(0.0, self._axes(position_ne_m)[0])
 
 
 @dataclass(frozen=True)

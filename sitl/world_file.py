@@ -338,8 +338,14 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         )
     goal = None
     if top.has("goal"):
-        gr = top.sub("goal", {"center_ne_m", "radius_m"})
-        goal = Goal(gr.vector("center_ne_m", 2), gr.number("radius_m", 1.5, gt=0.0))
+        gr = top.sub("goal", {"center_ne_m", "radius_m", "gate_half_width_m"})
+        gate = gr.number("gate_half_width_m", 0.0, ge=0.0)
+        goal = Goal(
+            gr.vector("center_ne_m", 2),
+            gr.number("radius_m", 1.5, gt=0.0),
+            gate_half_width_m=gate or None,
+            from_ne_m=(start.position_ned_m[0], start.position_ned_m[1]),
+        )
 
     name = top.string("name")
     return World(

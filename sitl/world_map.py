@@ -58,7 +58,10 @@ def draw_world(ax, world: World, t_s: float = 0.0, show_motion: bool = True) -> 
     yaw = math.radians(world.start.yaw_deg)
     ax.plot(e0, n0, "o", color="tab:green", ms=7, label="start")
     ax.arrow(e0, n0, 1.2 * math.sin(yaw), 1.2 * math.cos(yaw), width=0.08, color="tab:green")
-    if world.goal is not None:
+    if world.goal is not None and world.goal.gate_half_width_m is not None:
+        (n1, e1), (n2, e2) = world.goal.gate_ends_ne_m()
+        ax.plot([e1, e2], [n1, n2], "--", color="tab:red", lw=1.5, label="goal (finish line)")
+    elif world.goal is not None:
         gn, ge = world.goal.center_ne_m
         ax.add_patch(
             Circle(

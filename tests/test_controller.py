@@ -281,3 +281,67 @@ def test_frontal_brake_can_be_switched_off():
     for i in range(3):
         d = c.step(seen(0.1 * i, wall(0.8), 0.9), 0.1 * i, 1.5)
     assert d.guard is Guard.NORMAL and d.setpoint.forward_m_s > 0.0
+
+
+def test_an_evasion_never_picks_a_blind_side_but_takes_the_other():
+    from control.frontal import DepthProfile
+
+    cfg = FRONTAL_ON
+    # a post 2 m ahead, slightly right: the nearest clear way is to the left
+    x = np.array([0.0, 0.1, 0.2] * 3, np.float32)
+    z = np.full(x.size, 2.0, np.float32)
+    profile = DepthProfile.of(x, z)
+    assert profile.gap(cfg, 1, profile) < 0.0
+    # the left cannot be seen: the way is looked for on the right instead (before, the
+    # evasion was dropped and the vehicle stopped in front of what was coming)
+    right = profile.gap(cfg, 1, profile, frozenset({-1}))
+    assert right is not None and right > 0.0
+    assert profile.gap(cfg, 1, profile, frozenset({-1, 1})) is None
+
+
+def test_held_by_something_that_moved_it_measures_again_once_it_is_quiet():
+    from control.frontal import FrontalStage, Phase
+
+    stage = FrontalStage(FRONTAL_ON)
+
+    def frame(t, moving):
+        rf = seen(t, wall(0.9), speed_m_s=0.0)
+        ahead = replace(rf.ahead, moving_right=8 if moving else 0)
+        return replace(rf, ahead=ahead)
+
+    t = 0.0
+    for _ in range(5):  # something moving past on the right while the vehicle is held
+        t += 0.1
+        stage.observe(frame(t, True), t, 1.5, (0.0, 0.0))
+    assert stage.moving_side == 1
+    stage.phase = Phase.BLOCKED  # boxed in, as the re-measuring ended
+    for _ in range(15):  # quiet for 1.5 s: still held
+        t += 0.1
+        stage.observe(frame(t, False), t, 1.5, (0.0, 0.0))
+        assert stage.phase is Phase.BLOCKED
+    for _ in range(6):  # quiet for 2 s: what it remembered is forgotten and measured again
+        t += 0.1
+        stage.observe(frame(t, False), t, 1.5, (0.0, 0.0))
+    assert stage.phase is not Phase.BLOCKED
+
+
+def test_a_static_box_stays_blocked():
+    from control.frontal import FrontalStage, Phase
+
+    stage = FrontalStage(FRONTAL_ON)
+    stage.phase = Phase.BLOCKED
+    for i in range(60):
+        stage.observe(seen(0.1 * i, wall(0.9), speed_m_s=0.0), 0.1 * i, 1.5, (0.0, 0.0))
+    assert stage.phase is Phase.BLOCKED
+
+
+def test_no_return_toward_a_side_where_something_is_beside():
+    from control.frontal import FrontalStage, Phase
+
+    stage = FrontalStage(FRONTAL_ON)
+    stage.off_track_m = 1.0  # stepped 1 m right of the track: the way back is to the left
+    stage.observe(seen(0.0, [], speed_m_s=1.0), 0.0, 1.5, (1.0, 0.0))
+    assert stage._return(0.0, Guard.NORMAL) < 0.0 and stage.phase is Phase.RETURNING
+    # something 0.2 m ahead, 0.8 m left (leaving the view, as a wall's end does): no return
+    stage.observe(seen(0.1, [(-0.8, 0.2)] * 3, speed_m_s=1.0), 0.1, 1.5, (1.0, 0.0))
+    assert stage._return(0.0, Guard.NORMAL) == 0.0 and stage.phase is Phase.CLEAR

@@ -105,3 +105,27 @@ def test_row_band_excludes_samples_outside_it():
         field, _textured(), derotated=False
     )
     assert rf.left.magnitude_px_s == pytest.approx(3.0)
+
+
+def test_confidence_is_read_below_the_horizon_so_the_sky_is_not_blindness():
+    """Open ground: the upper half is sky (nothing tracks), the lower half textured ground.
+    Read over the whole height (as before) both sides fall below the 0.3 threshold and the
+    vehicle would hold as if walls stood there; read below the horizon they are seen."""
+    w, h = 300, 100
+    xs, ys = np.meshgrid(np.linspace(5, 295, 30), np.linspace(5, 95, 10))
+    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.float32)
+    flow = np.tile(np.array([[10.0, 0.0]], np.float32), (len(pts), 1))
+    valid = pts[:, 1] >= h / 2  # the sky tracks nothing
+    field = FlowField(pts, flow, valid, 0.1, 1.0, (h, w))
+    gray = np.zeros((h, w), np.uint8)
+    gray[h // 2 :] = (np.indices((h - h // 2, w)).sum(axis=0) % 2 * 3).astype(np.uint8)
+    from vision.preprocess import texture_profile
+
+    below = RegionsConfig()
+    rf = RegionSplitter(below)(field, texture_profile(gray, below.confidence_rows), derotated=False)
+    assert min(rf.left.confidence, rf.right.confidence) > 0.9
+    whole = RegionsConfig(confidence_rows=(0.0, 1.0))
+    rf = RegionSplitter(whole)(field, texture_profile(gray, whole.confidence_rows), derotated=False)
+    assert max(rf.left.confidence, rf.right.confidence) < 0.3
+    # the flow itself is still read over the whole band (the paper's regions)
+    assert rf.left.valid_fraction == pytest.approx(0.5)

@@ -150,6 +150,13 @@ class RegionsConfig(Section):
     rows: tuple[float, ...] = setting(
         (0.0, 1.0), ge=0.0, le=1.0, length=2, help="vertical band used, as fractions of the height"
     )
+    confidence_rows: tuple[float, ...] = setting(
+        (0.5, 1.0),
+        ge=0.0,
+        le=1.0,
+        length=2,
+        help="vertical band whose texture and tracks give a region's confidence",
+    )
     trim_count: int = setting(3, ge=0, le=1000, help="k largest and k smallest dropped")
     gain_per_px_s: float = setting(
         0.05, gt=0.0, le=100.0, help="scale from px/s to the fuzzy universe 0-10"
@@ -167,6 +174,11 @@ class RegionsConfig(Section):
         if self.rows[0] >= self.rows[1]:
             raise ConfigError(
                 f"must be [top, bottom] with top < bottom; got {self.rows}", key="rows"
+            )
+        if self.confidence_rows[0] >= self.confidence_rows[1]:
+            raise ConfigError(
+                f"must be [top, bottom] with top < bottom; got {self.confidence_rows}",
+                key="confidence_rows",
             )
 
 

@@ -151,7 +151,7 @@ class VisionPipeline:
         if compensated:
             field = forward_only_flow(field, derotator.intrinsics, velocity)
         self.last_field = field
-        profile = texture_profile(pre.gray, self.config.regions.rows)
+        profile = texture_profile(pre.gray, self.config.regions.confidence_rows)
         rf = self.splitter(field, profile, derotated=derotated)
         if velocity is not None:
             rf = replace(rf, forward_m_s=float(velocity.forward_m_s), ahead=ahead)

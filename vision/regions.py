@@ -40,12 +40,15 @@ def _stats(
     flow_x_sum: float,
     n_valid: int,
     n_samples: int,
+    tracked_in_band: float,
     texture: float,
     cfg: RegionsConfig,
 ) -> RegionStats:
+    """``tracked_in_band``: the share of the region's samples within ``confidence_rows`` that
+    tracked; with ``texture`` (mean gradient over those rows), the region's confidence."""
     valid_fraction = n_valid / n_samples if n_samples else 0.0
     texture_conf = min(1.0, texture / cfg.texture_full_scale)
-    tracked_conf = valid_fraction if valid_fraction >= cfg.min_valid_fraction else 0.0
+    tracked_conf = tracked_in_band if tracked_in_band >= cfg.min_valid_fraction else 0.0
     finite = magnitude == magnitude
     return RegionStats(
         magnitude_px_s=magnitude if finite else 0.0,
@@ -73,6 +76,8 @@ class RegionSplitter:
         self._size_hw: tuple[int, int] = (0, 0)
         self._region_of = np.empty(0, np.intp)
         self._n_samples = np.zeros(3, np.intp)
+        self._conf_region_of = np.empty(0, np.intp)
+        self._n_conf_samples = np.zeros(3, np.intp)
         self._column_edges = np.zeros(4, np.intp)
 
     def _assign(self, points_xy_px: np.ndarray, size_hw: tuple[int, int]) -> None:
@@ -86,6 +91,10 @@ class RegionSplitter:
         region_of[~in_band] = 3  # outside the band: never used
         self._region_of = region_of
         self._n_samples = np.bincount(region_of, minlength=4)[:3]
+        lo, hi = cfg.confidence_rows
+        conf_of = np.where((y >= lo * h) & (y < hi * h), region_of, 3)
+        self._conf_region_of = conf_of
+        self._n_conf_samples = np.bincount(conf_of, minlength=4)[:3]
         self._column_edges = np.rint(edges).astype(np.intp)
         self._points, self._size_hw = points_xy_px, size_hw
 
@@ -99,7 +108,12 @@ class RegionSplitter:
         self, field: FlowField, texture_profile: np.ndarray, *, derotated: bool
     ) -> RegionFlow:
         """Per-region statistics of ``field``; ``texture_profile`` (W,) as made by
-        :func:`vision.preprocess.texture_profile` over the same row band."""
+        :func:`vision.preprocess.texture_profile` over ``confidence_rows``.
+
+        Confidence is read from the lower half of the image by default: below the horizon
+        (the camera looks level), where a surface near beside the vehicle must show (the
+        ground behind it is farther) and where the sky, plain as it is, never does; so open
+        ground is not read as blind, while a plain wall or a dark room still is."""
         if field.points_xy_px is not self._points or field.image_size_hw != self._size_hw:
             self._assign(field.points_xy_px, field.image_size_hw)
         cfg = self.config
@@ -114,8 +128,11 @@ class RegionSplitter:
         key = np.sort(region * offset + mags)
         csum = np.concatenate(([0.0], np.cumsum(key)))
         fx_sum = np.bincount(region, weights=flow[:, 0], minlength=4)
+        tracked = np.bincount(np.where(field.valid, self._conf_region_of, 3), minlength=4)[
+            :3
+        ] / np.maximum(self._n_conf_samples, 1)
         h = field.image_size_hw[0]
-        band_rows = max(1, int(cfg.rows[1] * h) - int(cfg.rows[0] * h))
+        band_rows = max(1, int(cfg.confidence_rows[1] * h) - int(cfg.confidence_rows[0] * h))
         e = self._column_edges
         tex_sum = np.add.reduceat(texture_profile, e[:3]) if e[-1] > e[2] else np.zeros(3)
         stats = []
@@ -129,7 +146,15 @@ class RegionSplitter:
             cols = max(1, int(e[r + 1] - e[r]))
             texture = float(tex_sum[r]) / (band_rows * cols)
             stats.append(
-                _stats(magnitude, float(fx_sum[r]), n, int(self._n_samples[r]), texture, cfg)
+                _stats(
+                    magnitude,
+                    float(fx_sum[r]),
+                    n,
+                    int(self._n_samples[r]),
+                    float(tracked[r]),
+                    texture,
+                    cfg,
+                )
             )
         return RegionFlow(
             left=stats[0],

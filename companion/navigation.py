@@ -1,0 +1,376 @@
+"""Missions that go somewhere: fly to a target with avoidance, turn between legs, routes,
+home, hold, and the events a script can follow. Used through :class:`companion.mission.Mission`
+(``m.fly_to(...)``, ``m.turn_to(...)``, ...), which owns the link, camera and stream.
+
+How a leg flies. ``fly_to`` first turns to face the target (a yaw-rate setpoint, hovering in
+place), then runs the avoidance loop with the leg's line as its course: the paper's sidestep
+with the heading held stays as it is, and the frontal stage pulls the vehicle back toward the
+line when the way is clear (at most ``[control.frontal] return_speed_m_s``, never toward a side
+read near, closed or blind), while the forward speed slows into the target. A leg ends with a
+named reason (:class:`LegEnd`).
+
+Blocked (boxed in for ``blocked_s``), ``when_blocked="hold"`` ends the leg ``blocked`` (the
+script decides); ``"turn"`` looks both ways (a quarter turn each side, and at each a slow
+sidestep whose parallax measures how far the way is free), turns toward the more open side,
+flies a detour of ``detour_m`` along it, and then goes on toward the target, at most
+``max_turns`` times.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+
+from companion.avoidance import ExitReason, FrameEvent
+from companion.course import GlobalTarget, Leg, Target, heading_error_rad
+from companion.failsafe import Reason
+from companion.outcomes import END_EVENTS, EventKind, LegEnd, LegResult, MissionEvent
+from control.types import ControlDecision, Course, Guard, VelocitySetpoint
+
+YAW_RATE_MAX_RAD_S = math.radians(30.0)  # ArduCopter's default ATC_RATE_Y_MAX is far above
+YAW_GAIN_PER_S = 1.5  # yaw rate per radian of heading error
+YAW_TOLERANCE_RAD = math.radians(3.0)
+LOOK_S = 2.4  # a look: a slow sidestep right, then back left, this long in all
+MIN_OPEN_M = 1.5  # a look that finds the way free for less than this is no way
+
+
+LOOP_ENDS = {
+    ExitReason.DURATION: LegEnd.TIMEOUT,
+    ExitReason.CAMERA_LOST: LegEnd.CAMERA_LOST,
+    ExitReason.SIGNAL: LegEnd.STOPPED,
+    ExitReason.LANDED: LegEnd.PILOT_TOOK_OVER,
+    ExitReason.CONDITION: LegEnd.STOPPED,
+}
+
+
+class _LegWatch:
+    """A listener on the leg's loop: how the leg stands, frame by frame, and its events."""
+
+    def __init__(self, nav: Navigator, leg: Leg | None, blocked_s: float) -> None:
+        self.nav, self.leg, self.blocked_s = nav, leg, blocked_s
+        self.end: LegEnd | None = None
+        self.passed = False
+        self.engaged = False
+        self._blocked_since: float | None = None
+        self._held = False
+
+    def on_frame(self, ev: FrameEvent) -> None:
+        g = ev.decision.guard
+        if ev.reason is Reason.ENGAGED and not self.engaged:
+            self.engaged = True
+            self.nav.emit(EventKind.ENGAGED, ev.reason.value)
+        held = g in (Guard.REMEASURING, Guard.BLOCKED_AHEAD) or (
+            g is Guard.BRAKING_AHEAD and ev.decision.setpoint.forward_m_s == 0.0
+        )
+        if held and not self._held:
+            self.nav.emit(EventKind.HELD, g.value)
+        self._held = held
+        if g is Guard.BLOCKED_AHEAD:
+            if self._blocked_since is None:
+                self._blocked_since = ev.capture_s
+        else:
+            self._blocked_since = None
+        if self._blocked_since is not None and ev.capture_s - self._blocked_since >= (
+            self.blocked_s
+        ):
+            self.end = self.end or LegEnd.BLOCKED
+
+    def ended(self) -> bool:
+        m = self.nav.m
+        if self.end is None and m.should_stop is not None and m.should_stop():
+            self.end = LegEnd.STOPPED
+        here = self.nav.ne_m()
+        if self.end is None and self.leg is not None and self.leg.arrived(here):
+            self.end = LegEnd.ARRIVED
+        if self.end is None and self.leg is not None and self.leg.along_to_go_m(here) <= 0.0:
+            self.passed = True  # level with the target, beside it: face it again from here
+            self.end = LegEnd.TIMEOUT
+        loop = m.loop
+        if self.end is None and loop is not None:
+            r = loop.assessment.reason
+            if self.engaged and r in (Reason.NOT_GUIDED, Reason.NOT_ARMED, Reason.PILOT_TOOK_OVER):
+                self.end = LegEnd.PILOT_TOOK_OVER
+            elif r is Reason.LINK_LOST:
+                self.end = LegEnd.LINK_LOST
+        return self.end is not None
+
+
+class _Look:
+    """The control stage during a look: the configured controller observes (its frontal
+    stage measures what is ahead by the parallax of the sidestep), while the command is a
+    slow sidestep right and then back left, never into a side closed beside the vehicle."""
+
+    def __init__(self, inner, speed_m_s: float, t0_s: float) -> None:
+        self.inner, self.speed_m_s, self.t0_s = inner, speed_m_s, t0_s
+        self.middle: list[float] = []
+
+    @property
+    def frontal(self):
+        return self.inner.frontal
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, rf, timestamp_s, height_m=None, course: Course | None = None):
+        d = self.inner.step(rf, timestamp_s, height_m)
+        if rf is not None:
+            self.middle.append(rf.middle.scaled)
+        right = self.speed_m_s if timestamp_s - self.t0_s < LOOK_S / 2 else -self.speed_m_s
+        if self.inner.cfg.frontal.enabled and self.inner.frontal.beside.side_closed(
+            1 if right > 0 else -1, self.inner.cfg.frontal.path_half_width_m
+        ):
+            right = 0.0
+        sp = replace(d.setpoint, forward_m_s=0.0, right_m_s=right, yaw_rate_rad_s=0.0)
+        return ControlDecision(sp, d.fuzzy, d.guard)
+
+    def open_m(self) -> float:
+        """How far the way ahead reads free (the frontal stage's nearest surface in the path;
+        without it, a proxy from the middle region's flow: lower is farther)."""
+        if self.inner.cfg.frontal.enabled:
+            return self.inner.frontal.ahead_m
+        mean = sum(self.middle) / len(self.middle) if self.middle else 10.0
+        return 10.0 - mean
+
+
+class Navigator:
+    """The verbs; ``m`` is the mission (link, camera, stream, clock, config)."""
+
+    def __init__(self, mission) -> None:
+        self.m = mission
+        self.home_ne_m: tuple[float, float] | None = None
+        self._deadline = math.inf
+        self.targets: list[Target] = []  # every fly_to's target, in order
+        self.legs: list[LegResult] = []  # and how each ended
+
+    # ------------------------------------------------------------------ helpers
+    def ne_m(self) -> tuple[float, float]:
+        p = self.m.link.state.position_ned_m
+        return (p[0], p[1])
+
+    def emit(self, kind: EventKind, detail: str = "") -> None:
+        ev = MissionEvent(kind, self.m.clock.now(), self.ne_m(), detail)
+        self.m.events.append(ev)
+        if self.m.on_event is not None:
+            self.m.on_event(ev)
+
+    def target(self, spec, radius_m: float) -> Target:
+        if isinstance(spec, Target):
+            return spec
+        if isinstance(spec, GlobalTarget):
+            fix = self.m.link.state.global_fix
+            if fix is None:
+                from companion.mission import MissionError
+
+                raise MissionError("fly_to a latitude/longitude: no GLOBAL_POSITION_INT yet")
+            return spec.local(fix[0], fix[1], fix[2])
+        north, east = spec
+        return Target(float(north), float(east), radius_m)
+
+    def _not_engaged(self) -> LegEnd | None:
+        st, link = self.m.link.state, self.m.link
+        if link.heartbeat_age_s() > self.m.cfg.companion.link.heartbeat_timeout_s:
+            return LegEnd.LINK_LOST
+        if not (st.armed and st.engaged_mode):
+            return LegEnd.PILOT_TOOK_OVER
+        if self.m.should_stop is not None and self.m.should_stop():
+            return LegEnd.STOPPED
+        return None
+
+    def _result(self, end, target, t0, turns=0) -> LegResult:
+        pos = self.ne_m()
+        to_go = math.hypot(target.north_m - pos[0], target.east_m - pos[1]) if target else None
+        if end in END_EVENTS:
+            self.emit(END_EVENTS[end], target.label if target else "")
+        return LegResult(end, target, pos, self.m.clock.now() - t0, to_go, turns)
+
+    # ------------------------------------------------------------------ turns and holds
+    def turn_to(self, heading_deg: float, timeout_s: float = 30.0) -> LegResult:
+        """Face ``heading_deg`` (0 north, 90 east), hovering in place."""
+        t0 = self.m.clock.now()
+        goal = math.radians(heading_deg)
+        stopped: list[LegEnd] = []
+
+        def error() -> float:
+            return heading_error_rad(goal, self.m.link.state.yaw_rad)
+
+        def steer() -> None:
+            end = self._not_engaged()
+            if end is not None:
+                stopped.append(end)
+                self.m.stream.set(None)
+                return
+            err = error()
+            rate = max(-YAW_RATE_MAX_RAD_S, min(YAW_RATE_MAX_RAD_S, YAW_GAIN_PER_S * err))
+            if abs(err) < YAW_TOLERANCE_RAD:
+                rate = 0.0
+            self.m.stream.set(VelocitySetpoint(0.0, 0.0, 0.0, rate, self.m.clock.now()))
+
+        self.m._wait(
+            f"turn to {heading_deg:g} deg",
+            lambda: bool(stopped) or abs(error()) < YAW_TOLERANCE_RAD,
+            timeout_s,
+            raise_on_timeout=False,
+            every=steer,
+        )
+        if stopped:
+            return self._result(stopped[0], None, t0)
+        self.m.stream.set(VelocitySetpoint.stop(self.m.clock.now()))  # hold that heading
+        if abs(error()) >= YAW_TOLERANCE_RAD:
+            return self._result(LegEnd.TIMEOUT, None, t0)
+        self.emit(EventKind.TURNED, f"{heading_deg:.0f} deg")
+        return LegResult(LegEnd.TURNED, None, self.ne_m(), self.m.clock.now() - t0)
+
+    def turn_by(self, degrees: float, timeout_s: float = 30.0) -> LegResult:
+        """Turn by ``degrees`` (+ clockwise, to the right) from the current heading."""
+        return self.turn_to(math.degrees(self.m.link.state.yaw_rad) + degrees, timeout_s)
+
+    def hold(self, seconds: float) -> LegResult:
+        """Hover in place (zero velocity) for ``seconds``."""
+        t0 = self.m.clock.now()
+        stopped: list[LegEnd] = []
+
+        def keep() -> None:
+            end = self._not_engaged()
+            if end is not None:
+                stopped.append(end)
+                self.m.stream.set(None)
+            else:
+                self.m.stream.set(VelocitySetpoint.stop(self.m.clock.now()))
+
+        self.m._wait("hold", lambda: bool(stopped), seconds, raise_on_timeout=False, every=keep)
+        if stopped:
+            return self._result(stopped[0], None, t0)
+        return LegResult(LegEnd.HELD, None, self.ne_m(), self.m.clock.now() - t0)
+
+    # ------------------------------------------------------------------ legs
+    def _fly(self, leg: Leg, seconds: float, blocked_s: float, controller=None) -> LegEnd | None:
+        """How the leg ended; None: it came level with the target without reaching it (a
+        sidestep took it aside), so the target is to be faced again from there."""
+        watch = _LegWatch(self, leg, blocked_s)
+        self.emit(EventKind.LEG_STARTED, leg.target.label)
+
+        def course(st) -> Course:
+            return leg.course((st.position_ned_m[0], st.position_ned_m[1]), st.yaw_rad)
+
+        reason = self.m.avoid(
+            seconds=max(0.0, seconds),
+            until=watch.ended,
+            listeners=(watch.on_frame,),
+            course=course,
+            controller=controller,
+        )
+        if watch.passed and self.m.clock.now() < self._deadline:
+            return None
+        return watch.end or LOOP_ENDS[reason]
+
+    def _look(self) -> float:
+        from control.controller import AvoidanceController, build_evaluator
+
+        cfg = self.m.cfg.control
+        look = _Look(
+            AvoidanceController(cfg, build_evaluator(cfg)),
+            cfg.frontal.remeasure_speed_m_s,
+            self.m.clock.now(),
+        )
+        self.m.avoid(seconds=LOOK_S, controller=look, until=lambda: self._not_engaged() is not None)
+        return look.open_m()
+
+    def scan(self) -> int:
+        """Look a quarter turn each way; +1 right, -1 left: the side read more open (the
+        vehicle is left facing it); 0: neither is (left facing where it started)."""
+        start_deg = math.degrees(self.m.link.state.yaw_rad)
+        reads = {}
+        for side in (-1, 1):
+            if not self.turn_to(start_deg + 90.0 * side).ok:
+                return 0
+            reads[side] = self._look()
+        best = 1 if reads[1] >= reads[-1] else -1
+        self.emit(EventKind.SCANNED, f"left {reads[-1]:.1f} m, right {reads[1]:.1f} m")
+        if reads[best] < MIN_OPEN_M:
+            self.turn_to(start_deg)
+            return 0
+        if best == -1:
+            self.turn_to(start_deg - 90.0)
+        return best
+
+    def fly_to(
+        self,
+        target,
+        radius_m: float = 1.0,
+        timeout_s: float = 120.0,
+        when_blocked: str = "hold",
+        face_target: bool = True,
+        blocked_s: float = 3.0,
+        detour_m: float = 4.0,
+        max_turns: int = 3,
+    ) -> LegResult:
+        """Fly to ``target`` ((north, east) local metres, a :class:`Target` or a
+        :class:`GlobalTarget`), arriving within ``radius_m``. ``face_target``: turn to its
+        bearing first (else fly the current heading, the target still ending the leg)."""
+        if when_blocked not in ("hold", "turn"):
+            raise ValueError(f"when_blocked must be 'hold' or 'turn'; got {when_blocked!r}")
+        tgt = self.target(target, radius_m)
+        self.targets.append(tgt)
+        result = self._fly_to(
+            tgt, timeout_s, when_blocked, face_target, blocked_s, detour_m, max_turns
+        )
+        self.legs.append(result)
+        return result
+
+    def _fly_to(
+        self, tgt, timeout_s, when_blocked, face_target, blocked_s, detour_m, max_turns
+    ) -> LegResult:
+        t0 = self.m.clock.now()
+        deadline = self._deadline = t0 + timeout_s
+        turns = 0
+        while True:
+            end = self._not_engaged()
+            if end is not None:
+                return self._result(end, tgt, t0, turns)
+            here = self.ne_m()
+            if math.hypot(tgt.north_m - here[0], tgt.east_m - here[1]) <= tgt.radius_m:
+                return self._result(LegEnd.ARRIVED, tgt, t0, turns)
+            bearing = math.atan2(tgt.east_m - here[1], tgt.north_m - here[0])
+            if face_target:
+                turned = self.turn_to(
+                    math.degrees(bearing), max(1.0, deadline - self.m.clock.now())
+                )
+                if not turned.ok:
+                    return self._result(turned.end, tgt, t0, turns)
+                leg = Leg(here, tgt)
+            else:
+                leg = Leg(here, tgt, self.m.link.state.yaw_rad)
+            end = self._fly(leg, deadline - self.m.clock.now(), blocked_s)
+            if end is None:
+                face_target = True  # level with the target, beside it: face it from here
+                continue
+            if end is not LegEnd.BLOCKED or when_blocked == "hold" or turns >= max_turns:
+                return self._result(end, tgt, t0, turns)
+            turns += 1
+            if self.scan() == 0:
+                return self._result(LegEnd.BLOCKED, tgt, t0, turns)
+            here, yaw = self.ne_m(), self.m.link.state.yaw_rad
+            aside = Target(
+                here[0] + detour_m * math.cos(yaw), here[1] + detour_m * math.sin(yaw), 0.5
+            )
+            end = self._fly(Leg(here, aside), deadline - self.m.clock.now(), blocked_s)
+            if end not in (None, LegEnd.ARRIVED, LegEnd.BLOCKED):
+                return self._result(end, tgt, t0, turns)
+
+    def fly_route(self, targets, **kwargs) -> list[LegResult]:
+        """``fly_to`` each target in turn; stops at the first leg that does not arrive."""
+        results = []
+        for t in targets:
+            results.append(self.fly_to(t, **kwargs))
+            if not results[-1].ok:
+                break
+        return results
+
+    def return_home(self, **kwargs) -> LegResult:
+        """``fly_to`` where the mission armed (the local origin if it never did here)."""
+        home = self.home_ne_m or (0.0, 0.0)
+        return self.fly_to(Target(home[0], home[1], kwargs.pop("radius_m", 1.0), "home"), **kwargs)
+
+
+Callback = Callable[[MissionEvent], None]

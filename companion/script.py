@@ -1,0 +1,87 @@
+"""Mission scripts: a Python file with ``run(m)`` (and optionally ``WORLD``, the built-in
+world it is written for), which flies the same on a board and in the SITL.
+
+    # missions/corner_turn.py
+    WORLD = "corner"
+
+    def run(m):
+        m.fly_to((15.5, 0.0))
+        m.turn_to(90)
+        return m.fly_to((15.5, 13.0))
+
+On a board, ``python3 missions/corner_turn.py --connect ... --camera ...`` (its ``__main__``
+calls :func:`fly_script`): connect, wait for a position estimate, GUIDED (ArduPilot) or
+OFFBOARD (PX4), arm, take off, ``run(m)``, land. ``beesight sim --mission FILE`` runs the same
+``run(m)`` in the lockstep SITL after the same preamble.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from vision.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class MissionScript:
+    path: Path
+    run: Callable
+    world: str | None
+    takeoff_m: float | None
+
+
+def load_script(path: str | Path) -> MissionScript:
+    """The script at ``path``; a ConfigError naming it when it cannot be loaded or has no
+    ``run(m)``."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("no such mission script", source=str(p))
+    spec = importlib.util.spec_from_file_location(f"beesight_mission_{p.stem}", p)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # a script's own error, shown with its file
+        raise ConfigError(f"cannot load: {type(exc).__name__}: {exc}", source=str(p)) from exc
+    run = getattr(module, "run", None)
+    if not callable(run):
+        raise ConfigError("defines no run(m) function", source=str(p), key="run")
+    return MissionScript(p, run, getattr(module, "WORLD", None), getattr(module, "TAKEOFF_M", None))
+
+
+def example_missions() -> list[Path]:
+    """The checkout's example mission scripts (``missions/*.py`` that name a ``WORLD``)."""
+    folder = Path(__file__).resolve().parent.parent / "missions"
+    return sorted(p for p in folder.glob("*.py") if "\nWORLD = " in p.read_text())
+
+
+def fly_script(run: Callable, description: str = "") -> int:
+    """A script's ``__main__`` on a board: the preamble, ``run(m)``, land."""
+    from companion.mission import Mission
+
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--connect", default="udpout:127.0.0.1:14550")
+    p.add_argument("--camera", default="http://127.0.0.1:8080/stream.mjpg")
+    p.add_argument("--height", type=float, default=1.5, help="take-off height, m")
+    p.add_argument("--config", help="TOML overriding the defaults")
+    p.add_argument("--log-dir")
+    args = p.parse_args()
+    with Mission(
+        args.connect,
+        camera=args.camera,
+        config=args.config,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+        on_event=lambda ev: print(f"{ev.time_s:10.2f} {ev.kind.value} {ev.detail}"),
+    ) as m:
+        m.wait_ready()
+        m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
+        m.arm()
+        m.takeoff(args.height)
+        result = run(m)
+        print(f"mission: {result}")
+        if not m.stopped_by_signal:
+            m.land()
+    return 0
