@@ -317,6 +317,11 @@ class FrontalStage:
             sel &= down < np.float32(height_m - cfg.ground_margin_m)
         return (x * z)[sel], z[sel]
 
+    @property
+    def point_count(self) -> int:
+        """Surface points remembered (the per-frame cost grows with them)."""
+        return int(self._z.size)
+
     # ------------------------------------------------------------------ the command
     @property
     def coming(self) -> bool:

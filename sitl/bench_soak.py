@@ -8,6 +8,7 @@ the frontal stage, the turns and the legs, not a vehicle hovering where it canno
 from __future__ import annotations
 
 import dataclasses
+import math
 import statistics
 from pathlib import Path
 
@@ -47,20 +48,28 @@ def run(
     flight = LockstepFlight(cfg, world, duration_s=60.0 * minutes, script=script)
     flight.keep_frames = 100  # bounded records: growth would then be a leak
     samples: list[dict] = []
-    state = {"next": 0.0}
+    minute: list[float] = []  # this simulated minute's per-frame times (vision + control)
+    points: list[int] = []
+    next_s = [60.0]
 
     def sample(t_s: float) -> None:
-        if t_s + 1e-9 < state["next"]:
+        loop = flight.mission.loop
+        if loop is not None and loop.process_ms:
+            minute.append(loop.process_ms[-1])
+            points.append(loop.controller.frontal.point_count)
+        if t_s + 1e-9 < next_s[0]:
             return
-        state["next"] += 60.0
-        window = flight.frame_ms[-600:]  # the last simulated minute
+        next_s[0] += 60.0
         samples.append(
             {
                 "t_min": round(t_s / 60.0, 2),
                 "rss_mb": round(rss_mb(), 1),
-                "frame_ms_median": round(statistics.median(window), 3) if window else None,
+                "frame_ms_median": round(statistics.median(minute), 3) if minute else None,
+                "points": max(points, default=0),
             }
         )
+        minute.clear()
+        points.clear()
 
     flight.on_frame = sample
     result = flight.run()
@@ -68,14 +77,23 @@ def run(
     print(
         f"beesight bench soak: {world_name} ({what}), {minutes:g} simulated minutes, "
         f"ended: {result.metrics.exit_reason} at {result.metrics.flight_time_s / 60:.1f} min; "
-        f"collided: {result.metrics.collided}; path {result.metrics.path_length_m:.0f} m"
+        f"collided: {result.metrics.collided}"
     )
     if result.mission is not None:
-        ends = [leg.end.value for leg in result.mission.legs]
-        print(f"legs: {len(ends)}, {ends.count('arrived')} arrived; last: {ends[-1:]}")
-    print(f"{'t (min)':>8}{'RSS MB':>9}{'frame ms':>10}")
+        legs = result.mission.legs
+        ends = [leg.end.value for leg in legs]
+        pairs = zip(legs, legs[1:], strict=False)
+        flown = sum(math.dist(a.position_ne_m, b.position_ne_m) for a, b in pairs)
+        print(
+            f"legs: {len(ends)}, {ends.count('arrived')} arrived, {flown:.0f} m between their "
+            f"ends; last: {ends[-1:]}"
+        )
+    print(f"{'t (min)':>8}{'RSS MB':>9}{'frame ms':>10}{'points':>8}")
     for s in samples:
-        print(f"{s['t_min']:>8}{s['rss_mb']:>9}{s['frame_ms_median'] or float('nan'):>10.3f}")
+        print(
+            f"{s['t_min']:>8}{s['rss_mb']:>9}{s['frame_ms_median'] or float('nan'):>10.3f}"
+            f"{s['points']:>8}"
+        )
     if len(samples) > 2:
         growth = samples[-1]["rss_mb"] - samples[1]["rss_mb"]
         print(
