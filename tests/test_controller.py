@@ -284,7 +284,7 @@ def test_frontal_brake_can_be_switched_off():
 
 
 def test_an_evasion_never_picks_a_blind_side_but_takes_the_other():
-    from control.frontal import DepthProfile
+    from control.depth_profile import DepthProfile
 
     cfg = FRONTAL_ON
     # a post 2 m ahead, slightly right: the nearest clear way is to the left

@@ -1,0 +1,94 @@
+"""The frontal stage's depth profile: per lateral offset ahead of the vehicle, the nearest
+surface on which enough remembered points agree, and the questions the stage asks of it (the
+nearest surface in a swept band, the nearest clear way, whether a side is closed)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from control.config import FrontalConfig
+
+BIN_M = 0.15  # lateral resolution of the depth profile
+SPAN_M = 4.0  # the profile covers +-SPAN_M
+CONFIRM_POINTS = 6  # points of a bin that must agree on a depth for a surface to be there
+CONFIRM_SPREAD = 0.2  # ... within this fraction of it
+SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
+
+
+class DepthProfile:
+    """Nearest surface ahead per lateral offset (bins of ``BIN_M`` over +-``SPAN_M``)."""
+
+    def __init__(self, nearest_m: np.ndarray) -> None:
+        self.nearest_m = nearest_m
+        self.offsets_m = (np.arange(nearest_m.size) + 0.5) * BIN_M - SPAN_M
+
+    @classmethod
+    def of(cls, right_m: np.ndarray, forward_m: np.ndarray) -> DepthProfile:
+        """Per bin, the nearest depth at which ``CONFIRM_POINTS`` points agree (within
+        ``CONFIRM_SPREAD`` of it): a surface seen over frames piles up, a mis-track does not."""
+        n_bins = int(round(2 * SPAN_M / BIN_M))
+        nearest = np.full(n_bins, np.inf)
+        b = np.floor((right_m + SPAN_M) / BIN_M).astype(np.intp)
+        keep = (b >= 0) & (b < n_bins) & (forward_m > -0.5)
+        if int(keep.sum()) >= CONFIRM_POINTS:
+            b, z = b[keep], np.maximum(forward_m[keep].astype(np.float64), 0.0)
+            key = np.sort(b * 1000.0 + z)  # by bin, then depth (depths are under 1000 m)
+            bins, z = (key // 1000.0).astype(np.intp), key % 1000.0
+            # the points from each one to CONFIRM_SPREAD (and 0.1 m) deeper, within its bin
+            upto = np.searchsorted(key, key + z * CONFIRM_SPREAD + 0.1, "right")
+            confirmed = (upto - np.arange(key.size) >= CONFIRM_POINTS) & (bins[upto - 1] == bins)
+            np.minimum.at(nearest, bins[confirmed], z[confirmed])
+        return cls(nearest)
+
+    def band(self, lo_m: float, hi_m: float) -> float:
+        """Nearest surface over lateral offsets [lo, hi]."""
+        sel = (self.offsets_m >= lo_m) & (self.offsets_m <= hi_m)  # bins centred inside
+        return float(self.nearest_m[sel].min()) if sel.any() else math.inf
+
+    def path(self, shift_m: float, half_width_m: float) -> float:
+        """Nearest surface in the band swept at ``shift_m``."""
+        return self.band(shift_m - half_width_m, shift_m + half_width_m)
+
+    def gap(
+        self,
+        cfg: FrontalConfig,
+        prefer: int,
+        beside: DepthProfile,
+        closed: frozenset[int] = frozenset(),
+    ) -> float | None:
+        """The smallest lateral shift whose swept band is clear beyond the evade distance and
+        whose way there passes nothing nearer than ``SIDE_SAFE_M``; ties go to ``prefer``
+        (+1 right, -1 left); never toward a side in ``closed`` (one the camera cannot see).
+        None: no such shift within ``max_shift_m``."""
+        hw = cfg.path_half_width_m
+        steps = int(round(cfg.max_shift_m / BIN_M))
+        for i in range(steps + 1):
+            for sign in (prefer, -prefer) if i else (1,):
+                if i and sign in closed:
+                    continue
+                s = sign * i * BIN_M
+                if self.path(s, hw) <= cfg.evade_distance_m:
+                    continue
+                lo, hi = (min(0.0, s) - hw, max(0.0, s) + hw)
+                if beside.band(lo, hi) > SIDE_SAFE_M:
+                    return s
+        return None
+
+    def away_from_nearest(self, half_width_m: float) -> int:
+        """-1 (left) or +1 (right): away from the side where the nearest surface within
+        +-``half_width_m`` lies (a surface's lateral side survives a misread depth); 0: none."""
+        sel = np.abs(self.offsets_m) <= half_width_m
+        near = self.nearest_m[sel]
+        if not np.isfinite(near).any():
+            return 0
+        close = near <= near.min() + 0.5
+        centre = float(self.offsets_m[sel][close].mean())
+        return -1 if centre > 0 else 1
+
+    def side_closed(self, direction: int, half_width_m: float) -> bool:
+        """Something within ``SIDE_SAFE_M`` just beyond the swept band on that side."""
+        if direction > 0:
+            return self.band(half_width_m, half_width_m + 0.4) < SIDE_SAFE_M
+        return self.band(-half_width_m - 0.4, -half_width_m) < SIDE_SAFE_M
