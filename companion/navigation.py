@@ -47,10 +47,10 @@ LOOP_ENDS = {
 class _LegWatch:
     """A listener on the leg's loop: how the leg stands, frame by frame, and its events."""
 
-    def __init__(self, nav: Navigator, leg: Leg | None, blocked_s: float) -> None:
+    def __init__(self, nav: Navigator, leg: Leg, blocked_s: float) -> None:
         self.nav, self.leg, self.blocked_s = nav, leg, blocked_s
         self.end: LegEnd | None = None
-        self.passed = False
+        self.passed = False  # level with the target, beside it: to face it again from here
         self.engaged = False
         self._blocked_since: float | None = None
         self._held = False
@@ -81,11 +81,10 @@ class _LegWatch:
         if self.end is None and m.should_stop is not None and m.should_stop():
             self.end = LegEnd.STOPPED
         here = self.nav.ne_m()
-        if self.end is None and self.leg is not None and self.leg.arrived(here):
+        if self.end is None and self.leg.arrived(here):
             self.end = LegEnd.ARRIVED
-        if self.end is None and self.leg is not None and self.leg.along_to_go_m(here) <= 0.0:
-            self.passed = True  # level with the target, beside it: face it again from here
-            self.end = LegEnd.TIMEOUT
+        if self.end is None and self.leg.along_to_go_m(here) <= 0.0:
+            self.passed = True
         loop = m.loop
         if self.end is None and loop is not None:
             r = loop.assessment.reason
@@ -93,7 +92,7 @@ class _LegWatch:
                 self.end = LegEnd.PILOT_TOOK_OVER
             elif r is Reason.LINK_LOST:
                 self.end = LegEnd.LINK_LOST
-        return self.end is not None
+        return self.end is not None or self.passed
 
 
 class _Look:
@@ -185,36 +184,52 @@ class Navigator:
         return LegResult(end, target, pos, self.m.clock.now() - t0, to_go, turns)
 
     # ------------------------------------------------------------------ turns and holds
-    def turn_to(self, heading_deg: float, timeout_s: float = 30.0) -> LegResult:
-        """Face ``heading_deg`` (0 north, 90 east), hovering in place."""
-        t0 = self.m.clock.now()
-        goal = math.radians(heading_deg)
+    def _hover(
+        self,
+        what: str,
+        yaw_rate_rad_s: Callable[[], float],
+        done: Callable[[], bool],
+        timeout_s: float,
+    ) -> LegEnd | None:
+        """Hover in place, turning at ``yaw_rate_rad_s()``, until ``done()`` or the timeout;
+        the end when the pilot took over (or the link or the harness ended it) meanwhile,
+        with the stream silenced at once; else None."""
         stopped: list[LegEnd] = []
 
-        def error() -> float:
-            return heading_error_rad(goal, self.m.link.state.yaw_rad)
-
-        def steer() -> None:
+        def command() -> None:
             end = self._not_engaged()
             if end is not None:
                 stopped.append(end)
                 self.m.stream.set(None)
-                return
-            err = error()
-            rate = max(-YAW_RATE_MAX_RAD_S, min(YAW_RATE_MAX_RAD_S, YAW_GAIN_PER_S * err))
-            if abs(err) < YAW_TOLERANCE_RAD:
-                rate = 0.0
-            self.m.stream.set(VelocitySetpoint(0.0, 0.0, 0.0, rate, self.m.clock.now()))
+            else:
+                rate = yaw_rate_rad_s()
+                self.m.stream.set(VelocitySetpoint(0.0, 0.0, 0.0, rate, self.m.clock.now()))
 
         self.m._wait(
-            f"turn to {heading_deg:g} deg",
-            lambda: bool(stopped) or abs(error()) < YAW_TOLERANCE_RAD,
-            timeout_s,
-            raise_on_timeout=False,
-            every=steer,
+            what, lambda: bool(stopped) or done(), timeout_s, raise_on_timeout=False, every=command
         )
-        if stopped:
-            return self._result(stopped[0], None, t0)
+        return stopped[0] if stopped else None
+
+    def turn_to(self, heading_deg: float, timeout_s: float = 30.0) -> LegResult:
+        """Face ``heading_deg`` (0 north, 90 east), hovering in place."""
+        t0 = self.m.clock.now()
+        goal = math.radians(heading_deg)
+
+        def error() -> float:
+            return heading_error_rad(goal, self.m.link.state.yaw_rad)
+
+        def rate() -> float:
+            err = error()
+            if abs(err) < YAW_TOLERANCE_RAD:
+                return 0.0
+            return max(-YAW_RATE_MAX_RAD_S, min(YAW_RATE_MAX_RAD_S, YAW_GAIN_PER_S * err))
+
+        def facing() -> bool:
+            return abs(error()) < YAW_TOLERANCE_RAD
+
+        stopped = self._hover(f"turn to {heading_deg:g} deg", rate, facing, timeout_s)
+        if stopped is not None:
+            return self._result(stopped, None, t0)
         self.m.stream.set(VelocitySetpoint.stop(self.m.clock.now()))  # hold that heading
         if abs(error()) >= YAW_TOLERANCE_RAD:
             return self._result(LegEnd.TIMEOUT, None, t0)
@@ -228,19 +243,9 @@ class Navigator:
     def hold(self, seconds: float) -> LegResult:
         """Hover in place (zero velocity) for ``seconds``."""
         t0 = self.m.clock.now()
-        stopped: list[LegEnd] = []
-
-        def keep() -> None:
-            end = self._not_engaged()
-            if end is not None:
-                stopped.append(end)
-                self.m.stream.set(None)
-            else:
-                self.m.stream.set(VelocitySetpoint.stop(self.m.clock.now()))
-
-        self.m._wait("hold", lambda: bool(stopped), seconds, raise_on_timeout=False, every=keep)
-        if stopped:
-            return self._result(stopped[0], None, t0)
+        stopped = self._hover("hold", lambda: 0.0, lambda: False, seconds)
+        if stopped is not None:
+            return self._result(stopped, None, t0)
         return LegResult(LegEnd.HELD, None, self.ne_m(), self.m.clock.now() - t0)
 
     # ------------------------------------------------------------------ legs
@@ -260,8 +265,8 @@ class Navigator:
             course=course,
             controller=controller,
         )
-        if watch.passed and self.m.clock.now() < self._deadline:
-            return None
+        if watch.end is None and watch.passed:
+            return None if self.m.clock.now() < self._deadline else LegEnd.TIMEOUT
         return watch.end or LOOP_ENDS[reason]
 
     def _look(self) -> float:

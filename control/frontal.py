@@ -103,10 +103,7 @@ class FrontalStage:
         self.reset()
 
     def reset(self) -> None:
-        self._x = np.empty(0, np.float32)
-        self._z = np.empty(0, np.float32)
-        self._t = np.empty(0, np.float64)
-        self._seen_at_m = np.empty(0, np.float64)
+        self._clear_points()
         self._travel_m = 0.0
         self._last_s: float | None = None
         self.phase = Phase.CLEAR
@@ -208,11 +205,14 @@ class FrontalStage:
         self.beside = DepthProfile.of(self._x, self._z)
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
 
+    def _clear_points(self) -> None:
+        self._x = np.empty(0, np.float32)
+        self._z = np.empty(0, np.float32)
+        self._t = np.empty(0, np.float64)
+        self._seen_at_m = np.empty(0, np.float64)
+
     def _forget(self) -> None:
-        keep = self._z < -1e9
-        self._x, self._z, self._t, self._seen_at_m = (
-            a[keep] for a in (self._x, self._z, self._t, self._seen_at_m)
-        )
+        self._clear_points()
         self._moved_s = -math.inf
         self.phase, self._tried, self._side, self._offset_m = Phase.CLEAR, set(), 0, 0.0
         self._careful_until_m = self._travel_m + CAREFUL_M  # nothing known ahead: creep
@@ -323,7 +323,7 @@ class FrontalStage:
             if shift is not None:  # the path itself reads clear: only looming remains
                 self.phase = Phase.BRAKING
                 return forward, self._keep_off_sides(right_m_s), self._braking(guard)
-            if shift is None and coming:
+            if coming:
                 return self._escape(prefer)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
@@ -334,15 +334,16 @@ class FrontalStage:
         if not threat and course is not None:
             # something farther ahead than the evade distance: a mission's pull-back goes on
             right_m_s = self._return(right_m_s, guard, course)
-            self.phase = Phase.BRAKING if braking else self.phase
+            if braking:
+                self.phase = Phase.BRAKING
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
 
     def _escape(self, prefer: int) -> tuple[float, float, Guard]:
         """Something coming at the vehicle and no clear way known: step aside at the evade
-        speed toward a side not closed beside it (away from where the nearest of it lies,
-        else ``prefer``, first; held or blocked
-        alike: being hit is the surer harm than a side unseen); with both closed, back away
-        along the way it came (flown a moment ago, so free), at most ``retreat_max_m``."""
+        speed toward a side not closed beside it (first away from where the nearest of it
+        lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
+        harm); with both closed, back away along the way it came (flown a moment ago, so
+        free), at most ``retreat_max_m``."""
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
