@@ -21,25 +21,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.camera import Camera
-from companion.clock import Clock, MonotonicClock
-from companion.config import BeesightConfig
-from companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
-from companion.flight_log import (
+from beesight.companion.camera import Camera
+from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.config import BeesightConfig
+from beesight.companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
+from beesight.companion.flight_log import (
     TIMING_COLUMNS,
     FrameLog,
     decision_columns,
     flow_columns,
     rss_mb,
 )
-from companion.link import Autopilot, AutopilotState, MavlinkLink
-from companion.stream import SetpointStream
-from control.controller import AvoidanceController, build_evaluator
-from control.types import ControlDecision, Course, VelocitySetpoint
-from vision.errors import BeesightError
-from vision.pipeline import VisionPipeline
-from vision.translation import CameraVelocity
-from vision.types import BodyRates, Frame, RegionFlow
+from beesight.companion.link import Autopilot, AutopilotState, MavlinkLink
+from beesight.companion.stream import SetpointStream
+from beesight.config.errors import BeesightError
+from beesight.control.controller import AvoidanceController, build_evaluator
+from beesight.control.types import ControlDecision, Course, VelocitySetpoint
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.translation import CameraVelocity
+from beesight.vision.types import BodyRates, Frame, RegionFlow
 
 BURST_FRACTION = 0.5
 """Frames closer together than this share of the camera's frame period come in a burst."""

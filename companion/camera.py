@@ -24,9 +24,9 @@ from typing import Protocol
 
 import cv2
 
-from companion.clock import Clock, MonotonicClock
-from vision.errors import BeesightError
-from vision.types import Frame
+from beesight.companion.clock import Clock, MonotonicClock
+from beesight.config.errors import BeesightError
+from beesight.vision.types import Frame
 
 log = logging.getLogger("beesight.camera")
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from control.types import Course
+from beesight.control.types import Course
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS-84 equatorial radius
 

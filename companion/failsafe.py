@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from companion.settings import FailsafeConfig
+from beesight.companion.settings import FailsafeConfig
 
 DEGRADED_STOPS_S = 0.35  # zero velocity this long once heartbeats are late (3 at 10 Hz)
 

@@ -29,21 +29,21 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from companion.clock import Clock, MonotonicClock
-from companion.mavlink import mavlink
-from companion.settings import LinkConfig
-from companion.signing import (
+from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.mavlink import mavlink
+from beesight.companion.settings import LinkConfig
+from beesight.companion.signing import (
     PERSIST_AHEAD_S,
     PERSIST_EVERY_S,
     SigningClock,
     enable_signing,
     load_key,
 )
-from companion.tlog import TlogWriter
-from companion.transport import Transport, open_transport
-from control.types import VelocitySetpoint
-from vision.errors import BeesightError
-from vision.types import BodyRates
+from beesight.companion.tlog import TlogWriter
+from beesight.companion.transport import Transport, open_transport
+from beesight.config.errors import BeesightError
+from beesight.control.types import VelocitySetpoint
+from beesight.vision.types import BodyRates
 
 log = logging.getLogger("beesight.link")
 

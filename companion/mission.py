@@ -1,6 +1,6 @@
 """A small mission-scripting API around the companion process.
 
-    from companion.mission import Mission
+    from beesight.companion.mission import Mission
 
     with Mission("udpout:127.0.0.1:14550", camera="http://127.0.0.1:8080/stream.mjpg") as m:
         m.wait_ready()
@@ -26,17 +26,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
-from companion.camera import Camera, DeviceRequest, open_camera
-from companion.clock import Clock, MonotonicClock
-from companion.config import BeesightConfig, load_config
-from companion.link import Autopilot, LinkError, MavlinkLink
-from companion.mavlink import mavlink
-from companion.navigation import Callback, Navigator
-from companion.outcomes import LegResult, MissionEvent
-from companion.stream import SetpointStream
-from control.types import VelocitySetpoint
-from vision.errors import BeesightError
+from beesight.companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
+from beesight.companion.camera import Camera, DeviceRequest, open_camera
+from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.config import BeesightConfig, load_config
+from beesight.companion.link import Autopilot, LinkError, MavlinkLink
+from beesight.companion.mavlink import mavlink
+from beesight.companion.navigation import Callback, Navigator
+from beesight.companion.outcomes import LegResult, MissionEvent
+from beesight.companion.stream import SetpointStream
+from beesight.config.errors import BeesightError
+from beesight.control.types import VelocitySetpoint
 
 log = logging.getLogger("beesight.mission")
 

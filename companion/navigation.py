@@ -22,11 +22,11 @@ import math
 from collections.abc import Callable
 from dataclasses import replace
 
-from companion.avoidance import ExitReason, FrameEvent
-from companion.course import GlobalTarget, Leg, Target, heading_error_rad
-from companion.failsafe import Reason
-from companion.outcomes import END_EVENTS, EventKind, LegEnd, LegResult, MissionEvent
-from control.types import ControlDecision, Course, Guard, VelocitySetpoint
+from beesight.companion.avoidance import ExitReason, FrameEvent
+from beesight.companion.course import GlobalTarget, Leg, Target, heading_error_rad
+from beesight.companion.failsafe import Reason
+from beesight.companion.outcomes import END_EVENTS, EventKind, LegEnd, LegResult, MissionEvent
+from beesight.control.types import ControlDecision, Course, Guard, VelocitySetpoint
 
 YAW_RATE_MAX_RAD_S = math.radians(30.0)  # ArduCopter's default ATC_RATE_Y_MAX is far above
 YAW_GAIN_PER_S = 1.5  # yaw rate per radian of heading error
@@ -159,7 +159,7 @@ class Navigator:
         if isinstance(spec, GlobalTarget):
             fix = self.m.link.state.global_fix
             if fix is None:
-                from companion.mission import MissionError
+                from beesight.companion.mission import MissionError
 
                 raise MissionError("fly_to a latitude/longitude: no GLOBAL_POSITION_INT yet")
             return spec.local(fix[0], fix[1], fix[2])
@@ -270,7 +270,7 @@ class Navigator:
         return watch.end or LOOP_ENDS[reason]
 
     def _look(self) -> float:
-        from control.controller import AvoidanceController, build_evaluator
+        from beesight.control.controller import AvoidanceController, build_evaluator
 
         cfg = self.m.cfg.control
         look = _Look(

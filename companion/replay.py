@@ -6,11 +6,11 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from companion.camera import read_video
-from companion.config import BeesightConfig
-from companion.flight_log import FLOW_COLUMNS, flow_columns
-from control.controller import AvoidanceController, build_evaluator
-from vision.pipeline import VisionPipeline
+from beesight.companion.camera import read_video
+from beesight.companion.config import BeesightConfig
+from beesight.companion.flight_log import FLOW_COLUMNS, flow_columns
+from beesight.control.controller import AvoidanceController, build_evaluator
+from beesight.vision.pipeline import VisionPipeline
 
 COLUMNS = ("frame", "time_s", *FLOW_COLUMNS, "guard", "forward_m_s", "right_m_s")
 

@@ -1,7 +1,7 @@
 """Mission scripts: a Python file with ``run(m)`` (and optionally ``WORLD``, the built-in
 world it is written for), which flies the same on a board and in the SITL.
 
-    # missions/corner_turn.py
+    # corner_turn.py (built in: config/missions/corner_turn.py)
     WORLD = "corner"
 
     def run(m):
@@ -9,10 +9,11 @@ world it is written for), which flies the same on a board and in the SITL.
         m.turn_to(90)
         return m.fly_to((15.5, 13.0))
 
-On a board, ``python3 missions/corner_turn.py --connect ... --camera ...`` (its ``__main__``
+On a board, ``python3 corner_turn.py --connect ... --camera ...`` (its ``__main__``
 calls :func:`fly_script`): connect, wait for a position estimate, GUIDED (ArduPilot) or
-OFFBOARD (PX4), arm, take off, ``run(m)``, land. ``beesight sim --mission FILE`` runs the same
-``run(m)`` in the lockstep SITL after the same preamble.
+OFFBOARD (PX4), arm, take off, ``run(m)``, land. ``beesight sim --mission FILE`` (or a
+built-in's name, ``--mission corner_turn``) runs the same ``run(m)`` in the lockstep SITL after
+the same preamble.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
+from beesight.config.schema import CONFIG_DIR
 
 
 @dataclass(frozen=True)
@@ -35,11 +37,14 @@ class MissionScript:
 
 
 def load_script(path: str | Path) -> MissionScript:
-    """The script at ``path``; a ConfigError naming it when it cannot be loaded or has no
-    ``run(m)``."""
+    """The script at ``path`` (or the built-in mission of that name); a ConfigError naming it
+    when it cannot be loaded or has no ``run(m)``."""
     p = Path(path)
+    if not p.is_file() and (MISSIONS_DIR / f"{path}.py").is_file():
+        p = MISSIONS_DIR / f"{path}.py"
     if not p.is_file():
-        raise ConfigError("no such mission script", source=str(p))
+        names = ", ".join(m.stem for m in example_missions())
+        raise ConfigError(f"no such mission script (built in: {names})", source=str(p))
     spec = importlib.util.spec_from_file_location(f"beesight_mission_{p.stem}", p)
     module = importlib.util.module_from_spec(spec)
     try:
@@ -52,15 +57,18 @@ def load_script(path: str | Path) -> MissionScript:
     return MissionScript(p, run, getattr(module, "WORLD", None), getattr(module, "TAKEOFF_M", None))
 
 
+MISSIONS_DIR = CONFIG_DIR / "missions"
+"""The built-in mission scripts (package data of ``beesight.config``)."""
+
+
 def example_missions() -> list[Path]:
-    """The checkout's example mission scripts (``missions/*.py`` that name a ``WORLD``)."""
-    folder = Path(__file__).resolve().parent.parent / "missions"
-    return sorted(p for p in folder.glob("*.py") if "\nWORLD = " in p.read_text())
+    """The built-in example mission scripts (``config/missions/*.py`` that name a ``WORLD``)."""
+    return sorted(p for p in MISSIONS_DIR.glob("*.py") if "\nWORLD = " in p.read_text())
 
 
 def fly_script(run: Callable, description: str = "") -> int:
     """A script's ``__main__`` on a board: the preamble, ``run(m)``, land."""
-    from companion.mission import Mission
+    from beesight.companion.mission import Mission
 
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--connect", default="udpout:127.0.0.1:14550")

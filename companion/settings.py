@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from vision.schema import Section, setting
+from beesight.config.schema import Section, setting
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import re
 import time
 from pathlib import Path
 
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
 
 SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01T00:00:00Z; MAVLink timestamps count 10 us from it
 

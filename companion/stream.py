@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import threading
 
-from companion.clock import Clock, Timer
-from companion.link import Autopilot, MavlinkLink
-from control.types import VelocitySetpoint
+from beesight.companion.clock import Clock, Timer
+from beesight.companion.link import Autopilot, MavlinkLink
+from beesight.control.types import VelocitySetpoint
 
 COMMAND_TTL_PERIODS = 1.5
 

@@ -17,7 +17,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
-from companion.mavlink import mavutil
+from beesight.companion.mavlink import mavutil
 
 
 class Transport(Protocol):

@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from control.model import FuzzyModel, Variable
-from control.outputs import resolve_outputs
-from control.types import FuzzyOutput
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
+from beesight.control.model import FuzzyModel, Variable
+from beesight.control.outputs import resolve_outputs
+from beesight.control.types import FuzzyOutput
 
 _OUTPUT_OVERSAMPLING = 8
 _CHUNK_NODES = 1024  # bounds the temporary arrays (memory on small boards)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from vision.errors import ConfigError
-from vision.schema import Section, setting
+from beesight.config.errors import ConfigError
+from beesight.config.schema import Section, setting
 
 
 @dataclass(frozen=True)

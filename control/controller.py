@@ -11,12 +11,12 @@ from typing import Protocol
 
 import numpy as np
 
-from control.compiled import CompiledModel
-from control.config import ControlConfig
-from control.features import feature_vector
-from control.frontal import FrontalStage
-from control.model import FuzzyModel, load_model, model_path
-from control.shaping import (
+from beesight.control.compiled import CompiledModel
+from beesight.control.config import ControlConfig
+from beesight.control.features import feature_vector
+from beesight.control.frontal import FrontalStage
+from beesight.control.model import FuzzyModel, load_model, model_path
+from beesight.control.shaping import (
     altitude_down_m_s,
     apply_guard,
     clamp,
@@ -25,8 +25,8 @@ from control.shaping import (
     lowpass,
     slew,
 )
-from control.types import ControlDecision, Course, FuzzyOutput, Guard, VelocitySetpoint
-from vision.types import RegionFlow
+from beesight.control.types import ControlDecision, Course, FuzzyOutput, Guard, VelocitySetpoint
+from beesight.vision.types import RegionFlow
 
 log = logging.getLogger("beesight.control")
 
@@ -107,7 +107,9 @@ def build_evaluator(
         return _compiled(cfg, cache_dir)
     model = model if model is not None else load_model(cfg.model)
     if cfg.evaluation == "exact":
-        from control.exact import ExactModel  # scikit-fuzzy's control API: networkx, ~40 MB
+        from beesight.control.exact import (
+            ExactModel,  # scikit-fuzzy's control API: networkx, ~40 MB
+        )
 
         return ExactModel(model, cfg.cruise_speed)
     return CompiledModel(model, cfg.cruise_speed, max_nodes=cfg.compile_max_nodes)

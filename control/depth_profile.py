@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from control.config import FrontalConfig
+from beesight.control.config import FrontalConfig
 
 BIN_M = 0.15  # lateral resolution of the depth profile
 SPAN_M = 4.0  # the profile covers +-SPAN_M

@@ -11,9 +11,9 @@ import numpy as np
 from skfuzzy import control as ctrl
 from skfuzzy.control.controlsystem import EmptyMembershipError
 
-from control.model import FuzzyModel, Rule
-from control.outputs import resolve_outputs
-from control.types import FuzzyOutput
+from beesight.control.model import FuzzyModel, Rule
+from beesight.control.outputs import resolve_outputs
+from beesight.control.types import FuzzyOutput
 
 
 def _antecedent(rule: Rule, inputs: dict[str, ctrl.Antecedent]):

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from control.config import NearnessConfig
-from vision.regions import FUZZY_UNIVERSE_MAX
-from vision.types import RegionFlow
+from beesight.control.config import NearnessConfig
+from beesight.vision.types import FUZZY_UNIVERSE_MAX, RegionFlow
 
 FEATURES: dict[str, Callable[[RegionFlow], float]] = {
     "left": lambda rf: rf.left.scaled,

@@ -37,10 +37,10 @@ import math
 
 import numpy as np
 
-from control.config import FrontalConfig
-from control.depth_profile import BIN_M, SIDE_SAFE_M, SPAN_M, DepthProfile
-from control.types import Course, Guard
-from vision.types import RegionFlow
+from beesight.control.config import FrontalConfig
+from beesight.control.depth_profile import BIN_M, SIDE_SAFE_M, SPAN_M, DepthProfile
+from beesight.control.types import Course, Guard
+from beesight.vision.types import RegionFlow
 
 MAX_POINTS = 4000
 MEMORY_MAX_S = 12.0  # however still the vehicle, a point older than this is forgotten

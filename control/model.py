@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from control.features import FEATURE_NAMES
-from control.membership import MEMBERSHIP_KINDS, evaluate
-from vision.errors import ConfigError
-from vision.schema import CONFIG_DIR, read_toml
+from beesight.config.errors import ConfigError
+from beesight.config.schema import CONFIG_DIR, read_toml
+from beesight.control.features import FEATURE_NAMES
+from beesight.control.membership import MEMBERSHIP_KINDS, evaluate
 
 MODELS_DIR = CONFIG_DIR / "models"
 OUTPUT_NAMES = ("angle", "speed")

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from control.model import FuzzyModel
-from control.types import FuzzyOutput
+from beesight.control.model import FuzzyModel
+from beesight.control.types import FuzzyOutput
 
 
 def resolve_outputs(

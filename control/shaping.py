@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from control.config import AltitudeConfig, LowConfidenceConfig, SetpointConfig
-from control.types import Guard
-from vision.types import RegionFlow
+from beesight.control.config import AltitudeConfig, LowConfidenceConfig, SetpointConfig
+from beesight.control.types import Guard
+from beesight.vision.types import RegionFlow
 
 
 def clamp(value: float, limit: float) -> float:

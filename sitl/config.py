@@ -6,9 +6,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from companion.config import BeesightConfig, load_config
-from vision.errors import ConfigError
-from vision.schema import Section, setting
+from beesight.companion.config import BeesightConfig, load_config
+from beesight.config.errors import ConfigError
+from beesight.config.schema import Section, setting
 
 
 @dataclass(frozen=True)

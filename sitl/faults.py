@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sitl.mjpeg import MjpegServer
+from beesight.sitl.render.mjpeg import MjpegServer
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 import cv2
 import pytest
 
-from sitl.synthetic import PHOTO_TEXTURES, photo_texture
+from beesight.sitl.render.synthetic import PHOTO_TEXTURES, photo_texture
 
 cv2.setNumThreads(1)
 

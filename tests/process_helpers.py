@@ -9,14 +9,14 @@ import sys
 import time
 from pathlib import Path
 
-from companion.mavlink import mavutil
-from sitl.ports import free_port
+from beesight.companion.mavlink import mavutil
+from beesight.sitl.flights.ports import free_port
 
 
 def beesight(*args, **kw) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(
-        [sys.executable, "-m", "companion.cli", *args],
+        [sys.executable, "-m", "beesight.companion.cli", *args],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

@@ -2,9 +2,9 @@
 
 import math
 
-from companion.mavlink import mavlink
-from sitl.autopilot import SimAutopilot
-from sitl.vehicle import SimVehicle
+from beesight.companion.mavlink import mavlink
+from beesight.sitl.autopilot.ardupilot import SimAutopilot
+from beesight.sitl.vehicle.simulated import SimVehicle
 
 GCS = mavlink.MAVLink(None, 255, 190)
 VEL_YAWRATE = 0x05C7
@@ -40,7 +40,7 @@ class InProcessSitl:
         return self.send(GCS.command_long_encode(1, 1, cmd, 0, *p))
 
     def set_mode(self, name):
-        from sitl.autopilot import COPTER_MODES
+        from beesight.sitl.autopilot.ardupilot import COPTER_MODES
 
         return self.command(
             mavlink.MAV_CMD_DO_SET_MODE,
@@ -105,9 +105,9 @@ class InProcessSitl:
 def hovering(cfg, world_name: str = "straight_corridor"):
     """A lockstep rig with the companion's mission taken off to 1.5 m in GUIDED: (rig,
     mission). Close both when done (``mission.close()``, ``rig.runner.close()``)."""
-    from companion.mission import Mission
-    from sitl.lockstep import build_rig
-    from sitl.world_file import load_world
+    from beesight.companion.mission import Mission
+    from beesight.sitl.flights.lockstep import build_rig
+    from beesight.sitl.world.files import load_world
 
     rig = build_rig(cfg, load_world(world_name))
     mission = Mission(rig.link, rig.camera, cfg, print_status=False, write_logs=False)

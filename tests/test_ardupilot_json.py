@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.ardupilot_json import (
+from beesight.sitl.firmware.ardupilot_json import (
     MAGIC_16,
     JsonPhysicsServer,
     ServoPacketError,
@@ -20,7 +20,7 @@ from sitl.ardupilot_json import (
     encode_servo_packet,
     hover_pwm,
 )
-from sitl.dynamics import QuadDynamics
+from beesight.sitl.vehicle.dynamics import QuadDynamics
 
 
 def test_servo_packet_layout_is_little_endian_magic_rate_count_pwm16():
@@ -117,7 +117,7 @@ def test_real_arducopter_sitl_flies_on_this_physics(tmp_path):
             "ArduCopter SITL on the harness's JSON physics"
         )
     assert Path(binary).is_file() or shutil.which(binary), f"no such binary: {binary}"
-    from companion.mavlink import mavlink, mavutil
+    from beesight.companion.mavlink import mavlink, mavutil
 
     srv = JsonPhysicsServer(lambda rate: QuadDynamics(rate_hz=rate), port=9002)
     stop = threading.Event()

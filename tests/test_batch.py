@@ -2,7 +2,7 @@
 
 import csv
 
-from sitl.batch import FlightJob, fly_job, markdown, run_batch, summarise, wilson
+from beesight.sitl.bench.flights import FlightJob, fly_job, markdown, run_batch, summarise, wilson
 
 
 def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp_path):

@@ -11,10 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from companion.camera import OpenCvCamera, read_video
-from sitl.mjpeg import MjpegServer
-from sitl.ports import free_port
-from sitl.synthetic import photo_texture, to_bgr
+from beesight.companion.camera import OpenCvCamera, read_video
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.render.mjpeg import MjpegServer
+from beesight.sitl.render.synthetic import photo_texture, to_bgr
 from tests.process_helpers import Sitl, fly, pipe_bytes
 
 
@@ -83,9 +83,9 @@ def _frames_within(cam, seconds):
 
 def test_a_recorded_corridor_flies_20_s_from_a_file_without_a_camera_handover(tmp_path):
     """The video is the corridor as the camera sees it flying down the middle at 0.9 m/s."""
-    from sitl.camera import VirtualCamera
-    from sitl.config import load_sim_config
-    from sitl.world_file import load_world
+    from beesight.sitl.config import load_sim_config
+    from beesight.sitl.render.camera import VirtualCamera
+    from beesight.sitl.world.files import load_world
 
     cfg = load_sim_config()
     world = load_world("straight_corridor")
@@ -188,9 +188,9 @@ def test_compiled_surfaces_are_cached_on_disk_by_model_content(tmp_path):
     import dataclasses
     import shutil
 
-    from companion.config import load_config
-    from control import controller
-    from control.model import model_path
+    from beesight.companion.config import load_config
+    from beesight.control import controller
+    from beesight.control.model import model_path
 
     model = tmp_path / "m.toml"
     shutil.copy(model_path("center_flying_speed"), model)
@@ -250,7 +250,7 @@ def test_a_flight_over_a_serial_link_on_a_pty(tmp_path):
 
 
 def test_what_a_device_refuses_is_reported():
-    from companion.camera import DeviceRequest, fourcc_text, refused_settings
+    from beesight.companion.camera import DeviceRequest, fourcc_text, refused_settings
 
     asked = DeviceRequest(320, 200, 10.0, "MJPG")
     assert refused_settings(asked, asked) == []
@@ -269,9 +269,9 @@ def _two_frames_then_a_burst(burst_fraction=None):
     period apart). The loop's flow for the second frame."""
     import dataclasses
 
-    from companion import avoidance
-    from companion.avoidance import AvoidanceLoop
-    from sitl.sim import configure
+    from beesight.companion import avoidance
+    from beesight.companion.avoidance import AvoidanceLoop
+    from beesight.sitl.flights.sim import configure
     from tests.sitl_helpers import hovering
 
     rig, mission = hovering(configure(None, "straight_corridor", None, None, 0, nominal=True))

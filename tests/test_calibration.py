@@ -11,18 +11,18 @@ import cv2
 import numpy as np
 import pytest
 
-from companion.camera import read_video
-from companion.config import load_config
-from sitl.frames import rotation_world_from_body
-from sitl.renderer import Renderer
-from sitl.synthetic import DistortingLens
-from sitl.world_file import load_world
-from vision.calibration import CameraModel, PointUndistorter, load_calibration
-from vision.config import VisionConfig
-from vision.errors import ConfigError, FrameError
-from vision.pipeline import VisionPipeline
-from vision.translation import CameraVelocity
-from vision.types import BodyRates, CameraIntrinsics, Frame
+from beesight.companion.camera import read_video
+from beesight.companion.config import load_config
+from beesight.config.errors import ConfigError, FrameError
+from beesight.sitl.render.renderer import Renderer
+from beesight.sitl.render.synthetic import DistortingLens
+from beesight.sitl.vehicle.frames import rotation_world_from_body
+from beesight.sitl.world.files import load_world
+from beesight.vision.calibration import CameraModel, PointUndistorter, load_calibration
+from beesight.vision.config import VisionConfig
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.translation import CameraVelocity
+from beesight.vision.types import BodyRates, CameraIntrinsics, Frame
 
 K640 = CameraIntrinsics(640, 480, 320.0, 320.0, 319.5, 239.5)
 # a wide board camera's barrel distortion (k1 k2 p1 p2 k3): corners move by ~60 px

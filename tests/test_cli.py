@@ -7,7 +7,7 @@ def test_bench_vision_prints_a_row_per_method():
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "bench",
             "vision",
             "--frames",
@@ -31,7 +31,7 @@ def test_config_error_is_a_clean_message(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[camera]\nhfov_deg = 500\n")
     res = subprocess.run(
-        [sys.executable, "-m", "companion.cli", "bench", "vision", "--config", str(bad)],
+        [sys.executable, "-m", "beesight.companion.cli", "bench", "vision", "--config", str(bad)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -45,7 +45,7 @@ def test_world_preview_writes_view_and_map(tmp_path):
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "world",
             "preview",
             "turn_corridor",
@@ -68,7 +68,7 @@ def test_world_preview_writes_view_and_map(tmp_path):
 
 def test_world_list_names_every_builtin_world():
     out = subprocess.run(
-        [sys.executable, "-m", "companion.cli", "world", "list"],
+        [sys.executable, "-m", "beesight.companion.cli", "world", "list"],
         capture_output=True,
         text=True,
         timeout=60,
@@ -80,7 +80,7 @@ def test_world_list_names_every_builtin_world():
 
 def test_bench_render_prints_every_world():
     out = subprocess.run(
-        [sys.executable, "-m", "companion.cli", "bench", "render", "--frames", "4"],
+        [sys.executable, "-m", "beesight.companion.cli", "bench", "render", "--frames", "4"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -99,7 +99,7 @@ def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "sitl",
             "--world",
             "pillars",
@@ -119,7 +119,7 @@ def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
         check=True,
     )
     assert "ended (duration) at t=5.0 s" in res.stdout
-    from companion.mavlink import mavutil
+    from beesight.companion.mavlink import mavutil
 
     log = mavutil.mavlink_connection(str(tmp_path / "sitl.tlog"))
     first = log.recv_match(type="HEARTBEAT")
@@ -128,7 +128,7 @@ def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
 
 def test_bench_sitl_prints_real_time_factors():
     out = subprocess.run(
-        [sys.executable, "-m", "companion.cli", "bench", "sitl", "--seconds", "1"],
+        [sys.executable, "-m", "beesight.companion.cli", "bench", "sitl", "--seconds", "1"],
         capture_output=True,
         text=True,
         timeout=180,
@@ -142,7 +142,7 @@ def test_bench_sitl_prints_real_time_factors():
 
 def test_bench_companion_prints_latency():
     out = subprocess.run(
-        [sys.executable, "-m", "companion.cli", "bench", "companion", "--seconds", "3"],
+        [sys.executable, "-m", "beesight.companion.cli", "bench", "companion", "--seconds", "3"],
         capture_output=True,
         text=True,
         timeout=180,
@@ -157,7 +157,7 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "sim",
             "--world",
             "straight_corridor",
@@ -191,7 +191,7 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
     assert metrics["collided"] is False and metrics["flight_time_s"] > 5.0
     html = (out / "report.html").read_text()
     assert "path.png" in html and "min_clearance_m" in html
-    from companion.mavlink import mavutil
+    from beesight.companion.mavlink import mavutil
 
     log = mavutil.mavlink_connection(str(out / "sim.tlog"))
     kinds = set()
@@ -208,7 +208,7 @@ def test_sim_processes_flies_as_deployed(tmp_path):
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "sim",
             "--processes",
             "--duration",
@@ -238,8 +238,8 @@ def test_sim_processes_flies_as_deployed(tmp_path):
 def test_body_velocity_uses_the_full_attitude():
     import numpy as np
 
-    from companion.link import AutopilotState
-    from sitl.frames import rotation_world_from_body
+    from beesight.companion.link import AutopilotState
+    from beesight.sitl.vehicle.frames import rotation_world_from_body
 
     st = AutopilotState(
         roll_rad=0.2, pitch_rad=-0.1, yaw_rad=1.1, velocity_ned_m_s=(1.0, 0.5, -0.2)

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from companion.mavlink import mavlink, mavutil
-from sitl.mjpeg import MjpegServer
-from sitl.synthetic import photo_texture, to_bgr
+from beesight.companion.mavlink import mavlink, mavutil
+from beesight.sitl.render.mjpeg import MjpegServer
+from beesight.sitl.render.synthetic import photo_texture, to_bgr
 from tests.process_helpers import Sitl, fly, read_tlog, wait_for_line
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
@@ -208,7 +208,7 @@ def test_sigterm_sends_zero_velocity_before_exit(tmp_path):
     "source", ["/dev/video9", "file:/nonexistent.mp4", "http://127.0.0.1:9/stream.mjpg", "what"]
 )
 def test_a_camera_that_fails_to_open_is_an_error(source):
-    from companion.camera import CameraError, open_camera
+    from beesight.companion.camera import CameraError, open_camera
 
     with pytest.raises(CameraError):
         open_camera(source)
@@ -221,8 +221,8 @@ def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
     (0-10) agrees to 0.5 on 95% of frames and 0.15 in the median."""
     import csv
 
-    from companion.config import load_config
-    from companion.replay import replay
+    from beesight.companion.config import load_config
+    from beesight.companion.replay import replay
 
     cfg_file = tmp_path / "no_motion.toml"  # the file carries no body rates or velocity
     cfg_file.write_text(
@@ -274,7 +274,7 @@ def test_example_mission_flies_against_the_sitl(tmp_path):
         res = subprocess.run(
             [
                 sys.executable,
-                "missions/until_goal.py",
+                "config/missions/until_goal.py",
                 "--connect",
                 f"udpout:127.0.0.1:{sitl.udp}",
                 "--camera",

@@ -2,9 +2,9 @@
 
 import pytest
 
-from companion.config import DEFAULT_CONFIG_PATH, BeesightConfig, load_config
-from vision.config import PreprocessConfig, RegionsConfig, VisionConfig
-from vision.errors import ConfigError
+from beesight.companion.config import DEFAULT_CONFIG_PATH, BeesightConfig, load_config
+from beesight.config.errors import ConfigError
+from beesight.vision.config import PreprocessConfig, RegionsConfig, VisionConfig
 
 
 def test_default_file_matches_the_dataclass_defaults():

@@ -6,20 +6,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from control.config import (
+from beesight.control.config import (
     ControlConfig,
     FrontalConfig,
     LowConfidenceConfig,
     NearnessConfig,
     SetpointConfig,
 )
-from control.controller import AvoidanceController, build_evaluator
-from control.features import feature_vector
-from control.shaping import altitude_down_m_s, slew
-from control.types import Guard
-from vision.ahead import AheadPoints
-from vision.translation import CameraVelocity
-from vision.types import RegionFlow, RegionStats
+from beesight.control.controller import AvoidanceController, build_evaluator
+from beesight.control.features import feature_vector
+from beesight.control.shaping import altitude_down_m_s, slew
+from beesight.control.types import Guard
+from beesight.vision.ahead import AheadPoints
+from beesight.vision.translation import CameraVelocity
+from beesight.vision.types import RegionFlow, RegionStats
 
 MODELS = ("center_flying", "center_flying_speed", "turn_at_threshold")
 
@@ -284,7 +284,7 @@ def test_frontal_brake_can_be_switched_off():
 
 
 def test_an_evasion_never_picks_a_blind_side_but_takes_the_other():
-    from control.depth_profile import DepthProfile
+    from beesight.control.depth_profile import DepthProfile
 
     cfg = FRONTAL_ON
     # a post 2 m ahead, slightly right: the nearest clear way is to the left
@@ -300,7 +300,7 @@ def test_an_evasion_never_picks_a_blind_side_but_takes_the_other():
 
 
 def test_held_by_something_that_moved_it_measures_again_once_it_is_quiet():
-    from control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage, Phase
 
     stage = FrontalStage(FRONTAL_ON)
 
@@ -326,7 +326,7 @@ def test_held_by_something_that_moved_it_measures_again_once_it_is_quiet():
 
 
 def test_a_static_box_stays_blocked():
-    from control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage, Phase
 
     stage = FrontalStage(FRONTAL_ON)
     stage.phase = Phase.BLOCKED
@@ -336,7 +336,7 @@ def test_a_static_box_stays_blocked():
 
 
 def test_no_return_toward_a_side_where_something_is_beside():
-    from control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage, Phase
 
     stage = FrontalStage(FRONTAL_ON)
     stage.off_track_m = 1.0  # stepped 1 m right of the track: the way back is to the left

@@ -5,14 +5,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sitl.synthetic import rotate_camera
-from vision.config import VisionConfig
-from vision.derotation import rotational_flow_px_s
-from vision.errors import RatesError
-from vision.flow import METHOD_NAMES
-from vision.flow.base import grid_points
-from vision.pipeline import VisionPipeline
-from vision.types import BodyRates, CameraIntrinsics, Frame
+from beesight.config.errors import RatesError
+from beesight.sitl.render.synthetic import rotate_camera
+from beesight.vision.config import VisionConfig
+from beesight.vision.derotation import rotational_flow_px_s
+from beesight.vision.flow import METHOD_NAMES
+from beesight.vision.flow.base import grid_points
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.types import BodyRates, CameraIntrinsics, Frame
 
 K = CameraIntrinsics.from_hfov(320, 200, 90.0)
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.failsafe import Action, Engagement, Inputs, Reason, assess
-from companion.settings import FailsafeConfig
+from beesight.companion.failsafe import Action, Engagement, Inputs, Reason, assess
+from beesight.companion.settings import FailsafeConfig
 
 CFG = FailsafeConfig()
 
@@ -63,8 +63,8 @@ def test_pilot_takeover_locks_out_unless_reengage():
 
 
 def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
-    from companion.link import AutopilotState
-    from vision.types import BodyRates
+    from beesight.companion.link import AutopilotState
+    from beesight.vision.types import BodyRates
 
     st = AutopilotState()
     assert st.mean_rates(0.0, 0.1) is None, "no ATTITUDE yet"
@@ -84,8 +84,8 @@ def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
 
 
 def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
-    from companion.link import AutopilotState, BootTime
-    from vision.types import BodyRates
+    from beesight.companion.link import AutopilotState, BootTime
+    from beesight.vision.types import BodyRates
 
     st = AutopilotState()
     st.add_rates(100.0, BodyRates(1.0, 0.0, 0.0))
@@ -101,7 +101,7 @@ def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
 
 def test_the_interval_mean_is_the_integral_of_the_linear_interpolation():
     """Reference: numpy's interpolation integrated on a fine grid (held beyond the ends)."""
-    from companion.link import mean_over_interval
+    from beesight.companion.link import mean_over_interval
 
     rng = np.random.default_rng(4)
     for _ in range(200):

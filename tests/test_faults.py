@@ -7,11 +7,11 @@ import time
 
 import pytest
 
-from sitl.bench_faults import FAULTS, Track, failures, run_cell, verdict
-from sitl.faults import LinkFaults, UdpFaultProxy
-from sitl.journal import FlightJournal, read_journal
-from sitl.ports import free_port
-from sitl.processes import sitl_command
+from beesight.sitl.bench.faults import FAULTS, Track, failures, run_cell, verdict
+from beesight.sitl.faults import LinkFaults, UdpFaultProxy
+from beesight.sitl.flights.journal import FlightJournal, read_journal
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.processes import sitl_command
 
 
 def _through_proxy(faults: LinkFaults, n: int = 400):

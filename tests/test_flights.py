@@ -11,11 +11,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from control.config import FrontalConfig
-from sitl.flight import FlightEnd, LockstepFlight
-from sitl.sim import configure
-from sitl.world import Start
-from sitl.world_file import load_world
+from beesight.control.config import FrontalConfig
+from beesight.sitl.flights.flight import FlightEnd, LockstepFlight
+from beesight.sitl.flights.sim import configure
+from beesight.sitl.world.files import load_world
+from beesight.sitl.world.model import Start
 
 BOARD_LATENCY_MS = 20.0
 

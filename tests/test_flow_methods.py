@@ -5,12 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sitl.synthetic import PHOTO_TEXTURES, expand, expansion_flow_px, translate
-from vision.config import FlowConfig, PreprocessConfig, VisionConfig
-from vision.flow import METHOD_NAMES, make_flow_method
-from vision.pipeline import VisionPipeline
-from vision.preprocess import Preprocessor
-from vision.types import CameraIntrinsics, Frame
+from beesight.sitl.render.synthetic import PHOTO_TEXTURES, expand, expansion_flow_px, translate
+from beesight.vision.config import FlowConfig, PreprocessConfig, VisionConfig
+from beesight.vision.flow import METHOD_NAMES, make_flow_method
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.preprocess import Preprocessor
+from beesight.vision.types import CameraIntrinsics, Frame
 
 PRE = Preprocessor(PreprocessConfig())
 MARGIN_PX = 16

@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from sitl.flight import LockstepFlight
-from sitl.metrics import count_sidesteps
-from sitl.randomize import draw
-from sitl.sim import configure
-from sitl.world_file import load_world
+from beesight.sitl.flights.flight import LockstepFlight
+from beesight.sitl.flights.metrics import count_sidesteps
+from beesight.sitl.flights.sim import configure
+from beesight.sitl.world.files import load_world
+from beesight.sitl.world.randomize import draw
 
 FRONTAL_OFF = "[control.frontal]\nenabled = false\n"
 
@@ -49,7 +49,7 @@ def test_the_process_runner_detects_a_collision_too(tmp_path):
     cfg = tmp_path / "off.toml"
     cfg.write_text(FRONTAL_OFF + '[sitl]\nworld = "corner"\n')
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "companion.cli", "sim", "--processes", "--nominal"]
+    cmd = [sys.executable, "-m", "beesight.companion.cli", "sim", "--processes", "--nominal"]
     cmd += ["--config", str(cfg), "--out", str(out), "--duration", "25"]
     subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=240)
     metrics = json.loads((out / "metrics.json").read_text())

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from control.compiled import CompiledModel
-from control.exact import ExactModel
-from control.model import MODELS_DIR, load_model
+from beesight.control.compiled import CompiledModel
+from beesight.control.exact import ExactModel
+from beesight.control.model import MODELS_DIR, load_model
 
 MODELS = ("center_flying", "center_flying_speed", "turn_at_threshold")
 CRUISE = 0.6

@@ -2,8 +2,8 @@
 
 import pytest
 
-from sitl.world import Goal
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
+from beesight.sitl.world.model import Goal
 
 
 def test_a_circle_is_reached_within_its_radius():
@@ -25,7 +25,7 @@ def test_a_gate_is_a_finish_line_square_to_the_start():
 
 
 def test_the_open_ground_worlds_have_gates_and_a_bad_one_is_named(tmp_path):
-    from sitl.world_file import load_world
+    from beesight.sitl.world.files import load_world
 
     for name in ("trunks", "head_on", "pillars"):
         assert load_world(name).goal.gate_half_width_m > 0.0

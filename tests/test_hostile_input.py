@@ -9,15 +9,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from companion.mavlink import mavlink
-from sitl.autopilot import SimAutopilot
-from sitl.mavlink_server import UdpServerLink
-from sitl.vehicle import SimVehicle
-from vision.config import VisionConfig
-from vision.errors import BeesightError
-from vision.pipeline import VisionPipeline
-from vision.schema import from_table
-from vision.types import CameraIntrinsics, Frame
+from beesight.companion.mavlink import mavlink
+from beesight.config.errors import BeesightError
+from beesight.config.schema import from_table
+from beesight.sitl.autopilot.ardupilot import SimAutopilot
+from beesight.sitl.autopilot.mavlink_server import UdpServerLink
+from beesight.sitl.vehicle.simulated import SimVehicle
+from beesight.vision.config import VisionConfig
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.types import CameraIntrinsics, Frame
 
 GCS = mavlink.MAVLink(None, 255, 190)
 VALID = [
@@ -189,7 +189,7 @@ def test_config_loader_raises_only_its_own_errors(table):
     )
 )
 def test_world_loader_raises_only_its_own_errors(table):
-    from sitl.world_file import parse_world
+    from beesight.sitl.world.files import parse_world
 
     with contextlib.suppress(BeesightError):
         parse_world(table, "fuzz_world.toml")
@@ -217,9 +217,9 @@ def test_bad_frames_mid_stream(bad):
 
 
 def test_companion_link_ignores_foreign_ids_and_survives_garbage():
-    from companion.link import MavlinkLink
-    from companion.settings import LinkConfig
-    from sitl.ports import free_port
+    from beesight.companion.link import MavlinkLink
+    from beesight.companion.settings import LinkConfig
+    from beesight.sitl.flights.ports import free_port
 
     port = free_port()
     link = MavlinkLink.open(f"udpin:127.0.0.1:{port}", LinkConfig())

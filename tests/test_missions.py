@@ -12,15 +12,15 @@ from pathlib import Path
 
 import pytest
 
-from companion.course import GlobalTarget, Leg, Target, heading_error_rad
-from companion.mission import Mission
-from companion.navigation import EventKind, LegEnd
-from companion.script import example_missions, load_script
-from sitl.flight import LockstepFlight
-from sitl.lockstep import build_rig
-from sitl.sim import configure
-from sitl.world_file import load_world
-from vision.errors import ConfigError
+from beesight.companion.course import GlobalTarget, Leg, Target, heading_error_rad
+from beesight.companion.mission import Mission
+from beesight.companion.navigation import EventKind, LegEnd
+from beesight.companion.script import example_missions, load_script
+from beesight.config.errors import ConfigError
+from beesight.sitl.flights.flight import LockstepFlight
+from beesight.sitl.flights.lockstep import build_rig
+from beesight.sitl.flights.sim import configure
+from beesight.sitl.world.files import load_world
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -70,7 +70,7 @@ EXAMPLES = [p.stem for p in example_missions()]
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_each_example_mission_arrives_at_every_target(name, autopilot):
-    script = load_script(REPO / "missions" / f"{name}.py")
+    script = load_script(REPO / "config" / "missions" / f"{name}.py")
     r = _fly(script, seed=1, autopilot=autopilot)
     legs = r.mission.legs
     assert not r.metrics.collided, r.metrics.collision_with
@@ -86,7 +86,7 @@ def test_each_example_mission_arrives_at_every_target(name, autopilot):
 
 
 def test_seeds_change_a_mission_flight():
-    script = load_script(REPO / "missions" / "corner_turn.py")
+    script = load_script(REPO / "config" / "missions" / "corner_turn.py")
     a, b = _fly(script, seed=2), _fly(script, seed=3)
     assert a.mission.legs[0].position_ne_m != b.mission.legs[0].position_ne_m
 
@@ -187,10 +187,10 @@ def test_sim_mission_writes_the_run_folder_with_the_route(tmp_path):
         [
             sys.executable,
             "-m",
-            "companion.cli",
+            "beesight.companion.cli",
             "sim",
             "--mission",
-            str(REPO / "missions" / "corner_turn.py"),
+            str(REPO / "config" / "missions" / "corner_turn.py"),
             "--out",
             str(out),
         ],
@@ -205,4 +205,4 @@ def test_sim_mission_writes_the_run_folder_with_the_route(tmp_path):
     assert record["goal_reached"] is True
     page = (out / "report.html").read_text()
     assert "Mission legs" in page and (out / "path.png").stat().st_size > 10_000
-    assert dataclasses.is_dataclass(load_script(REPO / "missions" / "corner_turn.py"))
+    assert dataclasses.is_dataclass(load_script(REPO / "config" / "missions" / "corner_turn.py"))

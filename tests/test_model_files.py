@@ -2,8 +2,8 @@
 
 import pytest
 
-from control.model import load_model, parse_model
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
+from beesight.control.model import load_model, parse_model
 
 GOOD = {
     "name": "m",

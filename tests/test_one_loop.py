@@ -7,17 +7,17 @@ import time
 
 import pytest
 
-from companion.avoidance import AvoidanceLoop
-from companion.link import MavlinkLink
-from companion.mavlink import mavutil
-from companion.mission import Mission
-from companion.settings import LinkConfig
-from sitl.flight import LockstepFlight
-from sitl.lockstep import build_rig
-from sitl.ports import free_port
-from sitl.runner import SitlRunner
-from sitl.sim import configure, run_sim
-from sitl.world_file import load_world
+from beesight.companion.avoidance import AvoidanceLoop
+from beesight.companion.link import MavlinkLink
+from beesight.companion.mavlink import mavutil
+from beesight.companion.mission import Mission
+from beesight.companion.settings import LinkConfig
+from beesight.sitl.flights.flight import LockstepFlight
+from beesight.sitl.flights.lockstep import build_rig
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.runner import SitlRunner
+from beesight.sitl.flights.sim import configure, run_sim
+from beesight.sitl.world.files import load_world
 from tests.sitl_helpers import hovering
 
 
@@ -198,8 +198,8 @@ def test_the_sitl_can_take_over_at_the_goal_and_the_companion_stops():
     """``beesight sitl --at-goal loiter`` (used by ``sim --processes``): at the goal the SITL
     switches the autopilot to LOITER as a safety pilot would; the companion sees the pilot
     take over at the next heartbeat and stops commanding."""
-    from sitl.autopilot import COPTER_MODES
-    from sitl.world import Goal
+    from beesight.sitl.autopilot.ardupilot import COPTER_MODES
+    from beesight.sitl.world.model import Goal
 
     cfg = _cfg("straight_corridor")
     world = dataclasses.replace(

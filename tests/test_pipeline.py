@@ -5,13 +5,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sitl.synthetic import to_bgr, translate
-from vision.config import PreprocessConfig, VisionConfig
-from vision.draw import draw_flow
-from vision.errors import FrameError
-from vision.pipeline import VisionPipeline
-from vision.preprocess import Preprocessor, stretch_lut, to_gray
-from vision.types import CameraIntrinsics, Frame
+from beesight.config.errors import FrameError
+from beesight.sitl.render.synthetic import to_bgr, translate
+from beesight.vision.config import PreprocessConfig, VisionConfig
+from beesight.vision.draw import draw_flow
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.preprocess import Preprocessor, stretch_lut, to_gray
+from beesight.vision.types import CameraIntrinsics, Frame
 
 K = CameraIntrinsics.from_hfov(320, 200, 90.0)
 
@@ -140,7 +140,7 @@ def test_debug_drawing_shows_vectors_and_regions(textures):
 def test_a_frame_of_another_aspect_than_the_configured_camera_is_refused():
     """A 640x480 camera configured as 320x200 would be squashed and its flow read with the
     wrong fy (160 where 133 is right); the same aspect at another size is scaled."""
-    from companion.config import load_config
+    from beesight.companion.config import load_config
 
     cfg = load_config(None)
     pipe = VisionPipeline(cfg.vision, cfg.camera.intrinsics())

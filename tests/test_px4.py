@@ -9,18 +9,18 @@ import time
 
 import pytest
 
-from companion.link import MavlinkLink
-from companion.mavlink import mavlink, mavutil
-from companion.mission import Mission
-from companion.settings import LinkConfig
-from companion.transport import memory_pipe
-from control.types import VelocitySetpoint
-from sitl.lockstep import build_rig
-from sitl.ports import free_port
-from sitl.px4_autopilot import LOITER, OFFBOARD, POSCTL, SimPx4Autopilot, mode_name
-from sitl.sim import configure
-from sitl.vehicle import SimVehicle
-from sitl.world_file import load_world
+from beesight.companion.link import MavlinkLink
+from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mission import Mission
+from beesight.companion.settings import LinkConfig
+from beesight.companion.transport import memory_pipe
+from beesight.control.types import VelocitySetpoint
+from beesight.sitl.autopilot.px4 import LOITER, OFFBOARD, POSCTL, SimPx4Autopilot, mode_name
+from beesight.sitl.flights.lockstep import build_rig
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.sim import configure
+from beesight.sitl.vehicle.simulated import SimVehicle
+from beesight.sitl.world.files import load_world
 from tests.process_helpers import beesight, pipe_bytes, read_tlog, wait_for_line
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
@@ -155,7 +155,7 @@ def test_forward_is_the_vehicles_heading_not_north(autopilot):
 
 
 def test_px4_lockstep_flight_reaches_the_goal_in_offboard():
-    from sitl.flight import LockstepFlight
+    from beesight.sitl.flights.flight import LockstepFlight
 
     cfg = configure(None, "straight_corridor", None, None, 0, "px4")
     flight = LockstepFlight(cfg, load_world("straight_corridor"), 40.0)
@@ -166,8 +166,8 @@ def test_px4_lockstep_flight_reaches_the_goal_in_offboard():
 
 
 def test_a_camera_lost_action_the_autopilot_lacks_is_refused_at_load(tmp_path):
-    from companion.config import load_config
-    from vision.errors import ConfigError
+    from beesight.companion.config import load_config
+    from beesight.config.errors import ConfigError
 
     bad = tmp_path / "bad.toml"
     bad.write_text('[companion.failsafe]\ncamera_lost_action_px4 = "BRAKE"\n')
@@ -412,7 +412,7 @@ class _ManualClock:
 
 
 def _stream_for(autopilot: int, armed: bool, mode: int):
-    from companion.stream import SetpointStream
+    from beesight.companion.stream import SetpointStream
 
     clock = _ManualClock()
     a, b = memory_pipe(lambda t, ready: None)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from vision.config import RegionsConfig
-from vision.regions import RegionSplitter, column_bounds, scale_to_universe, trimmed_mean
-from vision.types import FlowField
+from beesight.vision.config import RegionsConfig
+from beesight.vision.regions import RegionSplitter, column_bounds, scale_to_universe, trimmed_mean
+from beesight.vision.types import FlowField
 
 
 def test_trimmed_mean_drops_k_largest_and_k_smallest():
@@ -119,7 +119,7 @@ def test_confidence_is_read_below_the_horizon_so_the_sky_is_not_blindness():
     field = FlowField(pts, flow, valid, 0.1, 1.0, (h, w))
     gray = np.zeros((h, w), np.uint8)
     gray[h // 2 :] = (np.indices((h - h // 2, w)).sum(axis=0) % 2 * 3).astype(np.uint8)
-    from vision.preprocess import texture_profile
+    from beesight.vision.preprocess import texture_profile
 
     below = RegionsConfig()
     rf = RegionSplitter(below)(field, texture_profile(gray, below.confidence_rows), derotated=False)

@@ -6,14 +6,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sitl.camera import VirtualCamera
-from sitl.config import SimCameraConfig
-from sitl.frames import rotation_world_from_body
-from sitl.renderer import INSTALL_HINT, Renderer, RendererError
-from sitl.world_file import builtin_world_names, load_world, parse_world
-from vision.config import CameraConfig, VisionConfig
-from vision.pipeline import VisionPipeline
-from vision.types import BodyRates
+from beesight.sitl.config import SimCameraConfig
+from beesight.sitl.render.camera import VirtualCamera
+from beesight.sitl.render.renderer import INSTALL_HINT, Renderer, RendererError
+from beesight.sitl.vehicle.frames import rotation_world_from_body
+from beesight.sitl.world.files import builtin_world_names, load_world, parse_world
+from beesight.vision.config import CameraConfig, VisionConfig
+from beesight.vision.pipeline import VisionPipeline
+from beesight.vision.types import BodyRates
 
 K = CameraConfig().intrinsics()
 LEVEL = rotation_world_from_body(0.0, 0.0, 0.0)
@@ -161,7 +161,7 @@ def test_sensor_noise_is_seeded_and_exposure_scales():
 def test_missing_opengl_says_what_to_install(monkeypatch):
     import moderngl
 
-    import sitl.renderer as renderer
+    import beesight.sitl.render.renderer as renderer
 
     def broken(**_):
         raise Exception("libEGL.so.1: cannot open shared object file")

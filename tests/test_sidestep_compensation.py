@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from vision.flow.base import grid_points
-from vision.translation import CameraVelocity, forward_only_flow, time_to_contact_s
-from vision.types import CameraIntrinsics, FlowField
+from beesight.vision.flow.base import grid_points
+from beesight.vision.translation import CameraVelocity, forward_only_flow, time_to_contact_s
+from beesight.vision.types import CameraIntrinsics, FlowField
 
 K = CameraIntrinsics.from_hfov(320, 200, 90.0)
 

@@ -7,16 +7,16 @@ import time
 
 import pytest
 
-from companion.link import LinkError, MavlinkLink
-from companion.mavlink import mavlink, mavutil
-from companion.settings import LinkConfig
-from companion.signing import SigningClock, load_key
-from companion.transport import memory_pipe
-from sitl.config import load_sim_config
-from sitl.ports import free_port
-from sitl.runner import SitlRunner
-from sitl.world_file import load_world
-from vision.errors import ConfigError
+from beesight.companion.link import LinkError, MavlinkLink
+from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.settings import LinkConfig
+from beesight.companion.signing import SigningClock, load_key
+from beesight.companion.transport import memory_pipe
+from beesight.config.errors import ConfigError
+from beesight.sitl.config import load_sim_config
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.runner import SitlRunner
+from beesight.sitl.world.files import load_world
 
 
 def test_key_file_is_hex_or_a_passphrase(tmp_path):

@@ -6,11 +6,11 @@ import time
 
 import pytest
 
-from companion.mavlink import mavlink, mavutil
-from sitl.config import load_sim_config
-from sitl.ports import free_port
-from sitl.runner import SitlRunner
-from sitl.world_file import load_world
+from beesight.companion.mavlink import mavlink, mavutil
+from beesight.sitl.config import load_sim_config
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.runner import SitlRunner
+from beesight.sitl.world.files import load_world
 
 
 @pytest.fixture

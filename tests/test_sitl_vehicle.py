@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from companion.mavlink import mavlink
-from sitl.flight_controller import FlightTarget
-from sitl.vehicle import SimVehicle, Wind
+from beesight.companion.mavlink import mavlink
+from beesight.sitl.vehicle.flight_controller import FlightTarget
+from beesight.sitl.vehicle.simulated import SimVehicle, Wind
 from tests.sitl_helpers import GCS, POS_ONLY, VEL_ONLY, InProcessSitl
 
 

@@ -4,10 +4,10 @@ import math
 
 import pytest
 
-from sitl.geometry import WorldGeometry
-from sitl.world import Box, Cylinder, Motion
-from sitl.world_file import builtin_world_names, load_world, parse_world
-from vision.errors import ConfigError
+from beesight.config.errors import ConfigError
+from beesight.sitl.world.files import builtin_world_names, load_world, parse_world
+from beesight.sitl.world.geometry import WorldGeometry
+from beesight.sitl.world.model import Box, Cylinder, Motion
 
 BUILTIN = (
     "straight_corridor",

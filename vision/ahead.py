@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.translation import CameraVelocity
-from vision.types import CameraIntrinsics, FlowField
+from beesight.vision.translation import CameraVelocity
+from beesight.vision.types import CameraIntrinsics, FlowField
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,8 +28,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vision.errors import ConfigError, FrameError
-from vision.types import CameraIntrinsics, FlowField
+from beesight.config.errors import ConfigError, FrameError
+from beesight.vision.types import CameraIntrinsics, FlowField
 
 ASPECT_TOLERANCE = 0.01
 """Relative difference of width/height ratios accepted as "the same aspect"."""

@@ -6,10 +6,10 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from vision.calibration import CameraModel, load_calibration, pinhole
-from vision.errors import ConfigError
-from vision.schema import Section, setting
-from vision.types import CameraIntrinsics
+from beesight.config.errors import ConfigError
+from beesight.config.schema import Section, setting
+from beesight.vision.calibration import CameraModel, load_calibration, pinhole
+from beesight.vision.types import CameraIntrinsics
 
 FlowMethodName = Literal["lucas_kanade", "horn_schunck", "farneback", "dis"]
 

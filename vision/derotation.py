@@ -20,8 +20,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.errors import RatesError
-from vision.types import BodyRates, CameraIntrinsics, FlowField
+from beesight.config.errors import RatesError
+from beesight.vision.types import BodyRates, CameraIntrinsics, FlowField
 
 
 def check_rates(rates: BodyRates) -> None:

@@ -8,9 +8,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vision.config import RegionsConfig
-from vision.regions import column_bounds
-from vision.types import FlowField, RegionFlow
+from beesight.vision.config import RegionsConfig
+from beesight.vision.regions import column_bounds
+from beesight.vision.types import FlowField, RegionFlow
 
 _VALID = (0, 220, 0)
 _INVALID = (0, 0, 200)

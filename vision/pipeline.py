@@ -7,16 +7,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from vision.ahead import surface_points
-from vision.calibration import CameraModel, PointUndistorter, pinhole
-from vision.config import VisionConfig
-from vision.derotation import Derotator, check_rates
-from vision.errors import FrameError
-from vision.flow import FlowMethod, make_flow_method
-from vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
-from vision.regions import RegionSplitter
-from vision.translation import CameraVelocity, check_velocity, forward_only_flow
-from vision.types import BodyRates, CameraIntrinsics, FlowField, Frame, RegionFlow
+from beesight.config.errors import FrameError
+from beesight.vision.ahead import surface_points
+from beesight.vision.calibration import CameraModel, PointUndistorter, pinhole
+from beesight.vision.config import VisionConfig
+from beesight.vision.derotation import Derotator, check_rates
+from beesight.vision.flow import FlowMethod, make_flow_method
+from beesight.vision.preprocess import Preprocessed, Preprocessor, check_image, texture_profile
+from beesight.vision.regions import RegionSplitter
+from beesight.vision.translation import CameraVelocity, check_velocity, forward_only_flow
+from beesight.vision.types import BodyRates, CameraIntrinsics, FlowField, Frame, RegionFlow
 
 
 class FlowEstimator:

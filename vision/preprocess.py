@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vision.config import PreprocessConfig
-from vision.errors import FrameError
+from beesight.config.errors import FrameError
+from beesight.vision.config import PreprocessConfig
 
 
 def check_image(image: object) -> np.ndarray:

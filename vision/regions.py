@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vision.config import RegionsConfig
-from vision.types import FlowField, RegionFlow, RegionStats
-
-FUZZY_UNIVERSE_MAX = 10.0
+from beesight.vision.config import RegionsConfig
+from beesight.vision.types import FUZZY_UNIVERSE_MAX, FlowField, RegionFlow, RegionStats
 
 
 def trimmed_mean(values: np.ndarray, k: int) -> float:

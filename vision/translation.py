@@ -17,8 +17,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vision.errors import RatesError
-from vision.types import CameraIntrinsics, FlowField
+from beesight.config.errors import RatesError
+from beesight.vision.types import CameraIntrinsics, FlowField
 
 MIN_FORWARD_M_S = 0.1
 

@@ -13,7 +13,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from vision.ahead import AheadPoints
+    from beesight.vision.ahead import AheadPoints
+
+FUZZY_UNIVERSE_MAX = 10.0
+"""The paper's 0-10 scale of the region flows, the fuzzy models' input universe."""
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,10 @@
 """Optical-flow methods behind one interface, chosen by name (``vision.flow.method``)."""
 
-from vision.config import FlowConfig
-from vision.flow.base import Displacement, FlowMethod, grid_points
-from vision.flow.horn_schunck import HornSchunck
-from vision.flow.lucas_kanade import LucasKanade
-from vision.flow.opencv_dense import Dis, Farneback
+from beesight.vision.config import FlowConfig
+from beesight.vision.flow.base import Displacement, FlowMethod, grid_points
+from beesight.vision.flow.horn_schunck import HornSchunck
+from beesight.vision.flow.lucas_kanade import LucasKanade
+from beesight.vision.flow.opencv_dense import Dis, Farneback
 
 METHOD_NAMES = ("lucas_kanade", "horn_schunck", "farneback", "dis")
 

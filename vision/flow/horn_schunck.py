@@ -16,8 +16,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vision.config import HornSchunckConfig
-from vision.flow.base import DenseSampler, Displacement
+from beesight.vision.config import HornSchunckConfig
+from beesight.vision.flow.base import DenseSampler, Displacement
 
 _AVERAGE_KERNEL = np.array(
     [[1 / 12, 1 / 6, 1 / 12], [1 / 6, 0.0, 1 / 6], [1 / 12, 1 / 6, 1 / 12]], dtype=np.float32

@@ -5,8 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vision.config import LucasKanadeConfig
-from vision.flow.base import Displacement, grid_points
+from beesight.vision.config import LucasKanadeConfig
+from beesight.vision.flow.base import Displacement, grid_points
 
 
 class LucasKanade:

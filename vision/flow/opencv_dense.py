@@ -5,8 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vision.config import DisConfig, FarnebackConfig
-from vision.flow.base import DenseSampler, Displacement
+from beesight.vision.config import DisConfig, FarnebackConfig
+from beesight.vision.flow.base import DenseSampler, Displacement
 
 _DIS_PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,

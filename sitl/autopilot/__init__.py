@@ -1,0 +1,1 @@
+"""Simulated autopilots (ArduCopter and PX4 personalities) and their MAVLink endpoints."""

@@ -1,0 +1,1 @@
+"""Every ``beesight bench`` command: benchmarks that print figures."""

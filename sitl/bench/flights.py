@@ -1,0 +1,308 @@
+"""``beesight bench flights``: every world x model x flow x seed, each seed drawing its own
+conditions (:mod:`sitl.randomize`; the same for every model and flow method).
+
+Flights are independent and deterministic, so they run in parallel over the local cores (a
+process pool) or on a Ray cluster (``--ray ADDRESS``, or ``--ray local``), with results
+identical for the same seeds (with a fixed compute latency: a measured one is the machine's).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import os
+import statistics
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+from beesight.config.errors import BeesightError
+
+SUMMARY_COLUMNS = (
+    "autopilot",
+    "world",
+    "model",
+    "flow",
+    "flights",
+    "success",
+    "collision",
+    "held_blocked",
+    "timeout",
+    "success_rate",
+    "success_95ci",
+    "mean_speed_m_s",
+    "centring_error_m",
+    "real_time_factor",
+)
+OUTCOMES = ("success", "held_blocked", "timeout", "collision")
+"""Each flight ends in exactly one: a collision (whatever else), the goal reached, held or
+blocked (blocked short of what is ahead, or held still all flight because it could not see),
+or the time up (or the companion ended) without the goal."""
+
+
+HELD_MEAN_SPEED_M_S = 0.05  # a flight that timed out at this mean speed held still throughout
+
+
+def outcome(r: dict) -> str:
+    """A mission flight succeeds when every leg arrived; a plain one at the world's goal."""
+    if r["collided"]:
+        return "collision"
+    if r.get("mission"):
+        if r["exit_reason"] == "mission_complete":
+            return "success"
+        return "held_blocked" if r.get("last_leg") == "blocked" else "timeout"
+    if r["goal_reached"]:
+        return "success"
+    if r["exit_reason"] == "blocked":
+        return "held_blocked"
+    if r["exit_reason"] == "timeout" and float(r["mean_speed_m_s"]) < HELD_MEAN_SPEED_M_S:
+        return "held_blocked"  # it could not see and held (a blank or dark world)
+    return "timeout"
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a proportion k/n (95% for the default z): it stays inside
+    [0, 1] and is honest at 0/n and n/n, where the normal approximation claims certainty."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return (max(0.0, round(centre - half, 12)), min(1.0, round(centre + half, 12)))
+
+
+@dataclass(frozen=True)
+class FlightJob:
+    world: str
+    model: str
+    flow: str
+    seed: int
+    duration_s: float
+    config: str | None
+    autopilot: str = "ardupilot"
+    nominal: bool = False
+    mission: str | None = None  # a mission script's path: flown instead of plain avoidance
+
+
+def fly_job(job: FlightJob) -> dict:
+    """One flight's metrics (runs in a worker process)."""
+    import cv2
+
+    from beesight.companion.script import load_script
+    from beesight.sitl.flights.flight import LockstepFlight
+    from beesight.sitl.flights.sim import configure
+    from beesight.sitl.world.files import load_world
+
+    cv2.setNumThreads(1)
+    cfg = configure(
+        job.config, job.world, job.model, job.flow, job.seed, job.autopilot, job.nominal
+    )
+    script = load_script(job.mission) if job.mission else None
+    result = LockstepFlight(cfg, load_world(job.world), job.duration_s, script=script).run()
+    extra = {}
+    if result.mission is not None:
+        legs = result.mission.legs
+        extra = {
+            "mission": Path(job.mission).stem,
+            "legs_arrived": sum(leg.ok for leg in legs),
+            "legs": len(legs),
+            "last_leg": legs[-1].end.value if legs else "",
+        }
+    return {
+        "autopilot": job.autopilot,
+        "world": f"{job.world} ({extra['mission']})" if extra else job.world,
+        "model": job.model,
+        "flow": job.flow,
+        "seed": job.seed,
+        **result.metrics.as_dict(),
+        **extra,
+    }
+
+
+def _run_local(jobs: list[FlightJob], workers: int, progress: bool) -> list[dict]:
+    results = []
+    with get_context("spawn").Pool(workers) as pool:
+        for i, r in enumerate(pool.imap(fly_job, jobs), 1):
+            results.append(r)
+            if progress:
+                sys.stderr.write(f"\r{i}/{len(jobs)} flights")
+                sys.stderr.flush()
+    if progress:
+        sys.stderr.write("\n")
+    return results
+
+
+def _run_ray(jobs: list[FlightJob], address: str) -> list[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise BeesightError("--ray needs Ray: pip install 'beesight[ray]'") from None
+    ray.init(
+        address=None if address == "local" else address,
+        ignore_reinit_error=True,
+        log_to_driver=False,
+    )
+    remote = ray.remote(fly_job)
+    try:
+        return ray.get([remote.remote(j) for j in jobs])
+    finally:
+        if address == "local":
+            ray.shutdown()
+
+
+def summarise(results: list[dict]) -> list[dict]:
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in results:
+        groups[(r.get("autopilot", "ardupilot"), r["world"], r["model"], r["flow"])].append(r)
+    rows = []
+    for (autopilot, world, model, flow), rs in sorted(groups.items()):
+        centring = [r["centring_error_m"] for r in rs if r["centring_error_m"] is not None]
+        counts = {o: 0 for o in OUTCOMES}
+        for r in rs:
+            counts[outcome(r)] += 1
+        lo, hi = wilson(counts["success"], len(rs))
+        rows.append(
+            {
+                "autopilot": autopilot,
+                "world": world,
+                "model": model,
+                "flow": flow,
+                "flights": len(rs),
+                **counts,
+                "success_rate": round(counts["success"] / len(rs), 3),
+                "success_95ci": f"{lo:.2f}-{hi:.2f}",
+                "mean_speed_m_s": round(statistics.mean(r["mean_speed_m_s"] for r in rs), 3),
+                "centring_error_m": round(statistics.mean(centring), 3) if centring else None,
+                "real_time_factor": round(statistics.mean(r["real_time_factor"] for r in rs), 1),
+            }
+        )
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
+    for r in rows:
+        lines.append(
+            "| " + " | ".join("" if r[c] is None else str(r[c]) for c in SUMMARY_COLUMNS) + " |"
+        )
+    return "\n".join(lines)
+
+
+COLOURS = {
+    "success": "#2e7d32",
+    "held_blocked": "#f9a825",
+    "timeout": "#90a4ae",
+    "collision": "#d50000",
+}
+
+
+def _plot(rows: list[dict], path: Path) -> None:
+    """Per row, the flights' outcomes as stacked bars (collisions in red, first), and the mean
+    speed: the first thing the picture says is whether anything was hit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [
+        f"{r['world']} / {r['model']}"
+        + (f" / {r['flow']}" if r["flow"] != "lucas_kanade" else "")
+        + (f" / {r['autopilot']}" if r["autopilot"] != "ardupilot" else "")
+        for r in rows
+    ]
+    fig, axes = plt.subplots(
+        1, 2, figsize=(13, 0.28 * len(rows) + 2.0), dpi=100, gridspec_kw={"width_ratios": [3, 1]}
+    )
+    y = list(range(len(rows)))[::-1]
+    left = [0.0] * len(rows)
+    for o in ("collision", "success", "held_blocked", "timeout"):
+        share = [r[o] / r["flights"] for r in rows]
+        axes[0].barh(y, share, 0.8, left=left, color=COLOURS[o], label=o.replace("_", "/"))
+        for yi, li, si, r in zip(y, left, share, rows, strict=True):
+            if r[o]:
+                axes[0].text(
+                    li + si / 2, yi, str(r[o]), ha="center", va="center", fontsize=6, color="white"
+                )
+        left = [a + b for a, b in zip(left, share, strict=True)]
+    axes[0].set_yticks(y, labels, fontsize=7)
+    axes[0].set_xlim(0, 1)
+    axes[0].set_title("outcomes (share of flights; counts on the bars)")
+    axes[0].legend(fontsize=7, loc="lower right", ncol=4)
+    axes[1].barh(y, [r["mean_speed_m_s"] for r in rows], 0.8, color="#546e7a")
+    axes[1].set_yticks(y, [""] * len(rows))
+    axes[1].set_title("mean speed (m/s)")
+    for ax in axes:
+        ax.grid(True, axis="x", lw=0.3)
+    total = sum(r["collision"] for r in rows)
+    fig.suptitle(
+        f"{sum(r['flights'] for r in rows)} flights, {total} collision{'s' * (total != 1)}",
+        color=COLOURS["collision"] if total else "black",
+    )
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_batch(
+    worlds,
+    models,
+    flows,
+    seeds: int,
+    out: Path,
+    duration_s: float = 40.0,
+    workers: int | None = None,
+    ray: str | None = None,
+    config: str | None = None,
+    progress: bool = True,
+    autopilots=("ardupilot",),
+    nominal: bool = False,
+    missions=(),
+) -> list[dict]:
+    """``missions``: mission script paths, each flown in its own ``WORLD`` (then ``worlds``
+    is not used)."""
+    import time
+
+    wall0 = time.monotonic()
+    if missions:
+        from beesight.companion.script import load_script
+
+        flown = [(load_script(p).world, str(p)) for p in missions]
+    else:
+        flown = [(w, None) for w in worlds]
+    jobs = [
+        FlightJob(w, m, f, s, duration_s, config, a, nominal, mission)
+        for a, (w, mission), m, f, s in itertools.product(
+            autopilots, flown, models, flows, range(seeds)
+        )
+    ]
+    if ray:
+        results = _run_ray(jobs, ray)
+    else:
+        results = _run_local(jobs, workers or os.cpu_count() or 1, progress)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "flights.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, list(results[0]), extrasaction="ignore")
+        w.writeheader()
+        w.writerows(results)
+    rows = summarise(results)
+    with open(out / "summary.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, SUMMARY_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    table = markdown(rows)
+    (out / "summary.md").write_text(table + "\n")
+    _plot(rows, out / "comparison.png")
+    print(table)
+    n_coll = sum(r["collision"] for r in rows)
+    print(
+        f"\n{len(results)} flights ({'nominal' if nominal else 'randomized'} conditions), "
+        f"{n_coll} collisions, in {time.monotonic() - wall0:.0f} s wall"
+    )
+    print(
+        f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "
+        f"{out / 'comparison.png'}"
+    )
+    return results

@@ -1,0 +1,299 @@
+"""The SITL's commands (``beesight sim``, ``sitl``, ``world``, ``bench``), added to the
+``beesight`` command through the ``beesight.commands`` entry point: the companion's CLI finds
+them at run time and never imports the SITL. Each imports its stage lazily, and says which
+extra to install when the SITL's dependencies are missing."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+
+from beesight.config.errors import ConfigError
+from beesight.sitl.bench.cli import add_bench_commands
+from beesight.sitl.extra import needs_sim
+
+
+def _world_preview(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from beesight.sitl.config import load_sim_config
+    from beesight.sitl.render.preview import preview
+
+    view, top = preview(args.name, load_sim_config(args.config), Path(args.out), args.time)
+    print(f"start view: {view}\nmap:        {top}")
+    return 0
+
+
+def _world_list(args: argparse.Namespace) -> int:
+    from beesight.sitl.world.files import builtin_world_names, load_world
+
+    for name in builtin_world_names():
+        print(f"{name:<24} {load_world(name).description}")
+    return 0
+
+
+def _stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM: a long-running command ends cleanly on either."""
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    return stop
+
+
+def _sitl_json(world, port: int) -> int:
+    import math
+
+    from beesight.sitl.firmware.ardupilot_json import JsonPhysicsServer
+    from beesight.sitl.vehicle.dynamics import QuadDynamics
+
+    n, e, _ = world.start.position_ned_m
+    yaw = math.radians(world.start.yaw_deg)
+    server = JsonPhysicsServer(
+        lambda rate: QuadDynamics(rate_hz=rate, start_ned_m=(n, e, 0.0), start_yaw_rad=yaw),
+        port=port,
+    )
+    stop = _stop_on_signals()
+    print(
+        f"beesight sitl: JSON physics for ArduPilot SITL on udp 127.0.0.1:{server.port}, "
+        f"world {world.name}. Start ArduCopter with: arducopter --model JSON:127.0.0.1 "
+        f"-I0 --home -35.363261,149.165230,584,{world.start.yaw_deg:g}",
+        flush=True,
+    )
+    try:
+        server.serve(stop.is_set)
+    finally:
+        server.close()
+    print(f"beesight sitl: ended after {server.frames} physics frames", flush=True)
+    return 0
+
+
+def _sitl(args: argparse.Namespace) -> int:
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from beesight.sitl.config import load_sim_config
+    from beesight.sitl.flights.journal import FlightJournal
+    from beesight.sitl.flights.runner import PX4_URLS, SitlRunner
+    from beesight.sitl.world.files import load_world
+
+    cfg = load_sim_config(args.config)
+    if args.autopilot:
+        cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=args.autopilot))
+    world = load_world(args.world or cfg.sitl.world)
+    if args.backend == "ardupilot-json":
+        return _sitl_json(world, args.json_port)
+    out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
+    px4 = cfg.sitl.autopilot == "px4"
+    urls = [
+        u
+        for u in (
+            args.udp if args.udp is not None else (PX4_URLS[0] if px4 else cfg.sitl.mavlink_udp),
+            args.tcp if args.tcp is not None else (PX4_URLS[1] if px4 else cfg.sitl.mavlink_tcp),
+        )
+        if u
+    ]
+    urls += args.udpout or []
+    if args.serial:
+        urls.append("pty:" if args.serial == "pty" else args.serial)
+
+    def at_goal() -> None:
+        print(f"beesight sitl: goal reached at t={runner.vehicle.time_s:.2f} s", flush=True)
+        if args.at_goal == "loiter":
+            runner.take_over("LOITER", "goal reached")
+
+    runner = SitlRunner(
+        world,
+        cfg,
+        out / "sitl.tlog",
+        urls,
+        camera_port=None if args.camera_port < 0 else args.camera_port,
+        on_goal=at_goal,
+        journal=FlightJournal(out),
+    )
+    runner.journal.event("start", 0.0, world=world.name, autopilot=cfg.sitl.autopilot)
+    stop = _stop_on_signals()
+    mode = "lockstep" if args.lockstep else f"real time x{args.speedup:g}"
+    endpoints = [
+        f"serial {link.address} (a pty: connect to it as to a UART)" if url == "pty:" else str(url)
+        for url, link in zip(urls, runner.server.links, strict=True)
+    ]
+    print(
+        f"beesight sitl: {cfg.sitl.autopilot}, world {world.name}, {mode}; MAVLink on "
+        f"{', '.join(endpoints)}; "
+        f"camera {runner.camera_url or 'off'}; tlog {out / 'sitl.tlog'}",
+        flush=True,
+    )
+    try:
+        why = runner.run(args.duration, args.speedup, args.lockstep, stop.is_set)
+    finally:
+        runner.close()
+    import json
+
+    (out / "sitl_summary.json").write_text(json.dumps(runner.summary(), indent=2))
+    c = runner.server.counters
+    print(
+        f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "
+        f"malformed {c['bad_data'] + c['decode_error']}",
+        flush=True,
+    )
+    return 0
+
+
+def _sim(args: argparse.Namespace) -> int:
+    from beesight.sitl.flights.sim import configure, run_sim
+
+    script = None
+    if args.mission:
+        from beesight.companion.script import load_script
+
+        script = load_script(args.mission)
+        if args.processes:
+            raise ConfigError("--mission flies in the lockstep SITL (not with --processes)")
+    world = args.world or (script.world if script is not None else None)
+    cfg = configure(
+        args.config, world, args.model, args.flow, args.seed, args.autopilot, args.nominal
+    )
+    if args.duration is None:
+        args.duration = 300.0 if script is not None else 40.0
+    if args.processes:
+        from beesight.sitl.flights.processes import run_processes
+
+        out, metrics = run_processes(cfg, Path(args.out) if args.out else None, args.duration)
+    else:
+        out, metrics = run_sim(
+            cfg,
+            Path(args.out) if args.out else None,
+            args.duration,
+            video=args.video,
+            script=script,
+        )
+    print(
+        f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
+        f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}"
+    )
+    for k in (
+        "collided",
+        "min_clearance_m",
+        "goal_reached",
+        "progress_fraction",
+        "flight_time_s",
+        "mean_speed_m_s",
+        "centring_error_m",
+        "real_time_factor",
+    ):
+        if k in metrics:
+            print(f"  {k:<20} {metrics[k]}")
+    summary = out / "summary.json"
+    if not args.processes and summary.exists():
+        import json
+
+        c = json.loads(summary.read_text())
+        lat, link = c["compute_latency"], c["link"]
+        print(
+            f"  companion            latency {c['latency_ms_median']:.1f} ms (compute "
+            f"{lat['mode']}: {lat['measured_ms'] or 0:.2f} ms measured, {lat['charged_ms']:.1f}"
+            f" ms charged); link rx {link['rx_packets']} lost {link['rx_lost']}, tx "
+            f"{link['tx_packets']}; states {c['failsafe_frames']}"
+        )
+    print(f"  report: {out / 'report.html'}")
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """The SITL's sub-commands under the top-level sub-commands ``sub``."""
+    add_bench_commands(sub)
+    sm = sub.add_parser("sim", help="a whole SITL flight, written to a run folder with report")
+    sm.add_argument("--world", help="built-in world or path (default: [sitl] world)")
+    sm.add_argument("--model", help="fuzzy model (default: [control] model)")
+    sm.add_argument("--flow", choices=["lucas_kanade", "horn_schunck", "farneback", "dis"])
+    sm.add_argument("--seed", type=int, help="draws the flight's conditions ([sitl.randomize])")
+    sm.add_argument(
+        "--nominal", action="store_true", help="fly the world as written: no conditions drawn"
+    )
+    sm.add_argument(
+        "--autopilot",
+        choices=["ardupilot", "px4"],
+        help="the simulated autopilot (default: [sitl] autopilot, ardupilot)",
+    )
+    sm.add_argument(
+        "--duration",
+        type=float,
+        help="avoidance seconds at most (default 40; a mission: 300 for the whole mission)",
+    )
+    sm.add_argument("--config", help="TOML file overriding config/default.toml")
+    sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")
+    sm.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="fly a mission script (run(m); its WORLD unless --world) instead of plain avoidance",
+    )
+    sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
+    sm.add_argument(
+        "--processes",
+        action="store_true",
+        help="as deployed: SITL and companion as processes over UDP, real time",
+    )
+    sm.set_defaults(func=needs_sim(_sim))
+
+    st = sub.add_parser("sitl", help="run the simulated vehicle and autopilot over MAVLink")
+    st.add_argument("--world", help="built-in world name or path (default: [sitl] world)")
+    st.add_argument("--config", help="TOML file overriding config/default.toml")
+    st.add_argument(
+        "--autopilot",
+        choices=["ardupilot", "px4"],
+        help="ArduCopter (udpin:127.0.0.1:14550, tcpin:127.0.0.1:5760) or PX4 (sends to "
+        "udp 14540 for the companion and 14550 for a GCS, as PX4 SITL does); "
+        "default: [sitl] autopilot",
+    )
+    st.add_argument("--udp", help="UDP endpoint, e.g. udpin:127.0.0.1:14550 ('' disables)")
+    st.add_argument("--tcp", help="TCP endpoint, e.g. tcpin:127.0.0.1:5760 ('' disables)")
+    st.add_argument(
+        "--udpout",
+        action="append",
+        help="also push to a listening GCS, e.g. udpout:127.0.0.1:14551",
+    )
+    st.add_argument(
+        "--serial",
+        help="also a serial link: 'pty' (a pseudo-terminal; its path is printed, for "
+        "beesight fly --connect /dev/pts/N,921600) or a serial device path",
+    )
+    st.add_argument("--speedup", type=float, default=1.0, help="real-time factor")
+    st.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows")
+    st.add_argument("--duration", type=float, help="simulated seconds, then exit")
+    st.add_argument("--out", help="folder for sitl.tlog (default runs/sitl-TIMESTAMP)")
+    st.add_argument(
+        "--backend",
+        choices=["autopilot", "ardupilot-json"],
+        default="autopilot",
+        help="'autopilot': the simulated ArduCopter (default); 'ardupilot-json':"
+        " physics for a real ArduCopter SITL over its JSON interface",
+    )
+    st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
+    st.add_argument(
+        "--at-goal",
+        choices=["continue", "loiter"],
+        default="continue",
+        help="at the world's goal: fly on (default), or take over as a safety pilot would"
+        " and switch to LOITER (the companion sees the pilot take over and stops)",
+    )
+    st.add_argument(
+        "--camera-port",
+        type=int,
+        default=8080,
+        help="MJPEG camera on http://127.0.0.1:PORT/stream.mjpg (-1: off)",
+    )
+    st.set_defaults(func=needs_sim(_sitl))
+
+    world = sub.add_parser("world", help="SITL worlds")
+    world_sub = world.add_subparsers(dest="world", required=True)
+    wl = world_sub.add_parser("list", help="the built-in worlds")
+    wl.set_defaults(func=needs_sim(_world_list))
+    wp = world_sub.add_parser("preview", help="start view and top-down map as PNG files")
+    wp.add_argument("name", help="built-in world name or path to a world file")
+    wp.add_argument("--out", default="previews", help="output folder (default: previews/)")
+    wp.add_argument("--time", type=float, default=0.0, help="time for moving obstacles (s)")
+    wp.add_argument("--config", help="TOML file overriding config/default.toml")
+    wp.set_defaults(func=needs_sim(_world_preview))

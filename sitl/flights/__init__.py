@@ -1,0 +1,1 @@
+"""Whole flights: lockstep and as processes, their journal, metrics and reports."""

@@ -1,0 +1,481 @@
+"""A whole SITL flight in lockstep: the companion's own mission and avoidance loop (the
+program a board runs) flying the simulated ArduCopter, the JSBSim vehicle and the virtual
+camera, on one simulated clock, in one process.
+
+The companion gets nothing a board would not have: real MAVLink 2 bytes both ways over an
+in-memory transport (its own link class, sequence numbers, the message rates it asks for,
+the autopilot's ``time_boot_ms``), frames through its ``Camera`` interface, time from an
+injected clock (:mod:`sitl.lockstep`). The vehicle state it uses comes only from the
+telemetry it receives. The harness judges the flight from the truth: collisions, clearance,
+the goal. Deterministic for a seed and config.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from beesight.companion.avoidance import ExitReason, FrameEvent
+from beesight.companion.mission import Mission
+from beesight.companion.script import MissionScript
+from beesight.config.errors import BeesightError
+from beesight.control.types import ControlDecision, Guard, VelocitySetpoint
+from beesight.sitl.config import SimulationConfig
+from beesight.sitl.flights.lockstep import SimCamera, build_rig
+from beesight.sitl.flights.metrics import FlightMetrics, count_sidesteps, free_distance_m
+from beesight.sitl.flights.runner import Collision, FlightEnd, Sample, SitlRunner, write_trajectory
+from beesight.sitl.world.model import World
+from beesight.vision.types import RegionFlow
+
+log = logging.getLogger("beesight.sim")
+CENTRING_EVERY = 5  # frames between centring probes (two sphere-traced rays each)
+BLOCKED_END_S = 5.0  # blocked (boxed in, both sides re-measured) this long ends the flight
+HELD = (Guard.BLOCKED_AHEAD,)
+
+__all__ = ["FlightEnd", "FlightResult", "FrameRecord", "LockstepFlight", "Sample"]
+
+
+@dataclass
+class FrameRecord:
+    """One frame as the companion processed it (times from the start of avoidance)."""
+
+    t_s: float
+    rf: RegionFlow | None
+    decision: ControlDecision
+    centring_m: float | None
+    sent: VelocitySetpoint | None = None  # what went out for it (None: silent)
+    reason: str = "engaged"  # the companion's failsafe state
+    latency_ms: float | None = None  # frame to setpoint, on the companion's clock
+    process_ms: float = 0.0  # wall time of its vision + control (not part of the flight)
+    free_m: tuple[float, float, float] | None = None  # left, right, ahead at a sidestep's start
+
+
+@dataclass(frozen=True)
+class FlowSnapshot:
+    """A frame with its flow field and regions, for the report's Fig. 2."""
+
+    image: np.ndarray
+    field: object
+    rf: RegionFlow
+    t_s: float
+
+
+@dataclass(frozen=True)
+class MissionRecord:
+    """What a mission script flew: the targets it was given, how each leg ended, its events,
+    and whether the world's goal region was reached on the way."""
+
+    script: str
+    targets: list
+    legs: list
+    events: list
+    goal_reached: bool
+    origin_ne_m: tuple[float, float] = (0.0, 0.0)  # the local frame's origin in the world
+
+    def as_dict(self) -> dict:
+        def ne(p):
+            return [round(p[0], 3), round(p[1], 3)]
+
+        return {
+            "script": self.script,
+            "goal_reached": self.goal_reached,
+            "origin_ne_m": ne(self.origin_ne_m),
+            "targets": [
+                {"north_m": t.north_m, "east_m": t.east_m, "radius_m": t.radius_m, "label": t.label}
+                for t in self.targets
+            ],
+            "legs": [
+                {
+                    "end": leg.end.value,
+                    "position_ne_m": ne(leg.position_ne_m),
+                    "duration_s": round(leg.duration_s, 2),
+                    "to_go_m": None if leg.to_go_m is None else round(leg.to_go_m, 3),
+                    "turns": leg.turns,
+                }
+                for leg in self.legs
+            ],
+            "events": [
+                {
+                    "kind": e.kind.value,
+                    "time_s": round(e.time_s, 2),
+                    "position_ne_m": ne(e.position_ne_m),
+                    "detail": e.detail,
+                }
+                for e in self.events
+            ],
+        }
+
+
+@dataclass
+class FlightResult:
+    metrics: FlightMetrics
+    samples: list[Sample]
+    frames: list[FrameRecord]
+    snapshot: FlowSnapshot | None = None
+    wall_s: float = 0.0
+    companion: dict = field(default_factory=dict)  # the companion's summary (latency, link)
+    mission: MissionRecord | None = None
+
+
+class LockstepFlight:
+    """``out``: the run folder for the companion's logs (frames.csv, timing.csv,
+    companion.tlog, companion.log, summary.json) and sim.tlog; None keeps everything in
+    memory (tests, batches)."""
+
+    def __init__(
+        self,
+        cfg: SimulationConfig,
+        world: World,
+        duration_s: float = 40.0,
+        takeoff_m: float | None = None,
+        out: Path | None = None,
+        video_path: Path | None = None,
+        progress: bool = False,
+        script: MissionScript | None = None,
+    ) -> None:
+        """``script``: a mission script flown after take-off instead of plain avoidance (its
+        legs end the flight, ``duration_s`` bounds it, a collision stops it; the world's
+        goal is recorded when reached, and does not stop it)."""
+        self.cfg = cfg
+        self.script = script
+        self.world = world
+        self.duration_s = duration_s
+        self.takeoff_m = takeoff_m or cfg.control.altitude.target_height_m
+        self.out = out
+        self.video_path = video_path
+        self.progress = progress
+        self.on_frame: Callable[[float], None] | None = None  # after each frame (soak)
+        self.keep_frames: int | None = None  # keep only the newest N frame records (soak)
+        self.runner: SitlRunner | None = None
+        self.mission: Mission | None = None
+        self.measured_compute_s: float | None = None
+        self.charge_s = 0.0
+        self._t0 = 0.0
+        self._centring: dict[int, float | None] = {}
+        self._frames: deque[FrameRecord] = deque()
+        self._blocked_since: float | None = None
+        self._blocked = False
+        self._snapshot: FlowSnapshot | None = None
+        self._writer = None
+        self._next_progress = 0.0
+
+    @property
+    def frame_ms(self) -> list[float]:
+        """The companion's vision + control wall time per frame (the newest 10 000)."""
+        loop = self.mission.loop if self.mission is not None else None
+        return list(loop.process_ms) if loop is not None else []
+
+    # ------------------------------------------------------------------ harness side
+    def _on_render(self, camera: SimCamera):
+        def sink(image, t_s: float, state) -> None:
+            camera.publish(image, t_s)
+            if camera._index % CENTRING_EVERY == 0:
+                self._centring[camera._index - 1] = self._centring_m(state, t_s)
+
+        return sink
+
+    def _centring_m(self, s, t_s: float) -> float | None:
+        """Half the difference of the free distances to the left and right (both seen)."""
+        geometry = self.runner.geometry
+        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        left = free_distance_m(geometry, s.position_ned_m, (sn, -c), t_s)
+        right = free_distance_m(geometry, s.position_ned_m, (-sn, c), t_s)
+        if math.isinf(left) or math.isinf(right):
+            return None
+        return abs(left - right) / 2.0
+
+    def _free_m(self) -> tuple[float, float, float]:
+        """Free distance left, right and ahead of the vehicle now (truth)."""
+        s = self.runner.vehicle.state
+        g, t = self.runner.geometry, self.runner.time_s
+        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        left = free_distance_m(g, s.position_ned_m, (sn, -c), t)
+        right = free_distance_m(g, s.position_ned_m, (-sn, c), t)
+        return left, right, free_distance_m(g, s.position_ned_m, (c, sn), t)
+
+    def _ended(self) -> bool:
+        return self.runner.end is not None or self._blocked
+
+    # ------------------------------------------------------------------ companion side
+    def _on_frame(self, ev: FrameEvent) -> None:
+        """A listener on the companion's loop: what it computed and sent, per frame."""
+        t = ev.capture_s - self._t0
+        sent = ev.setpoint
+        was = self._frames[-1].sent if self._frames else None
+        starts = (
+            sent is not None
+            and abs(sent.right_m_s) > 0.3
+            and (was is None or abs(was.right_m_s) <= 0.3)
+        )
+        self._frames.append(
+            FrameRecord(
+                t,
+                ev.region_flow,
+                ev.decision,
+                self._centring.pop(ev.index, None),
+                ev.setpoint,
+                ev.reason.value,
+                ev.latency_ms,
+                ev.process_ms,
+                self._free_m() if starts else None,
+            )
+        )
+        self._centring = {k: v for k, v in self._centring.items() if k > ev.index}
+        if ev.decision.guard not in HELD:
+            self._blocked_since = None
+        elif self._blocked_since is None:
+            self._blocked_since = ev.capture_s
+        elif ev.capture_s - self._blocked_since >= BLOCKED_END_S:
+            self._blocked = True
+        loop = self.mission.loop
+        rf = ev.region_flow
+        if self._snapshot is None and rf is not None and t >= 0.4 * self.duration_s:
+            self._snapshot = FlowSnapshot(
+                loop.pipeline.last_preprocessed.enhanced.copy(), loop.pipeline.last_field, rf, t
+            )
+        if self.video_path is not None and rf is not None:
+            self._write_video(loop.pipeline, rf)
+        if self.on_frame is not None:
+            self.on_frame(t)
+        if self.progress and t >= self._next_progress:
+            self._next_progress += 5.0
+            self._progress(t)
+
+    # ------------------------------------------------------------------ the flight
+    def run(self) -> FlightResult:
+        cfg = self.cfg
+        self._frames = deque(maxlen=self.keep_frames)
+        rig = build_rig(
+            cfg,
+            self.world,
+            self.out,
+            max_samples=None if self.keep_frames is None else 10 * self.keep_frames,
+            frame_sink=self._on_render,
+        )
+        self.runner, clock, link, camera = rig.runner, rig.clock, rig.link, rig.camera
+        runner = rig.runner
+        self.world = runner.world  # as the seed's conditions placed it
+        self.measured_compute_s = rig.measured_compute_s
+        self.charge_s = clock.charge_s
+        wall0 = time.perf_counter()
+        end = FlightEnd.TIMEOUT
+        exit_reason = None
+        try:
+            self.mission = mission = Mission(
+                link,
+                camera,
+                cfg,
+                log_dir=self.out,
+                print_status=False,
+                write_logs=self.out is not None,
+            )
+            try:
+                mission.wait_ready()
+                mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
+                mission.arm()
+                mission.takeoff(self.takeoff_m)
+            except BeesightError as exc:
+                log.warning("take-off failed: %s", exc)
+                return self._finish(FlightEnd.TAKEOFF_FAILED, None, wall0, wall0)
+            self._t0 = clock.now()
+            self._next_progress = 0.0
+            wall_avoid0 = time.perf_counter()
+            stage0 = dict(runner.stage_wall_s)
+            if self.script is not None:
+                return self._fly_script(mission, clock, wall_avoid0, wall0, stage0)
+            exit_reason = mission.avoid(
+                seconds=self.duration_s, until=self._ended, listeners=(self._on_frame,)
+            )
+            self.stage_wall_s = {k: v - stage0[k] for k, v in runner.stage_wall_s.items()}
+            if runner.end is not None:
+                end = runner.end
+            elif self._blocked:
+                end = FlightEnd.BLOCKED
+            elif exit_reason.value != "duration":
+                end = FlightEnd.COMPANION_ENDED
+            result = self._finish(end, exit_reason, wall_avoid0, wall0)
+            clock.sleep(0.05)  # deliver the loop's last (stop) setpoints to the autopilot
+            return result
+        finally:
+            if self.mission is not None:
+                self.mission.close()
+            else:
+                link.close()
+            runner.close()
+            if self._writer is not None:
+                self._writer.release()
+            if self.progress:
+                sys.stderr.write("\n")
+
+    def _fly_script(self, mission: Mission, clock, wall_avoid0: float, wall0: float, stage0):
+        runner = self.runner
+        runner.stop_at_goal = False  # a mission decides where it ends
+        deadline = clock.now() + self.duration_s
+        mission.listeners = (self._on_frame,)
+        mission.should_stop = lambda: runner.end is FlightEnd.COLLISION or clock.now() >= deadline
+        try:
+            self.script.run(mission)
+        except BeesightError as exc:
+            log.warning("mission script %s: %s", self.script.path, exc)
+        self.stage_wall_s = {k: v - stage0[k] for k, v in runner.stage_wall_s.items()}
+        legs = mission.nav.legs
+        if runner.end is FlightEnd.COLLISION:
+            end = FlightEnd.COLLISION
+        elif legs and all(leg.ok for leg in legs):
+            end = FlightEnd.MISSION_COMPLETE
+        else:
+            end = FlightEnd.MISSION_INCOMPLETE
+        result = self._finish(end, ExitReason.CONDITION, wall_avoid0, wall0)
+        home = runner.autopilot.home_ned_m
+        result.mission = MissionRecord(
+            str(self.script.path),
+            list(mission.nav.targets),
+            list(legs),
+            list(mission.events),
+            runner.goal_reached_s is not None,
+            (home[0], home[1]),
+        )
+        clock.sleep(0.05)
+        return result
+
+    def _finish(self, end: FlightEnd, exit_reason, wall_avoid0: float, wall0: float):
+        wall = time.perf_counter() - wall_avoid0
+        runner = self.runner
+        flown_s = max(0.0, runner.time_s - self._t0) if exit_reason is not None else 0.0
+        samples = [
+            Sample(s.t_s - self._t0, s.pos, s.vel, s.yaw, s.clearance_m)
+            for s in runner.samples
+            if s.t_s >= self._t0 - 1e-9
+        ]
+        loop = self.mission.loop if self.mission is not None else None
+        companion = loop.summary(exit_reason) if loop is not None else {}
+        frames = list(self._frames)
+        metrics = flight_metrics(
+            self.world,
+            end,
+            samples,
+            frames,
+            [
+                Collision(c.t_s - self._t0, c.label, c.position_ned_m)
+                for c in runner.collisions
+                if c.t_s >= self._t0
+            ],
+            flown_s,
+            wall,
+            self._start_ne(samples),
+            None if self.script is None else runner.goal_reached_s is not None,
+        )
+        result = FlightResult(metrics, samples, frames, self._snapshot, wall, companion)
+        result.companion["compute_latency"] = {
+            "mode": self.cfg.sitl.compute_latency,
+            "measured_ms": (
+                None if self.measured_compute_s is None else round(1e3 * self.measured_compute_s, 3)
+            ),
+            "charged_ms": round(1e3 * self.charge_s, 3),
+        }
+        result.companion["failsafe_frames"] = dict(Counter(f.reason for f in frames))
+        result.companion["conditions"] = runner.conditions.as_dict()
+        result.companion["wall_s_total"] = round(time.perf_counter() - wall0, 3)
+        return result
+
+    def _start_ne(self, samples) -> tuple[float, float] | None:
+        return (samples[0].pos[0], samples[0].pos[1]) if samples else None
+
+    def _progress(self, t: float) -> None:
+        done = min(1.0, t / self.duration_s)
+        bar = "#" * int(30 * done)
+        sys.stderr.write(f"\r[{bar:<30}] {t:5.1f}/{self.duration_s:g} s simulated")
+        sys.stderr.flush()
+
+    def _write_video(self, pipeline, rf) -> None:
+        import cv2
+
+        from beesight.vision.draw import draw_flow
+
+        image = pipeline.last_preprocessed.enhanced
+        if self._writer is None:
+            h, w = self.cfg.camera.height_px, self.cfg.camera.width_px
+            self._writer = cv2.VideoWriter(
+                str(self.video_path), cv2.VideoWriter_fourcc(*"mp4v"), self.cfg.camera.fps, (w, h)
+            )
+        overlay = draw_flow(
+            image, pipeline.last_field, self.cfg.vision.regions, rf, arrow_scale_s=rf.dt_s * 3
+        )
+        self._writer.write(
+            cv2.resize(overlay, (self.cfg.camera.width_px, self.cfg.camera.height_px))
+        )
+
+
+def flight_metrics(
+    world: World,
+    end: FlightEnd,
+    samples: list[Sample],
+    frames: list[FrameRecord],
+    collisions: list[Collision],
+    flown_s: float,
+    wall_s: float,
+    start_ne: tuple[float, float] | None,
+    goal_reached: bool | None = None,
+) -> FlightMetrics:
+    """The flight's metrics from the truth samples and the companion's frames. Pure.
+    ``goal_reached``: whether the world's goal was reached, when the end does not say (a
+    mission script flies on through it)."""
+    if goal_reached is None:
+        goal_reached = end is FlightEnd.GOAL_REACHED
+    pos = np.array([s.pos for s in samples]) if samples else np.zeros((0, 3))
+    vel = np.array([s.vel for s in samples]) if samples else np.zeros((0, 3))
+    speed = np.hypot(vel[:, 0], vel[:, 1]) if len(vel) else np.zeros(0)
+    path = (
+        float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))) if len(pos) > 1 else 0.0
+    )
+    goal = world.goal
+    progress = 0.0
+    if goal is not None and start_ne is not None and len(pos):
+        d0 = goal.remaining_m(start_ne) or 1.0
+        d1 = goal.remaining_m(pos[-1])
+        progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
+    centring = [f.centring_m for f in frames if f.centring_m is not None]
+    right_cmd = np.array([f.sent.right_m_s if f.sent else 0.0 for f in frames])
+    free_at_frames = np.array(
+        [f.free_m if f.free_m is not None else (math.inf, math.inf, 0.0) for f in frames]
+    ).reshape(-1, 3)
+    hit = collisions[0] if collisions else None
+    return FlightMetrics(
+        exit_reason=end.value,
+        collided=bool(collisions),
+        collision_t_s=hit.t_s if hit else None,
+        collision_with=hit.label if hit else "",
+        collision_ne_m=(hit.position_ned_m[0], hit.position_ned_m[1]) if hit else None,
+        min_clearance_m=float(min((s.clearance_m for s in samples), default=math.inf)),
+        goal_reached=goal_reached,
+        progress_fraction=progress,
+        flight_time_s=flown_s,
+        path_length_m=path,
+        mean_speed_m_s=float(speed.mean()) if speed.size else 0.0,
+        max_speed_m_s=float(speed.max()) if speed.size else 0.0,
+        centring_error_m=float(np.mean(centring)) if centring else None,
+        lateral_effort_m_s=float(np.mean(np.abs(right_cmd))) if right_cmd.size else 0.0,
+        needless_sidesteps=count_sidesteps(right_cmd, free_at_frames),
+        real_time_factor=flown_s / wall_s if wall_s > 0 else 0.0,
+    )
+
+
+def write_run_folder(out: Path, cfg_text: str, result: FlightResult) -> None:
+    """config.toml, metrics.json, trajectory.csv and summary.json beside the companion's own
+    logs (frames.csv, timing.csv, companion.tlog, companion.log) and sim.tlog."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(cfg_text)
+    (out / "metrics.json").write_text(json.dumps(result.metrics.as_dict(), indent=2))
+    (out / "summary.json").write_text(json.dumps(result.companion, indent=2))
+    if result.mission is not None:
+        (out / "mission.json").write_text(json.dumps(result.mission.as_dict(), indent=2))
+    write_trajectory(out / "trajectory.csv", result.samples)

@@ -1,0 +1,209 @@
+"""``beesight sim --processes``: the flight as deployed. ``beesight sitl`` (autopilot,
+vehicle, MJPEG camera) and ``beesight fly`` (the companion) run as separate processes, in
+real time, talking MAVLink over loopback UDP; the run folder gathers both sides' logs."""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from beesight.sitl.config import SimulationConfig  # noqa: E402
+from beesight.sitl.flights.ports import free_port  # noqa: E402
+from beesight.sitl.flights.sim import config_text  # noqa: E402
+from beesight.sitl.world.files import load_world  # noqa: E402
+from beesight.sitl.world.map import draw_world  # noqa: E402
+
+CLI = [sys.executable, "-m", "beesight.companion.cli"]
+
+
+def sitl_command(
+    world: str,
+    udp: int,
+    camera_port: int,
+    out: Path,
+    config: Path | None = None,
+    autopilot: str = "ardupilot",
+) -> list[str]:
+    """``beesight sitl`` on loopback ports, for a child process. ArduCopter listens on
+    ``udp``; PX4, as PX4 SITL does, sends to the companion listening there."""
+    direction = "udpout" if autopilot == "px4" else "udpin"
+    cmd = CLI + [
+        "sitl",
+        "--autopilot",
+        autopilot,
+        "--at-goal",
+        "loiter",
+        "--world",
+        world,
+        "--udp",
+        f"{direction}:127.0.0.1:{udp}",
+        "--tcp",
+        "",
+        "--camera-port",
+        str(camera_port),
+        "--out",
+        str(out),
+    ]
+    return cmd + (["--config", str(config)] if config else [])
+
+
+def fly_command(
+    connect: str,
+    camera: str,
+    log_dir: Path,
+    duration_s: float,
+    config: Path | None = None,
+    takeoff_m: float = 1.5,
+) -> list[str]:
+    """``beesight fly`` that takes off and avoids for ``duration_s``."""
+    cmd = CLI + [
+        "fly",
+        "--connect",
+        connect,
+        "--camera",
+        camera,
+        "--takeoff",
+        str(takeoff_m),
+        "--duration",
+        str(duration_s),
+        "--log-dir",
+        str(log_dir),
+    ]
+    return cmd + (["--config", str(config)] if config else [])
+
+
+def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) -> tuple[Path, dict]:
+    world = load_world(cfg.sitl.world)
+    out = out or Path("runs") / (
+        f"sim-processes-{world.name}-{cfg.control.model}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(config_text(cfg))
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    udp, cam = free_port(), free_port(socket.SOCK_STREAM)
+    config = out / "config.toml"
+    sitl = subprocess.Popen(
+        sitl_command(cfg.sitl.world, udp, cam, out / "sitl", config, cfg.sitl.autopilot),
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        sitl.stdout.readline()
+        fly = subprocess.Popen(
+            fly_command(
+                f"{'udpin' if cfg.sitl.autopilot == 'px4' else 'udpout'}:127.0.0.1:{udp}",
+                f"http://127.0.0.1:{cam}/stream.mjpg",
+                out / "fly",
+                duration_s,
+                config,
+                takeoff_m=cfg.control.altitude.target_height_m,
+            ),
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        # at the goal the SITL takes over (LOITER), as a safety pilot would at the end of the
+        # range; the companion sees it and stops commanding, then is asked to end (SIGINT)
+        watcher = threading.Thread(target=_end_at_goal, args=(sitl, fly), daemon=True)
+        watcher.start()
+        try:
+            console, _ = fly.communicate(timeout=duration_s + 180)
+        except subprocess.TimeoutExpired:
+            fly.kill()
+            console, _ = fly.communicate()
+        (out / "fly" / "console.txt").write_text(console)
+    finally:
+        sitl.send_signal(signal.SIGINT)
+        sitl.wait(timeout=30)
+    sitl_summary = json.loads((out / "sitl" / "sitl_summary.json").read_text())
+    fly_summary = json.loads((out / "fly" / "summary.json").read_text())
+    with open(out / "sitl" / "trajectory.csv") as fh:
+        traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    metrics = _metrics(world, sitl_summary, fly_summary, traj)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    _report(out, world, traj, metrics)
+    return out, metrics
+
+
+def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
+    for line in sitl.stdout:
+        if "goal reached" in line and fly.poll() is None:
+            time.sleep(1.5)  # the companion sees the mode change (next heartbeat) and stops
+            fly.send_signal(signal.SIGINT)
+
+
+def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> dict:
+    airborne = [r for r in traj if -r["down_m"] > 0.3]
+    speed = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in airborne]
+    progress = None
+    goal_reached = False
+    if world.goal is not None and airborne:
+        g = world.goal
+        d0 = g.remaining_m((airborne[0]["north_m"], airborne[0]["east_m"])) or 1.0
+        d1 = g.remaining_m((airborne[-1]["north_m"], airborne[-1]["east_m"]))
+        goal_reached = sitl_summary.get("goal_reached_s") is not None
+        progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
+    return {
+        "exit_reason": "goal_reached" if goal_reached else fly_summary["exit_reason"],
+        "companion_exit_reason": fly_summary["exit_reason"],
+        "collided": bool(sitl_summary["collisions"]),
+        "collisions": sitl_summary["collisions"],
+        "min_clearance_m": sitl_summary["min_clearance_m"],
+        "goal_reached": goal_reached,
+        "progress_fraction": progress,
+        "mean_speed_m_s": float(np.mean(speed)) if speed else 0.0,
+        "max_speed_m_s": float(np.max(speed)) if speed else 0.0,
+        "latency_ms_median": fly_summary["latency_ms_median"],
+        "latency_ms_p99": fly_summary["latency_ms_p99"],
+        "companion_rss_mb_peak": fly_summary["rss_mb_peak"],
+        "real_time_factor": 1.0,
+    }
+
+
+def _report(out: Path, world, traj: list[dict], metrics: dict) -> None:
+    fig, ax = plt.subplots(figsize=(6, 8), dpi=100)
+    draw_world(ax, world, traj[-1]["t_s"] if traj else 0.0)
+    if traj:
+        sp = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in traj]
+        sc = ax.scatter(
+            [r["east_m"] for r in traj],
+            [r["north_m"] for r in traj],
+            c=sp,
+            s=5,
+            cmap="viridis",
+            zorder=5,
+        )
+        fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
+    ax.set_title(f"{world.name} (processes): {metrics['exit_reason']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "path.png")
+    plt.close(fig)
+    rows = "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
+        for k, v in metrics.items()
+    )
+    (out / "report.html").write_text(
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{world.name}</title></head>"
+        f"<body><h1>{world.name}: SITL and companion as processes</h1><table border=1>{rows}"
+        f"</table><img src='path.png'><p>Logs: sitl/ (sitl.tlog, trajectory.csv, "
+        f"sitl_summary.json), fly/ (frames.csv, companion.tlog, companion.log, summary.json)"
+        f"</p></body></html>"
+    )

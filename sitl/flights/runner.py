@@ -1,0 +1,344 @@
+"""The standalone SITL: world + vehicle + simulated autopilot served over MAVLink, in real
+time (optionally scaled) or lockstep (as fast as the CPU allows)."""
+
+from __future__ import annotations
+
+import csv
+import enum
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from beesight.sitl.autopilot.ardupilot import SimAutopilot
+from beesight.sitl.autopilot.mavlink_server import MavlinkServer
+from beesight.sitl.autopilot.px4 import SimPx4Autopilot
+from beesight.sitl.config import SimulationConfig
+from beesight.sitl.flights.journal import TRAJECTORY_COLUMNS, FlightJournal, trajectory_row
+from beesight.sitl.render.camera import VirtualCamera
+from beesight.sitl.render.mjpeg import MjpegServer
+from beesight.sitl.vehicle.simulated import SimVehicle, Wind
+from beesight.sitl.world.geometry import WorldGeometry
+from beesight.sitl.world.model import World
+from beesight.sitl.world.randomize import randomized
+
+log = logging.getLogger("beesight.sitl")
+
+
+def build_vehicle(world: World, cfg: SimulationConfig) -> SimVehicle:
+    s = cfg.sitl
+    n, e, _ = world.start.position_ned_m
+    wind = Wind(
+        s.wind.mean_ned_m_s,
+        s.wind.gust_std_m_s,
+        s.wind.gust_time_constant_s,
+        np.random.default_rng([s.seed, 1]),
+    )
+    return SimVehicle(
+        (n, e, 0.0), math.radians(world.start.yaw_deg), s.physics_hz, s.control_hz, wind=wind
+    )
+
+
+def build_autopilot(vehicle: SimVehicle, cfg: SimulationConfig) -> SimAutopilot:
+    """The simulated autopilot of ``[sitl] autopilot``: ArduCopter or PX4."""
+    if cfg.sitl.autopilot == "px4":
+        return SimPx4Autopilot(
+            vehicle,
+            ready_after_s=cfg.sitl.ready_after_s,
+            offboard_loss_action=cfg.sitl.px4_offboard_loss_action,
+        )
+    return SimAutopilot(vehicle, ready_after_s=cfg.sitl.ready_after_s)
+
+
+# PX4 SITL's MAVLink: it sends the offboard/API link to 14540 and the GCS link to 14550
+# (from its own ports 14580 and 18570; a client listens and PX4 answers the sender)
+PX4_URLS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+
+VEHICLE_RADIUS_M = 0.25
+CHECK_PERIOD_S = 0.05  # collision and goal checks (5 cm at 1 m/s; walls are 20 cm thick)
+SAMPLE_PERIOD_S = 0.1  # trajectory samples
+
+
+class FlightEnd(enum.Enum):
+    GOAL_REACHED = "goal_reached"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    TAKEOFF_FAILED = "takeoff_failed"
+    BLOCKED = "blocked"  # held short of a surface ahead: it will not move on
+    COMPANION_ENDED = "companion_ended"  # the companion's loop stopped (its exit reason says why)
+    MISSION_COMPLETE = "mission_complete"  # a mission script: every leg arrived
+    MISSION_INCOMPLETE = "mission_incomplete"  # a mission script ended with a leg that did not
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The true vehicle state at ``t_s`` (NED, m and m/s) and its clearance to the world."""
+
+    t_s: float
+    pos: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    yaw: float
+    clearance_m: float
+
+
+@dataclass(frozen=True)
+class Collision:
+    t_s: float
+    label: str
+    position_ned_m: tuple[float, float, float]
+
+
+FrameSink = Callable[[np.ndarray, float, object], None]  # (BGR image, t_s, vehicle state)
+
+
+class SitlRunner:
+    """World + vehicle + simulated autopilot, stepped one autopilot period at a time, served
+    over MAVLink on the given endpoints (sockets, or in-memory ends for the lockstep SITL).
+
+    ``camera_port``: publish the virtual camera as MJPEG on http://127.0.0.1:PORT/stream.mjpg
+    (None: no MJPEG; 0: any free port). ``frame_sink(image, t_s, state)`` also receives every
+    rendered frame (the lockstep SITL's virtual camera). ``stop_at_collision`` ends the run
+    (``end``) at the first collision; otherwise collisions are logged and it flies on.
+    ``on_goal`` is called once when the vehicle reaches the world's goal."""
+
+    def __init__(
+        self,
+        world: World,
+        cfg: SimulationConfig,
+        tlog_path: Path | None = None,
+        urls: list | None = None,
+        camera_port: int | None = None,
+        frame_sink: FrameSink | None = None,
+        stop_at_collision: bool = False,
+        on_goal: Callable[[], None] | None = None,
+        max_samples: int | None = None,
+        with_camera: bool = False,
+        journal: FlightJournal | None = None,
+    ) -> None:
+        # the seed's conditions (start, camera, gusts, textures, obstacle timing)
+        cfg, world, self.conditions = randomized(cfg, world)
+        self.world = world
+        self.cfg = cfg
+        self.vehicle = build_vehicle(world, cfg)
+        self.autopilot = build_autopilot(self.vehicle, cfg)
+        if urls is None and cfg.sitl.autopilot == "px4":
+            urls = list(PX4_URLS)
+        if urls is None:
+            urls = [u for u in (cfg.sitl.mavlink_udp, cfg.sitl.mavlink_tcp) if u]
+        self.server = MavlinkServer(
+            self.autopilot, urls, tlog_path, cfg.sitl.signing_key_file, cfg.sitl.require_signing
+        )
+        self.tick_s = 1.0 / cfg.sitl.autopilot_hz
+        self.geometry = WorldGeometry(world)
+        self.min_clearance_m = math.inf
+        self.collisions: list[Collision] = []
+        self.samples: deque[Sample] = deque(maxlen=max_samples)
+        self.stop_at_collision = stop_at_collision
+        self.stop_at_goal = True  # the goal ends the run (a mission script decides instead)
+        self.journal = journal
+        self.on_goal = on_goal
+        self.end: FlightEnd | None = None
+        self.goal_reached_s: float | None = None
+        self._next_sample_s = 0.0
+        self._next_check_s = 0.0
+        self._next_tick_s = self.tick_s
+        self.camera = self.mjpeg = None
+        self.frame_sink = frame_sink
+        self._next_frame_s = 0.0
+        self.frames_published = 0
+        # wall seconds per stage (bench sitl prints them)
+        self.stage_wall_s = {"render": 0.0, "physics_autopilot": 0.0, "checks": 0.0}
+        if camera_port is not None or frame_sink is not None or with_camera:
+            self.camera = VirtualCamera(
+                world, cfg.camera, cfg.sitl.camera, np.random.default_rng([cfg.sitl.seed, 2])
+            )
+        if camera_port is not None:
+            self.mjpeg = MjpegServer("127.0.0.1", camera_port)
+
+    @property
+    def camera_url(self) -> str | None:
+        return self.mjpeg.url if self.mjpeg else None
+
+    @property
+    def time_s(self) -> float:
+        return self.vehicle.time_s
+
+    @property
+    def next_period_s(self) -> float:
+        """When the autopilot next runs its logic and telemetry (and the camera may render)."""
+        return self._next_tick_s
+
+    def step(self) -> None:
+        """One physics step (real time: the sockets are read before each)."""
+        self.run_until(self.vehicle.time_s + self.vehicle.dt_s)
+
+    def run_until(self, t_s: float) -> None:
+        """Physics steps up to ``t_s``. Incoming MAVLink is read before the first step and
+        after every autopilot period, as ArduCopter reads it at 400 Hz (ArduCopter/Copter.cpp,
+        ``scheduler_tasks``: ``SCHED_TASK_CLASS(GCS, ..., update_receive, 400, 180, 102)``):
+        in lockstep nothing else can arrive in between, since the companion is waiting for
+        this call to return, so the steps run back to back. A new target is flown from the
+        next flight-controller update; the autopilot's logic and telemetry run every
+        autopilot period (``[sitl] autopilot_hz``), then the checks, samples and the camera
+        when due."""
+        stage = self.stage_wall_s
+        vehicle = self.vehicle
+        dynamics = vehicle.dynamics
+        end = t_s - 0.5 * vehicle.dt_s
+        w0 = time.perf_counter()
+        if self.server.poll():
+            self.autopilot.update_target()
+        while dynamics.time_s < end:
+            vehicle.step()
+            if dynamics.time_s + 1e-9 >= self._next_tick_s:
+                stage["physics_autopilot"] += time.perf_counter() - w0
+                self._period()
+                w0 = time.perf_counter()
+                if self.server.poll():
+                    self.autopilot.update_target()
+        stage["physics_autopilot"] += time.perf_counter() - w0
+
+    def _period(self) -> None:
+        """The autopilot period: logic, telemetry out, then checks, samples, camera."""
+        stage = self.stage_wall_s
+        w0 = time.perf_counter()
+        vehicle = self.vehicle
+        s = vehicle.advance(vehicle.time_s)  # the full truth state, once per period
+        self._next_tick_s += self.tick_s
+        self.autopilot.tick()
+        self.server.flush()
+        w1 = time.perf_counter()
+        stage["physics_autopilot"] += w1 - w0
+        t = vehicle.time_s
+        if t + 1e-9 >= self._next_check_s:
+            self._next_check_s += CHECK_PERIOD_S
+            self._check(s, t)
+            stage["checks"] += time.perf_counter() - w1
+        if self.camera is not None and t + 1e-9 >= self._next_frame_s:
+            w2 = time.perf_counter()
+            self._next_frame_s += 1.0 / self.cfg.camera.fps
+            img = self.camera.render(s.position_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, t).bgr
+            if self.mjpeg is not None:
+                self.mjpeg.publish(img, t)
+            self.frames_published += 1
+            stage["render"] += time.perf_counter() - w2
+            if self.frame_sink is not None:
+                self.frame_sink(img, t, s)
+
+    def take_over(self, mode: str, why: str) -> None:
+        """Switch the autopilot's mode as a safety pilot would (the end of a test range)."""
+        self.autopilot.set_mode(self.autopilot.mode_number(mode))
+        self.autopilot.statustext(f"SITL: {why}, {mode}")
+        log.info("%s: autopilot switched to %s", why, mode)
+        if self.journal is not None:
+            self.journal.event("take_over", self.vehicle.time_s, mode=mode, why=why)
+
+    def _check(self, s, t: float) -> None:
+        hit = self.geometry.nearest(s.position_ned_m, t)
+        if t + 1e-9 >= self._next_sample_s:
+            self._next_sample_s += SAMPLE_PERIOD_S
+            sample = Sample(t, s.position_ned_m, s.velocity_ned_m_s, s.yaw_rad, hit.distance_m)
+            self.samples.append(sample)
+            if self.journal is not None:
+                self.journal.sample(sample)
+        if s.on_ground:
+            return
+        self.min_clearance_m = min(self.min_clearance_m, hit.distance_m)
+        if hit.distance_m < VEHICLE_RADIUS_M and (
+            not self.collisions or t - self.collisions[-1].t_s > 1.0
+        ):
+            self.collisions.append(Collision(t, hit.label, s.position_ned_m))
+            log.warning("collision with %s at t=%.2f s", hit.label, t)
+            if self.journal is not None:
+                self.journal.event(
+                    "collision",
+                    t,
+                    label=hit.label,
+                    position_ned_m=[round(v, 2) for v in s.position_ned_m],
+                )
+            if self.stop_at_collision and self.end is None:
+                self.end = FlightEnd.COLLISION
+        goal = self.world.goal
+        if goal is not None and self.goal_reached_s is None and goal.reached(s.position_ned_m):
+            self.goal_reached_s = t
+            if self.journal is not None:
+                self.journal.event("goal", t)
+            if self.end is None and self.stop_at_goal:
+                self.end = FlightEnd.GOAL_REACHED
+            if self.on_goal is not None:
+                self.on_goal()
+
+    def run(
+        self,
+        duration_s: float | None = None,
+        speedup: float = 1.0,
+        lockstep: bool = False,
+        should_stop: Callable[[], bool] = lambda: False,
+    ) -> str:
+        """Run until ``duration_s`` of simulated time, or ``should_stop()``; returns why."""
+        wall0 = time.monotonic()
+        sim0 = self.vehicle.time_s
+        while True:
+            if duration_s is not None and self.vehicle.time_s - sim0 >= duration_s:
+                return "duration"
+            if should_stop():
+                return "stopped"
+            if not lockstep:
+                ahead = (self.vehicle.time_s - sim0) / speedup - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(min(ahead, 0.05))
+                    continue
+            self.step()
+
+    def write_trajectory(self, path: Path, t0_s: float = 0.0) -> None:
+        write_trajectory(path, [s for s in self.samples if s.t_s >= t0_s - 1e-9], t0_s)
+
+    def summary(self) -> dict:
+        s = self.vehicle.state
+        return {
+            "world": self.world.name,
+            "conditions": self.conditions.as_dict(),
+            "time_s": round(self.vehicle.time_s, 3),
+            "collisions": [
+                {
+                    "t_s": round(c.t_s, 2),
+                    "with": c.label,
+                    "position_ned_m": [round(v, 2) for v in c.position_ned_m],
+                }
+                for c in self.collisions
+            ],
+            "goal_reached_s": self.goal_reached_s,
+            "min_clearance_m": (
+                round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
+            ),
+            "final_position_ned_m": [round(v, 3) for v in s.position_ned_m],
+            "autopilot": dict(self.autopilot.counters),
+            # the rate each message streams at when the run ended (as clients asked for)
+            "message_rates_hz": {
+                str(msg_id): round(1.0 / interval, 3)
+                for msg_id, interval in self.autopilot.intervals_s.items()
+            },
+            "server": dict(self.server.counters),
+        }
+
+    def close(self) -> None:
+        if self.journal is not None:
+            self.journal.close()
+        self.server.close()
+        if self.mjpeg is not None:
+            self.mjpeg.close()
+            self.camera.release()
+
+
+def write_trajectory(path: Path, samples, t0_s: float = 0.0) -> None:
+    """Samples as CSV, times from ``t0_s``."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRAJECTORY_COLUMNS)
+        for s in samples:
+            w.writerow(trajectory_row(s, t0_s))

@@ -1,0 +1,1 @@
+"""The camera: headless OpenGL rendering of a world, textures, the MJPEG stream, previews."""

@@ -1,0 +1,1 @@
+"""The simulated quadcopter: JSBSim dynamics, its flight controller, frame conventions."""

@@ -1,0 +1,1 @@
+"""Worlds: the obstacle model, world files, collision geometry, seeded conditions, top-down maps."""

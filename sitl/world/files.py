@@ -1,0 +1,411 @@
+"""World files (TOML) -> :class:`sitl.world.World`, with errors naming the file and key.
+
+Layout (see config/worlds/*.toml for complete examples):
+
+    name = "straight_corridor"
+    description = "..."
+    [start]     position_ned_m = [0, 0, -1.5], yaw_deg = 0
+    [goal]      center_ne_m = [30, 0], radius_m = 1.5
+    [lighting]  ambient, directional, direction_ned, sky_rgb
+    [ground]    material = "floor"
+    [ceiling]   height_m = 3.0, material = "roof"           (optional)
+    [materials.NAME]  texture, color_rgb, texture_scale_m, seed, file
+    [[walls]]     from_ne_m, to_ne_m, thickness_m, height_m, base_m, material, label, motion
+    [[boxes]]     center_ne_m, size_m = [length, width, height], yaw_deg, base_m, ...
+    [[cylinders]] center_ne_m, radius_m, height_m, base_m, material, label, motion
+    motion = { kind = "waypoints", waypoints_ne_m = [[..], ..], speed_m_s, loop, start_delay_s }
+           | { kind = "velocity", velocity_ne_m_s = [vn, ve], duration_s, loop, start_delay_s }
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from beesight.config.errors import ConfigError
+from beesight.config.schema import CONFIG_DIR, read_toml
+from beesight.sitl.world.model import (
+    Box,
+    Cylinder,
+    Goal,
+    Lighting,
+    Material,
+    Motion,
+    Start,
+    World,
+    wall_box,
+)
+
+WORLDS_DIR = CONFIG_DIR / "worlds"
+TEXTURE_KINDS = ("noise", "checker", "bricks", "plain", "brick", "grass", "gravel", "file")
+SHAPES = ("walls", "boxes", "cylinders")
+_TOP_KEYS = {
+    "name",
+    "description",
+    "start",
+    "goal",
+    "lighting",
+    "ground",
+    "ceiling",
+    "materials",
+    *SHAPES,
+}
+
+
+class _Reader:
+    """Typed access to one TOML table, every error naming the file and the dotted key."""
+
+    def __init__(self, table: Any, key: str, source: str, allowed: set[str]) -> None:
+        if not isinstance(table, dict):
+            raise ConfigError(f"must be a table; got {table!r}", key=key, source=source)
+        for k in table:
+            if k not in allowed:
+                raise ConfigError(
+                    f"unknown key; allowed here: {', '.join(sorted(allowed))}",
+                    key=self._join(key, k),
+                    source=source,
+                )
+        self.table, self.key, self.source = table, key, source
+
+    @staticmethod
+    def _join(key: str, k: str) -> str:
+        return f"{key}.{k}" if key else k
+
+    def error(self, k: str, reason: str) -> ConfigError:
+        return ConfigError(reason, key=self._join(self.key, k), source=self.source)
+
+    def has(self, k: str) -> bool:
+        return k in self.table
+
+    def raw(self, k: str, default: Any = ...) -> Any:
+        if k not in self.table:
+            if default is ...:
+                raise self.error(k, "missing")
+            return default
+        return self.table[k]
+
+    def number(
+        self,
+        k: str,
+        default: Any = ...,
+        *,
+        ge: float | None = None,
+        gt: float | None = None,
+        le: float | None = None,
+    ) -> float:
+        v = self.raw(k, default)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise self.error(k, f"must be a finite number; got {v!r}")
+        bad = (
+            (ge is not None and v < ge)
+            or (gt is not None and v <= gt)
+            or (le is not None and v > le)
+        )
+        if bad:
+            rng = " and ".join(
+                s
+                for s in (
+                    f">= {ge}" if ge is not None else "",
+                    f"> {gt}" if gt is not None else "",
+                    f"<= {le}" if le is not None else "",
+                )
+                if s
+            )
+            raise self.error(k, f"must be {rng}; got {v!r}")
+        return float(v)
+
+    def integer(self, k: str, default: Any = ...) -> int:
+        v = self.raw(k, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.error(k, f"must be an integer; got {v!r}")
+        return v
+
+    def string(self, k: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        v = self.raw(k, default)
+        if not isinstance(v, str):
+            raise self.error(k, f"must be a string; got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.error(k, f"must be one of {', '.join(choices)}; got {v!r}")
+        return v
+
+    def vector(
+        self,
+        k: str,
+        n: int,
+        default: Any = ...,
+        *,
+        ge: float | None = None,
+        gt: float | None = None,
+    ) -> tuple[float, ...]:
+        v = self.raw(k, default)
+        ok = (
+            isinstance(v, list | tuple)
+            and len(v) == n
+            and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in v
+            )
+        )
+        if not ok:
+            raise self.error(k, f"must be a list of {n} finite numbers; got {v!r}")
+        if ge is not None and any(x < ge for x in v):
+            raise self.error(k, f"every item must be >= {ge}; got {v!r}")
+        if gt is not None and any(x <= gt for x in v):
+            raise self.error(k, f"every item must be > {gt} (no negative or zero sizes); got {v!r}")
+        return tuple(float(x) for x in v)
+
+    def sub(self, k: str, allowed: set[str]) -> _Reader:
+        return _Reader(self.table[k], self._join(self.key, k), self.source, allowed)
+
+
+def _motion(r: _Reader) -> Motion:
+    r = r.sub(
+        "motion",
+        {
+            "kind",
+            "waypoints_ne_m",
+            "speed_m_s",
+            "velocity_ne_m_s",
+            "duration_s",
+            "loop",
+            "start_delay_s",
+        },
+    )
+    kind = r.string("kind", choices=("waypoints", "velocity"))
+    loop = r.string("loop", "cycle", choices=("cycle", "pingpong", "none"))
+    delay = r.number("start_delay_s", 0.0, ge=0.0)
+    if kind == "waypoints":
+        pts = r.raw("waypoints_ne_m")
+        if not isinstance(pts, list) or not pts:
+            raise r.error("waypoints_ne_m", "must be a non-empty list of [north, east] offsets")
+        waypoints = []
+        for i, p in enumerate(pts):
+            ok = (
+                isinstance(p, list)
+                and len(p) == 2
+                and all(isinstance(x, int | float) and not isinstance(x, bool) for x in p)
+            )
+            if not ok:
+                raise r.error(f"waypoints_ne_m[{i}]", f"must be [north, east]; got {p!r}")
+            waypoints.append((float(p[0]), float(p[1])))
+        return Motion(
+            "waypoints",
+            tuple(waypoints),
+            r.number("speed_m_s", 1.0, gt=0.0),
+            loop=loop,
+            start_delay_s=delay,
+        )
+    return Motion(
+        "velocity",
+        velocity_ne_m_s=r.vector("velocity_ne_m_s", 2),
+        duration_s=r.number("duration_s", gt=0.0),
+        loop=loop,
+        start_delay_s=delay,
+    )
+
+
+def _material(name: str, r: _Reader, world_dir: Path) -> Material:
+    texture = r.string("texture", "noise", choices=TEXTURE_KINDS)
+    file = None
+    if texture == "file":
+        rel = r.string("file")
+        path = (world_dir / rel) if not Path(rel).is_absolute() else Path(rel)
+        if not path.is_file():
+            raise r.error("file", f"texture file not found: {path}")
+        file = str(path)
+    elif r.has("file"):
+        raise r.error("file", 'only used with texture = "file"')
+    color = r.vector("color_rgb", 3, (200, 200, 200), ge=0.0)
+    if any(c > 255 for c in color):
+        raise r.error("color_rgb", f"every item must be <= 255; got {list(color)}")
+    return Material(
+        name,
+        texture,
+        tuple(int(c) for c in color),
+        r.number("texture_scale_m", 2.0, gt=0.0),
+        r.integer("seed", 0),
+        file,
+    )
+
+
+def parse_world(table: dict, source: str, world_dir: Path | None = None) -> World:
+    top = _Reader(table, "", source, _TOP_KEYS)
+    world_dir = world_dir or Path(source).parent
+    materials: dict[str, Material] = {"default": Material("default")}
+    if top.has("materials"):
+        raw_mats = table["materials"]
+        names = set(raw_mats) if isinstance(raw_mats, dict) else set()
+        mats = _Reader(raw_mats, "materials", source, names)
+        for name in mats.table:
+            mr = mats.sub(name, {"texture", "color_rgb", "texture_scale_m", "seed", "file"})
+            materials[name] = _material(name, mr, world_dir)
+
+    def material_of(r: _Reader, default: str = "default") -> str:
+        m = r.string("material", default)
+        if m not in materials:
+            raise r.error(
+                "material", f"unknown material {m!r}; defined: {', '.join(sorted(materials))}"
+            )
+        return m
+
+    boxes: list[Box] = []
+    cylinders: list[Cylinder] = []
+    common = {"material", "label", "motion", "base_m"}
+    for shape in SHAPES:
+        items = top.raw(shape, [])
+        if not isinstance(items, list):
+            raise top.error(shape, "must be an array of tables ([[" + shape + "]])")
+        for i, item in enumerate(items):
+            key = f"{shape}[{i}]"
+            if shape == "walls":
+                r = _Reader(
+                    item, key, source, common | {"from_ne_m", "to_ne_m", "thickness_m", "height_m"}
+                )
+            elif shape == "boxes":
+                r = _Reader(item, key, source, common | {"center_ne_m", "size_m", "yaw_deg"})
+            else:
+                r = _Reader(item, key, source, common | {"center_ne_m", "radius_m", "height_m"})
+            motion = _motion(r) if r.has("motion") else None
+            label = r.string("label", f"{shape}[{i}]")
+            base = r.number("base_m", 0.0, ge=0.0)
+            if shape == "walls":
+                a, b = r.vector("from_ne_m", 2), r.vector("to_ne_m", 2)
+                if a == b:
+                    raise r.error("to_ne_m", "a wall needs two different end points")
+                boxes.append(
+                    wall_box(
+                        a,
+                        b,
+                        r.number("thickness_m", 0.2, gt=0.0),
+                        r.number("height_m", gt=0.0),
+                        material_of(r),
+                        motion,
+                        base,
+                        label,
+                    )
+                )
+            elif shape == "boxes":
+                boxes.append(
+                    Box(
+                        r.vector("center_ne_m", 2),
+                        r.vector("size_m", 3, gt=0.0),
+                        r.number("yaw_deg", 0.0),
+                        base,
+                        material_of(r),
+                        motion,
+                        label,
+                    )
+                )
+            else:
+                cylinders.append(
+                    Cylinder(
+                        r.vector("center_ne_m", 2),
+                        r.number("radius_m", gt=0.0),
+                        r.number("height_m", gt=0.0),
+                        base,
+                        material_of(r),
+                        motion,
+                        label,
+                    )
+                )
+
+    ground_material = "default"
+    if top.has("ground"):
+        ground_material = material_of(top.sub("ground", {"material"}))
+    ceiling_h = ceiling_mat = None
+    if top.has("ceiling"):
+        cr = top.sub("ceiling", {"height_m", "material"})
+        ceiling_h, ceiling_mat = cr.number("height_m", gt=0.0), material_of(cr)
+
+    lighting = Lighting()
+    if top.has("lighting"):
+        lr = top.sub("lighting", {"ambient", "directional", "direction_ned", "sky_rgb"})
+        direction = lr.vector("direction_ned", 3, lighting.direction_ned)
+        if math.hypot(*direction) == 0:
+            raise lr.error("direction_ned", "must not be the zero vector")
+        lighting = Lighting(
+            lr.number("ambient", lighting.ambient, ge=0.0, le=2.0),
+            lr.number("directional", lighting.directional, ge=0.0, le=2.0),
+            direction,
+            tuple(int(c) for c in lr.vector("sky_rgb", 3, lighting.sky_rgb, ge=0.0)),
+        )
+    start = Start()
+    if top.has("start"):
+        sr = top.sub("start", {"position_ned_m", "yaw_deg"})
+        start = Start(
+            sr.vector("position_ned_m", 3, start.position_ned_m), sr.number("yaw_deg", 0.0)
+        )
+    goal = None
+    if top.has("goal"):
+        gr = top.sub("goal", {"center_ne_m", "radius_m", "gate_half_width_m"})
+        gate = gr.number("gate_half_width_m", 0.0, ge=0.0)
+        goal = Goal(
+            gr.vector("center_ne_m", 2),
+            gr.number("radius_m", 1.5, gt=0.0),
+            gate_half_width_m=gate or None,
+            from_ne_m=(start.position_ned_m[0], start.position_ned_m[1]),
+        )
+
+    name = top.string("name")
+    return World(
+        name=name,
+        description=top.string("description", ""),
+        materials=materials,
+        boxes=tuple(boxes),
+        cylinders=tuple(cylinders),
+        ground_material=ground_material,
+        ceiling_height_m=ceiling_h,
+        ceiling_material=ceiling_mat,
+        lighting=lighting,
+        start=start,
+        goal=goal,
+        source=source,
+        extent_ne_m=_extent(boxes, cylinders, start, goal),
+    )
+
+
+def _extent(boxes, cylinders, start: Start, goal: Goal | None):
+    """(north range, east range) covering everything, moving obstacles' paths included."""
+    ns, es = [start.position_ned_m[0]], [start.position_ned_m[1]]
+    if goal is not None:
+        ns.append(goal.center_ne_m[0])
+        es.append(goal.center_ne_m[1])
+    for o in (*boxes, *cylinders):
+        centres = [o.center_ne_m]
+        if o.motion is not None:
+            centres += [o.center_at(0.5 * t) for t in range(240)]
+        if isinstance(o, Box):
+            c, s = math.cos(math.radians(o.yaw_deg)), math.sin(math.radians(o.yaw_deg))
+            hl, hw = o.size_m[0] / 2, o.size_m[1] / 2
+            corners = [
+                (i * hl * c - j * hw * s, i * hl * s + j * hw * c) for i in (-1, 1) for j in (-1, 1)
+            ]
+        else:
+            corners = [(-o.radius_m, -o.radius_m), (o.radius_m, o.radius_m)]
+        for cn, ce in centres:
+            ns += [cn + dn for dn, _ in corners]
+            es += [ce + de for _, de in corners]
+    margin = 3.0
+    return ((min(ns) - margin, max(ns) + margin), (min(es) - margin, max(es) + margin))
+
+
+def world_path(name_or_path: str) -> Path:
+    if "/" not in name_or_path and not name_or_path.endswith(".toml"):
+        return WORLDS_DIR / f"{name_or_path}.toml"
+    return Path(name_or_path)
+
+
+def builtin_world_names() -> tuple[str, ...]:
+    return tuple(sorted(p.stem for p in WORLDS_DIR.glob("*.toml")))
+
+
+def load_world(name_or_path: str) -> World:
+    """A built-in world by name (config/worlds/NAME.toml) or a world file by path."""
+    path = world_path(name_or_path)
+    if not path.is_file() and "/" not in name_or_path and not name_or_path.endswith(".toml"):
+        raise ConfigError(
+            f"no built-in world {name_or_path!r}; built-in: {', '.join(builtin_world_names())}",
+            source=str(path),
+        )
+    return parse_world(read_toml(path), str(path), path.parent)
