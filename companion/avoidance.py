@@ -11,16 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import enum
-import json
 import logging
 import math
-import statistics
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from beesight.companion.autopilot_state import Autopilot, AutopilotState
 from beesight.companion.camera import Camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig
@@ -28,11 +26,11 @@ from beesight.companion.failsafe import Action, Assessment, Engagement, Inputs, 
 from beesight.companion.flight_log import (
     TIMING_COLUMNS,
     FrameLog,
-    decision_columns,
-    flow_columns,
-    rss_mb,
+    VideoRecorder,
+    frame_row,
 )
-from beesight.companion.link import Autopilot, AutopilotState, MavlinkLink
+from beesight.companion.link import MavlinkLink
+from beesight.companion.loop_stats import LoopStats, LoopSummary
 from beesight.companion.stream import SetpointStream
 from beesight.config.errors import BeesightError
 from beesight.control.controller import AvoidanceController, build_evaluator
@@ -44,7 +42,6 @@ from beesight.vision.types import BodyRates, Frame, RegionFlow
 BURST_FRACTION = 0.5
 """Frames closer together than this share of the camera's frame period come in a burst."""
 log = logging.getLogger("beesight.companion")
-STATS_FRAMES = 10_000
 
 
 class ExitReason(enum.Enum):
@@ -135,32 +132,11 @@ class AvoidanceLoop:
         self.last_capture_s = -math.inf
         self.seen_frame = False
         self.camera_action_done = False
-        # bounded: a long flight's statistics cover its newest frames
-        self.latencies_ms: deque[float] = deque(maxlen=STATS_FRAMES)
-        self.process_ms: deque[float] = deque(maxlen=STATS_FRAMES)
-        self.frames = 0
-        self.bad_frames = 0
-        self.burst_frames = 0
+        self.stats = LoopStats()
         self.stop_requested = False
-        self.peak_rss_mb = rss_mb()
-        self.record_path = record_path
-        self._recorder = None
+        self.recorder = VideoRecorder(record_path, cfg.camera.fps) if record_path else None
 
     # -------------------------------------------------------------- per frame
-    def _record(self, frame) -> None:
-        """Keep the camera's frames as a video (MJPG AVI at the camera rate) for replay."""
-        import cv2
-
-        if self._recorder is None:
-            h, w = frame.image.shape[:2]
-            self._recorder = cv2.VideoWriter(
-                str(self.record_path), cv2.VideoWriter_fourcc(*"MJPG"), self.cfg.camera.fps, (w, h)
-            )
-        img = (
-            frame.image if frame.image.ndim == 3 else cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)
-        )
-        self._recorder.write(img)
-
     def _frame_rates(self, frame: Frame) -> BodyRates | None:
         """The mean body rates over the interval this frame's flow measures: from the previous
         frame the pipeline took to this one, both mapped to the autopilot's boot time, so the
@@ -177,8 +153,8 @@ class AvoidanceLoop:
 
     def _process(self, frame: Frame) -> None:
         wall0 = time.perf_counter()
-        if self.record_path is not None:
-            self._record(frame)
+        if self.recorder is not None:
+            self.recorder.write(frame.image)
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
         st = self.link.state
         burst = frame.timestamp_s - self.last_capture_s < BURST_FRACTION / self.cfg.camera.fps
@@ -186,14 +162,14 @@ class AvoidanceLoop:
             # frames in a burst (a stream's buffer draining): a stream stamps frames as they
             # arrive, so the one before was older than its time says and the flow between
             # them would read many times too fast (near): start the flow again from this one
-            self.burst_frames += 1
+            self.stats.burst_frames += 1
             self.pipeline.reset()
             self._prev_frame_boot_s = None
         try:
             velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
             rf = self.pipeline.process(frame, self._frame_rates(frame), velocity)
         except BeesightError as exc:
-            self.bad_frames += 1
+            self.stats.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)
             if "size changed" in str(exc):
                 self.pipeline.reset()
@@ -211,9 +187,9 @@ class AvoidanceLoop:
             course = self.course(st)
             self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m, course=course)
         self.seen_frame = True
-        self.frames += 1
+        self.stats.frames += 1
         compute_s = time.perf_counter() - wall0
-        self.process_ms.append(1e3 * compute_s)
+        self.stats.process_ms.append(1e3 * compute_s)
         self.clock.spent(compute_s)  # a simulated clock charges it (or a set latency)
 
     # -------------------------------------------------------------- per tick
@@ -288,7 +264,7 @@ class AvoidanceLoop:
         self.stream.set(sp, send_now=sp is not None)
         if sp is not None and new_frame is not None:
             latency_ms = 1e3 * (self.clock.now() - new_frame.timestamp_s)
-            self.latencies_ms.append(latency_ms)
+            self.stats.latencies_ms.append(latency_ms)
             if self.on_first_setpoint is not None and a.action is Action.SEND_SETPOINT:
                 self.on_first_setpoint()
                 self.on_first_setpoint = None
@@ -340,21 +316,10 @@ class AvoidanceLoop:
             reason=self.assessment.reason,
             mode=self.link.state.mode,
             latency_ms=latency_ms,
-            process_ms=self.process_ms[-1] if self.process_ms else 0.0,
+            process_ms=self.stats.process_ms[-1] if self.stats.process_ms else 0.0,
         )
         if self.frame_log is not None:
-            self.frame_log.row(
-                {
-                    "time_s": event.sent_s,
-                    "frame": event.index,
-                    "capture_s": event.capture_s,
-                    "mode": event.mode,
-                    "reason": event.reason.value,
-                    "latency_ms": "" if latency_ms is None else latency_ms,
-                    **decision_columns(event.decision, sp),
-                    **flow_columns(event.region_flow),
-                }
-            )
+            self.frame_log.row(frame_row(event))
         if self.timing_log is not None:
             self.timing_log.row({"frame": event.index, "process_ms": event.process_ms})
         for listener in self.listeners:
@@ -365,7 +330,7 @@ class AvoidanceLoop:
         self, duration_s: float | None = None, until: Callable[[], bool] | None = None
     ) -> ExitReason:
         period = 1.0 / self.cfg.companion.setpoint_rate_hz
-        self._cpu0 = time.process_time()
+        self.stats.cpu0_s = time.process_time()
         self._stream_sent0 = self.stream.sent
         self.stream.start()  # (already streaming when a mission owns it)
         start = self.clock.now()
@@ -409,53 +374,22 @@ class AvoidanceLoop:
         for frame_log in (self.frame_log, self.timing_log):
             if frame_log is not None:
                 frame_log.close()
-        if self._recorder is not None:
-            self._recorder.release()
+        if self.recorder is not None:
+            self.recorder.close()
 
-    def summary(self, reason: ExitReason | None = None) -> dict:
-        lat = self.latencies_ms
-        p99 = _p99(lat)
-        return {
-            "exit_reason": reason.value if reason else None,
-            "frames": self.frames,
-            "bad_frames": self.bad_frames,
-            "burst_frames": self.burst_frames,
-            "setpoints_sent": self.setpoints_sent,
-            "latency_ms_median": statistics.median(lat) if lat else None,
-            "latency_ms_p99": p99,
-            "process_ms_median": statistics.median(self.process_ms) if self.process_ms else None,
-            "process_ms_p99": _p99(self.process_ms),
-            "rss_mb_peak": round(self.peak_rss_mb, 1),
-            "cpu_ms_per_frame": (
-                1e3 * (time.process_time() - self._cpu0) / self.frames
-                if self.frames and hasattr(self, "_cpu0")
-                else None
-            ),
-            "link": self.link.figures(),
-        }
+    def summary(self, reason: ExitReason | None = None) -> LoopSummary:
+        return self.stats.summary(
+            reason.value if reason else None, self.setpoints_sent, self.link.figures()
+        )
 
     def _write_summary(self, reason: ExitReason) -> None:
         if self.log_dir is not None:
-            (self.log_dir / "summary.json").write_text(json.dumps(self.summary(reason), indent=2))
+            self.summary(reason).write(self.log_dir / "summary.json")
 
     def _status(self) -> None:
-        self.peak_rss_mb = max(self.peak_rss_mb, rss_mb())
+        self.stats.sample_memory()
         if not self.print_status:
             return
-        st = self.link.state
         sp = self.decision.setpoint if self.decision else None
-        lat = self.latencies_ms[-1] if self.latencies_ms else float("nan")
-        line = (
-            f"[beesight] {st.mode:<8} {'ARMED' if st.armed else 'disarmed':<8} "
-            f"{self.assessment.reason.value:<15} frames {self.frames:>5} "
-            f"fwd {sp.forward_m_s if sp else 0:+.2f} right {sp.right_m_s if sp else 0:+.2f}"
-            f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB"
-        )
+        line = self.stats.status_line(self.link.state, self.assessment.reason.value, sp)
         print(line, flush=True)
-
-
-def _p99(values) -> float | None:
-    if not values:
-        return None
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]

@@ -39,7 +39,12 @@ def _fly(args: argparse.Namespace) -> int:
         reason = mission.avoid(
             seconds=args.duration, record=Path(args.record) if args.record else None
         )
-        print(f"beesight fly: ended ({reason.value}); {mission.last_summary}", flush=True)
+        figures = mission.last_summary.as_dict() if mission.last_summary else {}
+        figures.pop("link", None)
+        line = ", ".join(
+            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()
+        )
+        print(f"beesight fly: ended ({reason.value}); {line}", flush=True)
         steps = ", ".join(f"{name} {seconds:.3f} s" for name, seconds in mission.startup)
         first = mission.first_setpoint_s
         since = f"; first setpoint {first - STARTED_S:.3f} s after start" if first else ""

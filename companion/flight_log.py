@@ -92,3 +92,39 @@ def rss_mb() -> float:
         return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
     except (OSError, ValueError):
         return float("nan")
+
+
+def frame_row(event) -> dict:
+    """The frames.csv row of one :class:`~beesight.companion.avoidance.FrameEvent`."""
+    return {
+        "time_s": event.sent_s,
+        "frame": event.index,
+        "capture_s": event.capture_s,
+        "mode": event.mode,
+        "reason": event.reason.value,
+        "latency_ms": "" if event.latency_ms is None else event.latency_ms,
+        **decision_columns(event.decision, event.setpoint),
+        **flow_columns(event.region_flow),
+    }
+
+
+class VideoRecorder:
+    """The camera's frames as a video (MJPG AVI at the camera rate), for ``beesight replay``;
+    opened at the first frame, whose size it takes."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        self.path, self.fps = path, fps
+        self._writer = None
+
+    def write(self, image) -> None:
+        import cv2
+
+        if self._writer is None:
+            h, w = image.shape[:2]
+            fourcc = cv2.VideoWriter_fourcc(*"MJPG")
+            self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, (w, h))
+        self._writer.write(image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.release()

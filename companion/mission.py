@@ -26,11 +26,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from beesight.companion.autopilot_state import Autopilot
 from beesight.companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
 from beesight.companion.camera import Camera, DeviceRequest, open_camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig, load_config
-from beesight.companion.link import Autopilot, LinkError, MavlinkLink
+from beesight.companion.link import LinkError, MavlinkLink
+from beesight.companion.loop_stats import LoopSummary
 from beesight.companion.mavlink import mavlink
 from beesight.companion.navigation import Callback, Navigator
 from beesight.companion.outcomes import LegResult, MissionEvent
@@ -134,7 +136,7 @@ class Mission:
         self.print_status = print_status
         self.loop: AvoidanceLoop | None = None
         self._stop = False
-        self.last_summary: dict | None = None
+        self.last_summary: LoopSummary | None = None
 
     def _step(self, name: str, t0: float) -> None:
         seconds = self.clock.now() - t0

@@ -9,6 +9,7 @@ an ArduPilot autopilot.
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 import time
 from pathlib import Path
@@ -71,3 +72,29 @@ def enable_signing(
     mav.signing.link_id = link_id
     mav.signing.timestamp = timestamp
     mav.signing.allow_unsigned_callback = None if require_signed else (lambda _m, _id: True)
+
+
+class LinkSigning:
+    """A link's MAVLink 2 signing: the key from ``key_file`` on ``mav``, the timestamp started
+    from (and persisted to) the file beside it."""
+
+    def __init__(self, mav, key_file: str | Path, link_id: int, require_signed: bool) -> None:
+        self.mav = mav
+        self.clock = SigningClock(key_file)
+        enable_signing(
+            mav,
+            load_key(key_file),
+            self.clock.initial(),
+            link_id=link_id,
+            require_signed=require_signed,
+        )
+        self._last_persist_s = -math.inf
+
+    def upkeep(self, now_s: float) -> None:
+        """Save the timestamp (ahead of use) every PERSIST_EVERY_S."""
+        if now_s - self._last_persist_s >= PERSIST_EVERY_S:
+            self._last_persist_s = now_s
+            self.clock.persist(self.mav.signing.timestamp, PERSIST_AHEAD_S)
+
+    def close(self) -> None:
+        self.clock.persist(self.mav.signing.timestamp)

@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import threading
 
+from beesight.companion.autopilot_state import Autopilot
 from beesight.companion.clock import Clock, Timer
-from beesight.companion.link import Autopilot, MavlinkLink
+from beesight.companion.link import MavlinkLink
 from beesight.control.types import VelocitySetpoint
 
 COMMAND_TTL_PERIODS = 1.5

@@ -15,6 +15,9 @@ SPAN_M = 4.0  # the profile covers +-SPAN_M
 CONFIRM_POINTS = 6  # points of a bin that must agree on a depth for a surface to be there
 CONFIRM_SPREAD = 0.2  # ... within this fraction of it
 SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
+NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
+PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
+GROUND_FACTOR = 1.1
 
 
 class DepthProfile:
@@ -92,3 +95,24 @@ class DepthProfile:
         if direction > 0:
             return self.band(half_width_m, half_width_m + 0.4) < SIDE_SAFE_M
         return self.band(-half_width_m - 0.4, -half_width_m) < SIDE_SAFE_M
+
+
+def surface_points(
+    ahead, height_m: float | None, cfg: FrontalConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(X right, Z forward) of the samples that are surely in the way: measured
+    significantly (inverse depth ``NOISE_K`` sigma above zero), within the height band,
+    and, below the horizon, surely nearer than the ground along their ray (the ground at
+    ``height_m``, the horizon allowed ``PITCH_MARGIN`` for the vehicle's tilt): the
+    ground's far, poorly measured samples would otherwise read as something ahead."""
+    rho, x, y = ahead.rho_per_m, ahead.x, ahead.y
+    sure = rho - np.float32(NOISE_K) * ahead.sigma_per_m
+    z = np.float32(1.0) / rho
+    down = y * z
+    sel = (sure > 0.0) & (down > -cfg.band_above_m) & (down < cfg.band_below_m)
+    sel &= z < cfg.lookahead_m
+    if height_m is not None and math.isfinite(height_m) and height_m > 0.05:
+        ground = np.maximum(y + np.float32(PITCH_MARGIN), 0.0) / np.float32(height_m)
+        sel &= sure > np.float32(GROUND_FACTOR) * ground
+        sel &= down < np.float32(height_m - cfg.ground_margin_m)
+    return (x * z)[sel], z[sel]

@@ -32,14 +32,19 @@ Stateful, I/O-free; the heading is held throughout (the paper's sidestep).
 
 from __future__ import annotations
 
-import enum
 import math
 
 import numpy as np
 
 from beesight.control.config import FrontalConfig
-from beesight.control.depth_profile import BIN_M, SIDE_SAFE_M, SPAN_M, DepthProfile
-from beesight.control.types import Course, Guard
+from beesight.control.depth_profile import (
+    BIN_M,
+    SIDE_SAFE_M,
+    SPAN_M,
+    DepthProfile,
+    surface_points,
+)
+from beesight.control.types import Course, Guard, Phase
 from beesight.vision.types import RegionFlow
 
 MAX_POINTS = 4000
@@ -55,19 +60,6 @@ MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved f
 MOVED_RECENT_S = 8.0  # (and it moved within this), what is remembered is not trusted: start over
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
 CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
-NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
-PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
-GROUND_FACTOR = 1.1
-
-
-def _blind_toward(guard: Guard, direction: float) -> bool:
-    """Whether moving sideways in ``direction`` (+ right) goes toward a side that cannot be
-    seen (the low-confidence guards)."""
-    if direction > 0:
-        return guard in (Guard.BLIND_RIGHT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
-    if direction < 0:
-        return guard in (Guard.BLIND_LEFT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
-    return False
 
 
 class Streak:
@@ -83,16 +75,6 @@ class Streak:
         self._count = self._count + 1 if seen and seen == self._last else (1 if seen else 0)
         self._last = seen
         return self._count >= self.frames
-
-
-class Phase(enum.Enum):
-    CLEAR = "clear"
-    BRAKING = "braking"
-    EVADING = "evading"
-    REMEASURING = "remeasuring"
-    RETURNING = "returning"
-    RETREATING = "retreating"
-    BLOCKED = "blocked"
 
 
 class FrontalStage:
@@ -164,7 +146,7 @@ class FrontalStage:
             self._seen_at_m = self._seen_at_m[keep]
         self.looming_s = math.inf
         if ahead is not None and ahead.count:
-            x, z = self._surfaces(ahead, height_m)
+            x, z = surface_points(ahead, height_m, self.cfg)
             self._x = np.concatenate([self._x, x])[-MAX_POINTS:]
             self._z = np.concatenate([self._z, z])[-MAX_POINTS:]
             self._t = np.concatenate([self._t, np.full(z.size, timestamp_s)])[-MAX_POINTS:]
@@ -216,25 +198,6 @@ class FrontalStage:
         self._moved_s = -math.inf
         self.phase, self._tried, self._side, self._offset_m = Phase.CLEAR, set(), 0, 0.0
         self._careful_until_m = self._travel_m + CAREFUL_M  # nothing known ahead: creep
-
-    def _surfaces(self, ahead, height_m: float | None) -> tuple[np.ndarray, np.ndarray]:
-        """(X right, Z forward) of the samples that are surely in the way: measured
-        significantly (inverse depth ``NOISE_K`` sigma above zero), within the height band,
-        and, below the horizon, surely nearer than the ground along their ray (the ground at
-        ``height_m``, the horizon allowed ``PITCH_MARGIN`` for the vehicle's tilt): the
-        ground's far, poorly measured samples would otherwise read as something ahead."""
-        cfg = self.cfg
-        rho, x, y = ahead.rho_per_m, ahead.x, ahead.y
-        sure = rho - np.float32(NOISE_K) * ahead.sigma_per_m
-        z = np.float32(1.0) / rho
-        down = y * z
-        sel = (sure > 0.0) & (down > -cfg.band_above_m) & (down < cfg.band_below_m)
-        sel &= z < cfg.lookahead_m
-        if height_m is not None and math.isfinite(height_m) and height_m > 0.05:
-            ground = np.maximum(y + np.float32(PITCH_MARGIN), 0.0) / np.float32(height_m)
-            sel &= sure > np.float32(GROUND_FACTOR) * ground
-            sel &= down < np.float32(height_m - cfg.ground_margin_m)
-        return (x * z)[sel], z[sel]
 
     @property
     def point_count(self) -> int:
@@ -311,7 +274,7 @@ class FrontalStage:
             # never sidestep toward a side the camera cannot see, unless something is coming
             # at the vehicle: then being hit is the surer harm
             closed = (
-                frozenset() if coming else frozenset(d for d in (1, -1) if _blind_toward(guard, d))
+                frozenset() if coming else frozenset(d for d in (1, -1) if guard.blind_toward(d))
             )
             shift = self.profile.gap(cfg, prefer, self.beside, closed)
             if shift is not None and abs(shift) >= BIN_M / 2:
@@ -327,7 +290,7 @@ class FrontalStage:
                 return self._escape(prefer)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
-                blind = _blind_toward(guard, right) and not coming
+                blind = guard.blind_toward(right) and not coming
                 return 0.0, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
@@ -361,7 +324,7 @@ class FrontalStage:
         """Something moving on one side (a sliding wall, a door): sidestep away from it at
         the evade speed, unless that way is closed or blind."""
         d = -self.moving_side
-        if d == 0 or _blind_toward(guard, d):
+        if d == 0 or guard.blind_toward(d):
             return right_m_s
         if self.beside.side_closed(d, self.cfg.path_half_width_m):
             return right_m_s
@@ -374,11 +337,7 @@ class FrontalStage:
         beside on the way there, the camera seeing that side, and nothing moved there lately."""
         cfg = self.cfg
         back = -self.off_track_m if course is None else -course.offset_right_m
-        if (
-            abs(back) < RETURN_DEADBAND_M
-            or cfg.return_speed_m_s <= 0.0
-            or _blind_toward(guard, back)
-        ):
+        if abs(back) < RETURN_DEADBAND_M or cfg.return_speed_m_s <= 0.0 or guard.blind_toward(back):
             self.phase = Phase.CLEAR
             return right_m_s
         step = math.copysign(min(cfg.return_speed_m_s, abs(back)), back)

@@ -53,6 +53,27 @@ class Guard(enum.Enum):
     BLOCKED_AHEAD = "blocked_ahead"  # boxed in (ahead and both sides): held
     RETREATING = "retreating"  # something coming and no side free: backing away the way it came
 
+    def blind_toward(self, direction: float) -> bool:
+        """Whether moving sideways in ``direction`` (+ right) goes toward a side that cannot
+        be seen (the low-confidence guards)."""
+        if direction > 0:
+            return self in (Guard.BLIND_RIGHT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
+        if direction < 0:
+            return self in (Guard.BLIND_LEFT, Guard.BLIND_SIDES, Guard.BLIND_FRAME)
+        return False
+
+
+class Phase(enum.Enum):
+    """Where the frontal stage is in handling what is ahead (control.frontal)."""
+
+    CLEAR = "clear"
+    BRAKING = "braking"
+    EVADING = "evading"
+    REMEASURING = "remeasuring"
+    RETURNING = "returning"
+    RETREATING = "retreating"
+    BLOCKED = "blocked"
+
 
 @dataclass(frozen=True)
 class Course:

@@ -130,9 +130,8 @@ def _sitl(args: argparse.Namespace) -> int:
         why = runner.run(args.duration, args.speedup, args.lockstep, stop.is_set)
     finally:
         runner.close()
-    import json
 
-    (out / "sitl_summary.json").write_text(json.dumps(runner.summary(), indent=2))
+    runner.summary().write(out / "sitl_summary.json")
     c = runner.server.counters
     print(
         f"beesight sitl: ended ({why}) at t={runner.vehicle.time_s:.1f} s; sent {c['sent']}, "

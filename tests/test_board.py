@@ -301,8 +301,8 @@ def _two_frames_then_a_burst(burst_fraction=None):
 
 def test_frames_in_a_burst_restart_the_flow():
     loop, normal, burst = _two_frames_then_a_burst()
-    assert loop.burst_frames == 1 and burst is None and normal is not None, "no flow measured"
+    assert loop.stats.burst_frames == 1 and burst is None and normal is not None, "no flow measured"
     # without the rule the flow over the 13 ms the stamps say reads ~8x too fast
     loop, normal, burst = _two_frames_then_a_burst(burst_fraction=0.0)
-    assert loop.burst_frames == 0
+    assert loop.stats.burst_frames == 0
     assert burst.middle.magnitude_px_s > 4.0 * max(normal.middle.magnitude_px_s, 1.0)

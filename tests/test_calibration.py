@@ -16,10 +16,10 @@ from beesight.companion.config import load_config
 from beesight.config.errors import ConfigError, FrameError
 from beesight.sitl.render.renderer import Renderer
 from beesight.sitl.render.synthetic import DistortingLens
-from beesight.sitl.vehicle.frames import rotation_world_from_body
 from beesight.sitl.world.files import load_world
 from beesight.vision.calibration import CameraModel, PointUndistorter, load_calibration
 from beesight.vision.config import VisionConfig
+from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.translation import CameraVelocity
 from beesight.vision.types import BodyRates, CameraIntrinsics, Frame

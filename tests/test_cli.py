@@ -238,8 +238,8 @@ def test_sim_processes_flies_as_deployed(tmp_path):
 def test_body_velocity_uses_the_full_attitude():
     import numpy as np
 
-    from beesight.companion.link import AutopilotState
-    from beesight.sitl.vehicle.frames import rotation_world_from_body
+    from beesight.companion.autopilot_state import AutopilotState
+    from beesight.vision.frames import rotation_world_from_body
 
     st = AutopilotState(
         roll_rad=0.2, pitch_rad=-0.1, yaw_rad=1.1, velocity_ned_m_s=(1.0, 0.5, -0.2)

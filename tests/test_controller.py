@@ -300,7 +300,8 @@ def test_an_evasion_never_picks_a_blind_side_but_takes_the_other():
 
 
 def test_held_by_something_that_moved_it_measures_again_once_it_is_quiet():
-    from beesight.control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage
+    from beesight.control.types import Phase
 
     stage = FrontalStage(FRONTAL_ON)
 
@@ -326,7 +327,8 @@ def test_held_by_something_that_moved_it_measures_again_once_it_is_quiet():
 
 
 def test_a_static_box_stays_blocked():
-    from beesight.control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage
+    from beesight.control.types import Phase
 
     stage = FrontalStage(FRONTAL_ON)
     stage.phase = Phase.BLOCKED
@@ -336,7 +338,8 @@ def test_a_static_box_stays_blocked():
 
 
 def test_no_return_toward_a_side_where_something_is_beside():
-    from beesight.control.frontal import FrontalStage, Phase
+    from beesight.control.frontal import FrontalStage
+    from beesight.control.types import Phase
 
     stage = FrontalStage(FRONTAL_ON)
     stage.off_track_m = 1.0  # stepped 1 m right of the track: the way back is to the left

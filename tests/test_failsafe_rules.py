@@ -63,7 +63,7 @@ def test_pilot_takeover_locks_out_unless_reengage():
 
 
 def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
-    from beesight.companion.link import AutopilotState
+    from beesight.companion.autopilot_state import AutopilotState
     from beesight.vision.types import BodyRates
 
     st = AutopilotState()
@@ -84,7 +84,7 @@ def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
 
 
 def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
-    from beesight.companion.link import AutopilotState, BootTime
+    from beesight.companion.autopilot_state import AutopilotState, BootTime
     from beesight.vision.types import BodyRates
 
     st = AutopilotState()
@@ -101,7 +101,7 @@ def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
 
 def test_the_interval_mean_is_the_integral_of_the_linear_interpolation():
     """Reference: numpy's interpolation integrated on a fine grid (held beyond the ends)."""
-    from beesight.companion.link import mean_over_interval
+    from beesight.companion.autopilot_state import mean_over_interval
 
     rng = np.random.default_rng(4)
     for _ in range(200):

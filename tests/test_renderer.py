@@ -9,9 +9,9 @@ import pytest
 from beesight.sitl.config import SimCameraConfig
 from beesight.sitl.render.camera import VirtualCamera
 from beesight.sitl.render.renderer import INSTALL_HINT, Renderer, RendererError
-from beesight.sitl.vehicle.frames import rotation_world_from_body
 from beesight.sitl.world.files import builtin_world_names, load_world, parse_world
 from beesight.vision.config import CameraConfig, VisionConfig
+from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.types import BodyRates
 

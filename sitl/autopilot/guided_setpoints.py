@@ -15,7 +15,7 @@ import math
 from beesight.companion.mavlink import mavlink
 from beesight.sitl.vehicle.dynamics import RigidBodyState
 from beesight.sitl.vehicle.flight_controller import FlightTarget
-from beesight.sitl.vehicle.frames import body_to_world_yaw_only
+from beesight.vision.frames import body_to_world_yaw_only
 
 MAX_SETPOINT_SPEED_M_S = 30.0
 MAX_SETPOINT_OFFSET_M = 10_000.0

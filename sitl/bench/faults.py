@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import json
 import math
 import os
 import re
@@ -30,6 +29,7 @@ from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, Udp
 from beesight.sitl.flights.journal import read_journal
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.processes import fly_command, sitl_command
+from beesight.sitl.flights.runner import SitlSummary
 
 FAULT_AT_S = 9.0  # after the proxies start: the vehicle is up and avoiding by then
 FAULT_FOR_S = 3.0
@@ -88,7 +88,7 @@ def _transitions(log_path: Path) -> list[tuple[float, str, str]]:
     return out
 
 
-def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: dict) -> int:
+def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSummary | None) -> int:
     """Setpoints the companion must not have sent across an autopilot restart: any moving
     one that reached the rebooted autopilot (its own count), and any at all sent once the
     companion had heard it (disarmed). Zero-velocity stops that reach it before that (the
@@ -101,7 +101,7 @@ def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: dict) -
     log = mavutil.mavlink_connection(str(tlog))
     while (m := log.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
         late += m.get_srcComponent() == 191 and m._timestamp > heard
-    return late + rebooted["autopilot"].get("rx_moving_setpoint", 0)
+    return late + (rebooted.autopilot.get("rx_moving_setpoint", 0) if rebooted else 0)
 
 
 SAFE_WITHIN_S = {"link": 3.5, "camera": 0.5, "autopilot_restart": 3.5}
@@ -286,8 +286,8 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
             recovered = recovered or any(g == "normal" and t > window for t, g in guards)
     if len(folders) > 1:
         second = tmp / "sitl2" / "sitl_summary.json"
-        rebooted = json.loads(second.read_text()) if second.exists() else {"autopilot": {}}
-        rates_after_restart = rebooted.get("message_rates_hz", {})
+        rebooted = SitlSummary.read(second) if second.exists() else None
+        rates_after_restart = rebooted.message_rates_hz if rebooted else {}
         after_restart = _commands_after_restart(
             tmp / "fly" / "companion.tlog", trans, fault_unix, rebooted
         )

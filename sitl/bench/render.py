@@ -8,8 +8,8 @@ import time
 
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.render.renderer import Renderer
-from beesight.sitl.vehicle.frames import rotation_world_from_body
 from beesight.sitl.world.files import builtin_world_names, load_world
+from beesight.vision.frames import rotation_world_from_body
 
 
 def _frame_s(renderer: Renderer, start, i: int, depth: bool) -> float:

@@ -140,13 +140,14 @@ def _flight(world, cfg, seconds: float) -> FlightTiming:
     flight = LockstepFlight(cfg, world, seconds)
     result = flight.run()
     flown_s = result.metrics.flight_time_s
-    ms = {k: 1e3 * v / flown_s for k, v in flight.stage_wall_s.items()}
-    ms["vision_control"] = sum(f.process_ms for f in result.frames) / flown_s
+    stage = flight.stage_wall_s
+    render, physics = 1e3 * stage.render_s / flown_s, 1e3 * stage.physics_autopilot_s / flown_s
+    vision_control = sum(f.process_ms for f in result.frames) / flown_s
     total_ms = 1e3 / result.metrics.real_time_factor
     return FlightTiming(
         result.metrics.real_time_factor,
-        ms["render"],
-        ms["vision_control"],
-        ms["physics_autopilot"],
-        total_ms - ms["render"] - ms["vision_control"] - ms["physics_autopilot"],
+        render,
+        vision_control,
+        physics,
+        total_ms - render - vision_control - physics,
     )

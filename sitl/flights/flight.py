@@ -12,6 +12,7 @@ the goal. Deterministic for a seed and config.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -289,13 +290,13 @@ class LockstepFlight:
             self._t0 = clock.now()
             self._next_progress = 0.0
             wall_avoid0 = time.perf_counter()
-            stage0 = dict(runner.stage_wall_s)
+            stage0 = dataclasses.replace(runner.stage_wall_s)
             if self.script is not None:
                 return self._fly_script(mission, clock, wall_avoid0, wall0, stage0)
             exit_reason = mission.avoid(
                 seconds=self.duration_s, until=self._ended, listeners=(self._on_frame,)
             )
-            self.stage_wall_s = {k: v - stage0[k] for k, v in runner.stage_wall_s.items()}
+            self.stage_wall_s = runner.stage_wall_s.since(stage0)
             if runner.end is not None:
                 end = runner.end
             elif self._blocked:
@@ -326,7 +327,7 @@ class LockstepFlight:
             self.script.run(mission)
         except BeesightError as exc:
             log.warning("mission script %s: %s", self.script.path, exc)
-        self.stage_wall_s = {k: v - stage0[k] for k, v in runner.stage_wall_s.items()}
+        self.stage_wall_s = runner.stage_wall_s.since(stage0)
         legs = mission.nav.legs
         if runner.end is FlightEnd.COLLISION:
             end = FlightEnd.COLLISION
@@ -357,7 +358,7 @@ class LockstepFlight:
             if s.t_s >= self._t0 - 1e-9
         ]
         loop = self.mission.loop if self.mission is not None else None
-        companion = loop.summary(exit_reason) if loop is not None else {}
+        companion = loop.summary(exit_reason).as_dict() if loop is not None else {}
         frames = list(self._frames)
         metrics = flight_metrics(
             self.world,

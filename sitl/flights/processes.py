@@ -23,8 +23,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from beesight.companion.loop_stats import LoopSummary  # noqa: E402
 from beesight.sitl.config import SimulationConfig  # noqa: E402
 from beesight.sitl.flights.ports import free_port  # noqa: E402
+from beesight.sitl.flights.runner import SitlSummary  # noqa: E402
 from beesight.sitl.flights.sim import config_text  # noqa: E402
 from beesight.sitl.world.files import load_world  # noqa: E402
 from beesight.sitl.world.map import draw_world  # noqa: E402
@@ -133,8 +135,8 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     finally:
         sitl.send_signal(signal.SIGINT)
         sitl.wait(timeout=30)
-    sitl_summary = json.loads((out / "sitl" / "sitl_summary.json").read_text())
-    fly_summary = json.loads((out / "fly" / "summary.json").read_text())
+    sitl_summary = SitlSummary.read(out / "sitl" / "sitl_summary.json")
+    fly_summary = LoopSummary.read(out / "fly" / "summary.json")
     with open(out / "sitl" / "trajectory.csv") as fh:
         traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
     metrics = _metrics(world, sitl_summary, fly_summary, traj)
@@ -150,7 +152,7 @@ def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
             fly.send_signal(signal.SIGINT)
 
 
-def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> dict:
+def _metrics(world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: list[dict]) -> dict:
     airborne = [r for r in traj if -r["down_m"] > 0.3]
     speed = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in airborne]
     progress = None
@@ -159,21 +161,21 @@ def _metrics(world, sitl_summary: dict, fly_summary: dict, traj: list[dict]) -> 
         g = world.goal
         d0 = g.remaining_m((airborne[0]["north_m"], airborne[0]["east_m"])) or 1.0
         d1 = g.remaining_m((airborne[-1]["north_m"], airborne[-1]["east_m"]))
-        goal_reached = sitl_summary.get("goal_reached_s") is not None
+        goal_reached = sitl_summary.goal_reached_s is not None
         progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
     return {
-        "exit_reason": "goal_reached" if goal_reached else fly_summary["exit_reason"],
-        "companion_exit_reason": fly_summary["exit_reason"],
-        "collided": bool(sitl_summary["collisions"]),
-        "collisions": sitl_summary["collisions"],
-        "min_clearance_m": sitl_summary["min_clearance_m"],
+        "exit_reason": "goal_reached" if goal_reached else fly_summary.exit_reason,
+        "companion_exit_reason": fly_summary.exit_reason,
+        "collided": bool(sitl_summary.collisions),
+        "collisions": sitl_summary.collisions,
+        "min_clearance_m": sitl_summary.min_clearance_m,
         "goal_reached": goal_reached,
         "progress_fraction": progress,
         "mean_speed_m_s": float(np.mean(speed)) if speed else 0.0,
         "max_speed_m_s": float(np.max(speed)) if speed else 0.0,
-        "latency_ms_median": fly_summary["latency_ms_median"],
-        "latency_ms_p99": fly_summary["latency_ms_p99"],
-        "companion_rss_mb_peak": fly_summary["rss_mb_peak"],
+        "latency_ms_median": fly_summary.latency_ms_median,
+        "latency_ms_p99": fly_summary.latency_ms_p99,
+        "companion_rss_mb_peak": fly_summary.rss_mb_peak,
         "real_time_factor": 1.0,
     }
 

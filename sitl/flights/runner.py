@@ -4,7 +4,9 @@ time (optionally scaled) or lockstep (as fast as the CPU allows)."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import enum
+import json
 import logging
 import math
 import time
@@ -12,6 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -96,6 +99,47 @@ class Collision:
 FrameSink = Callable[[np.ndarray, float, object], None]  # (BGR image, t_s, vehicle state)
 
 
+@dataclass
+class StageTimes:
+    """Wall seconds the SITL spent per stage of its loop (``beesight bench sitl`` prints
+    them per simulated second)."""
+
+    render_s: float = 0.0
+    physics_autopilot_s: float = 0.0
+    checks_s: float = 0.0
+
+    def since(self, start: StageTimes) -> StageTimes:
+        """The time spent after ``start`` (a copy taken earlier)."""
+        return StageTimes(
+            self.render_s - start.render_s,
+            self.physics_autopilot_s - start.physics_autopilot_s,
+            self.checks_s - start.checks_s,
+        )
+
+
+@dataclass(frozen=True)
+class SitlSummary:
+    """What ``sitl_summary.json`` holds at the end of a standalone SITL's run."""
+
+    world: str
+    conditions: dict[str, Any]
+    time_s: float
+    collisions: list[dict[str, Any]]  # t_s, with, position_ned_m
+    goal_reached_s: float | None
+    min_clearance_m: float | None
+    final_position_ned_m: list[float]
+    autopilot: dict[str, int]  # the simulated autopilot's counters
+    message_rates_hz: dict[str, float]  # per message id, as clients asked at the end
+    server: dict[str, int]  # the MAVLink endpoints' counters
+
+    def write(self, path: Path) -> None:
+        path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
+
+    @classmethod
+    def read(cls, path: Path) -> SitlSummary:
+        return cls(**json.loads(path.read_text()))
+
+
 class SitlRunner:
     """World + vehicle + simulated autopilot, stepped one autopilot period at a time, served
     over MAVLink on the given endpoints (sockets, or in-memory ends for the lockstep SITL).
@@ -151,8 +195,7 @@ class SitlRunner:
         self.frame_sink = frame_sink
         self._next_frame_s = 0.0
         self.frames_published = 0
-        # wall seconds per stage (bench sitl prints them)
-        self.stage_wall_s = {"render": 0.0, "physics_autopilot": 0.0, "checks": 0.0}
+        self.stage_wall_s = StageTimes()  # bench sitl prints them
         if camera_port is not None or frame_sink is not None or with_camera:
             self.camera = VirtualCamera(
                 world, cfg.camera, cfg.sitl.camera, np.random.default_rng([cfg.sitl.seed, 2])
@@ -196,12 +239,12 @@ class SitlRunner:
         while dynamics.time_s < end:
             vehicle.step()
             if dynamics.time_s + 1e-9 >= self._next_tick_s:
-                stage["physics_autopilot"] += time.perf_counter() - w0
+                stage.physics_autopilot_s += time.perf_counter() - w0
                 self._period()
                 w0 = time.perf_counter()
                 if self.server.poll():
                     self.autopilot.update_target()
-        stage["physics_autopilot"] += time.perf_counter() - w0
+        stage.physics_autopilot_s += time.perf_counter() - w0
 
     def _period(self) -> None:
         """The autopilot period: logic, telemetry out, then checks, samples, camera."""
@@ -213,12 +256,12 @@ class SitlRunner:
         self.autopilot.tick()
         self.server.flush()
         w1 = time.perf_counter()
-        stage["physics_autopilot"] += w1 - w0
+        stage.physics_autopilot_s += w1 - w0
         t = vehicle.time_s
         if t + 1e-9 >= self._next_check_s:
             self._next_check_s += CHECK_PERIOD_S
             self._check(s, t)
-            stage["checks"] += time.perf_counter() - w1
+            stage.checks_s += time.perf_counter() - w1
         if self.camera is not None and t + 1e-9 >= self._next_frame_s:
             w2 = time.perf_counter()
             self._next_frame_s += 1.0 / self.cfg.camera.fps
@@ -226,7 +269,7 @@ class SitlRunner:
             if self.mjpeg is not None:
                 self.mjpeg.publish(img, t)
             self.frames_published += 1
-            stage["render"] += time.perf_counter() - w2
+            stage.render_s += time.perf_counter() - w2
             if self.frame_sink is not None:
                 self.frame_sink(img, t, s)
 
@@ -298,13 +341,13 @@ class SitlRunner:
     def write_trajectory(self, path: Path, t0_s: float = 0.0) -> None:
         write_trajectory(path, [s for s in self.samples if s.t_s >= t0_s - 1e-9], t0_s)
 
-    def summary(self) -> dict:
+    def summary(self) -> SitlSummary:
         s = self.vehicle.state
-        return {
-            "world": self.world.name,
-            "conditions": self.conditions.as_dict(),
-            "time_s": round(self.vehicle.time_s, 3),
-            "collisions": [
+        return SitlSummary(
+            world=self.world.name,
+            conditions=self.conditions.as_dict(),
+            time_s=round(self.vehicle.time_s, 3),
+            collisions=[
                 {
                     "t_s": round(c.t_s, 2),
                     "with": c.label,
@@ -312,19 +355,19 @@ class SitlRunner:
                 }
                 for c in self.collisions
             ],
-            "goal_reached_s": self.goal_reached_s,
-            "min_clearance_m": (
+            goal_reached_s=self.goal_reached_s,
+            min_clearance_m=(
                 round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
             ),
-            "final_position_ned_m": [round(v, 3) for v in s.position_ned_m],
-            "autopilot": dict(self.autopilot.counters),
+            final_position_ned_m=[round(v, 3) for v in s.position_ned_m],
+            autopilot=dict(self.autopilot.counters),
             # the rate each message streams at when the run ended (as clients asked for)
-            "message_rates_hz": {
+            message_rates_hz={
                 str(msg_id): round(1.0 / interval, 3)
                 for msg_id, interval in self.autopilot.intervals_s.items()
             },
-            "server": dict(self.server.counters),
-        }
+            server=dict(self.server.counters),
+        )
 
     def close(self) -> None:
         if self.journal is not None:

@@ -6,9 +6,9 @@ import numpy as np
 
 from beesight.sitl.config import SimCameraConfig
 from beesight.sitl.render.renderer import Rendered, Renderer
-from beesight.sitl.vehicle.frames import rotation_world_from_body
 from beesight.sitl.world.model import World
 from beesight.vision.config import CameraConfig
+from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.types import Frame
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from beesight.sitl.vehicle.frames import rotation_world_from_body
+from beesight.vision.frames import rotation_world_from_body
 
 JSBSIM_ROOT = Path(__file__).resolve().parent / "jsbsim"
 N_TO_LBF = 0.2248089431

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from beesight.sitl.vehicle.dynamics import GRAVITY_M_S2, MOTOR_LAYOUT, QuadParams, RigidBodyState
-from beesight.sitl.vehicle.frames import wrap_pi
+from beesight.vision.frames import wrap_pi
 
 YawMode = Literal["hold", "rate", "travel"]
 

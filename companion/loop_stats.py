@@ -1,0 +1,105 @@
+"""The avoidance loop's own figures: per-frame times and counts while it runs, and the
+summary it writes (``summary.json`` in the run folder) when it ends."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import statistics
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from beesight.companion.flight_log import rss_mb
+
+STATS_FRAMES = 10_000
+"""Per-frame figures kept: a long flight's statistics cover its newest frames."""
+
+
+def p99(values) -> float | None:
+    """The 99th percentile (nearest rank) of ``values``; None when there are none."""
+    if not values:
+        return None
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
+
+
+@dataclass(frozen=True)
+class LoopSummary:
+    """What ``summary.json`` holds: how the loop ended and its figures."""
+
+    exit_reason: str | None
+    frames: int
+    bad_frames: int
+    burst_frames: int
+    setpoints_sent: int
+    latency_ms_median: float | None
+    latency_ms_p99: float | None
+    process_ms_median: float | None
+    process_ms_p99: float | None
+    rss_mb_peak: float
+    cpu_ms_per_frame: float | None
+    link: dict[str, Any]  # the link's figures (MavlinkLink.figures)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def write(self, path: Path) -> None:
+        path.write_text(json.dumps(self.as_dict(), indent=2))
+
+    @classmethod
+    def read(cls, path: Path) -> LoopSummary:
+        """A ``summary.json`` as written (keys beyond the summary's, added by the lockstep
+        flight, are left out)."""
+        table = json.loads(path.read_text())
+        return cls(**{f.name: table[f.name] for f in dataclasses.fields(cls)})
+
+
+@dataclass
+class LoopStats:
+    """Counts and bounded per-frame times, kept while the loop runs."""
+
+    latencies_ms: deque = field(default_factory=lambda: deque(maxlen=STATS_FRAMES))
+    process_ms: deque = field(default_factory=lambda: deque(maxlen=STATS_FRAMES))
+    frames: int = 0
+    bad_frames: int = 0
+    burst_frames: int = 0
+    peak_rss_mb: float = field(default_factory=rss_mb)
+    cpu0_s: float | None = None  # process time when the loop started running
+
+    def sample_memory(self) -> None:
+        self.peak_rss_mb = max(self.peak_rss_mb, rss_mb())
+
+    def status_line(self, state, reason: str, sp) -> str:
+        """The console line a running loop prints every ``status_interval_s``."""
+        lat = self.latencies_ms[-1] if self.latencies_ms else float("nan")
+        return (
+            f"[beesight] {state.mode:<8} {'ARMED' if state.armed else 'disarmed':<8} "
+            f"{reason:<15} frames {self.frames:>5} "
+            f"fwd {sp.forward_m_s if sp else 0:+.2f} right {sp.right_m_s if sp else 0:+.2f}"
+            f" m/s  latency {lat:5.1f} ms  rss {self.peak_rss_mb:.0f} MB"
+        )
+
+    def summary(
+        self, exit_reason: str | None, setpoints_sent: int, link: dict[str, Any]
+    ) -> LoopSummary:
+        lat, proc = self.latencies_ms, self.process_ms
+        cpu = None
+        if self.frames and self.cpu0_s is not None:
+            cpu = 1e3 * (time.process_time() - self.cpu0_s) / self.frames
+        return LoopSummary(
+            exit_reason=exit_reason,
+            frames=self.frames,
+            bad_frames=self.bad_frames,
+            burst_frames=self.burst_frames,
+            setpoints_sent=setpoints_sent,
+            latency_ms_median=statistics.median(lat) if lat else None,
+            latency_ms_p99=p99(lat),
+            process_ms_median=statistics.median(proc) if proc else None,
+            process_ms_p99=p99(proc),
+            rss_mb_peak=round(self.peak_rss_mb, 1),
+            cpu_ms_per_frame=cpu,
+            link=link,
+        )
