@@ -6,7 +6,6 @@ from beesight.companion.mavlink import mavlink
 from beesight.sitl.autopilot.ardupilot import SimAutopilot
 from beesight.sitl.vehicle.simulated import SimVehicle
 
-GCS = mavlink.MAVLink(None, 255, 190)
 VEL_YAWRATE = 0x05C7
 VEL_ONLY = 0x0DC7
 POS_ONLY = 0x0DF8
@@ -16,6 +15,7 @@ class InProcessSitl:
     def __init__(self, yaw_deg: float = 0.0, ready_after_s: float = 2.0):
         self.vehicle = SimVehicle((0.0, 0.0, 0.0), math.radians(yaw_deg))
         self.ap = SimAutopilot(self.vehicle, ready_after_s=ready_after_s)
+        self.gcs = mavlink.MAVLink(None, 255, 190)  # the test's ground station
 
     @property
     def state(self):
@@ -37,7 +37,7 @@ class InProcessSitl:
 
     def command(self, cmd, *params):
         p = list(params) + [0.0] * (7 - len(params))
-        return self.send(GCS.command_long_encode(1, 1, cmd, 0, *p))
+        return self.send(self.gcs.command_long_encode(1, 1, cmd, 0, *p))
 
     def set_mode(self, name):
         from beesight.sitl.autopilot.ardupilot import COPTER_MODES
@@ -70,7 +70,7 @@ class InProcessSitl:
         yaw_rate=0.0,
     ):
         return self.ap.handle(
-            GCS.set_position_target_local_ned_encode(
+            self.gcs.set_position_target_local_ned_encode(
                 int(self.vehicle.time_s * 1000),
                 1,
                 1,

@@ -19,16 +19,22 @@ from beesight.vision.config import VisionConfig
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.types import CameraIntrinsics, Frame
 
-GCS = mavlink.MAVLink(None, 255, 190)
-VALID = [
-    GCS.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0).pack(GCS),
-    GCS.set_position_target_local_ned_encode(
-        0, 1, 1, 9, 0x05C7, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0
-    ).pack(GCS),
-    GCS.heartbeat_encode(6, 8, 0, 0, 0).pack(GCS),
-    GCS.set_mode_encode(1, 1, 4).pack(GCS),
-    GCS.request_data_stream_encode(1, 1, 0, 10, 1).pack(GCS),
-]
+
+def _valid_packets() -> list[bytes]:
+    """Well-formed packets a ground station sends, each from a fresh encoder."""
+    gcs = mavlink.MAVLink(None, 255, 190)
+    return [
+        gcs.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0).pack(gcs),
+        gcs.set_position_target_local_ned_encode(
+            0, 1, 1, 9, 0x05C7, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0
+        ).pack(gcs),
+        gcs.heartbeat_encode(6, 8, 0, 0, 0).pack(gcs),
+        gcs.set_mode_encode(1, 1, 4).pack(gcs),
+        gcs.request_data_stream_encode(1, 1, 0, 10, 1).pack(gcs),
+    ]
+
+
+VALID = _valid_packets()
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 from beesight.companion.mavlink import mavlink
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.sitl.vehicle.simulated import SimVehicle, Wind
-from tests.sitl_helpers import GCS, POS_ONLY, VEL_ONLY, InProcessSitl
+from tests.sitl_helpers import POS_ONLY, VEL_ONLY, InProcessSitl
 
 
 @pytest.fixture
@@ -80,7 +80,7 @@ def test_velocity_target_times_out_after_3_s_and_the_vehicle_holds(sim):
 def test_position_target_in_local_ned(sim):
     home = sim.ap.home_ned_m
     sim.ap.handle(
-        GCS.set_position_target_local_ned_encode(
+        sim.gcs.set_position_target_local_ned_encode(
             0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, POS_ONLY, 3.0, -2.0, -2.5, 0, 0, 0, 0, 0, 0, 0, 0
         )
     )

@@ -11,14 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink import mavlink, velocity_target
+from beesight.control.types import VelocitySetpoint
 from beesight.sitl.autopilot.ardupilot import COPTER_MODES, SimAutopilot
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.runner import build_vehicle
 from beesight.sitl.render.camera import VirtualCamera
 from beesight.sitl.world.files import load_world
-
-_GCS = mavlink.MAVLink(None, 255, 190)
 
 
 def _airborne(world, cfg) -> tuple:
@@ -48,6 +47,8 @@ def _measure(world, cfg, seconds: float, sidestep: bool, camera: bool) -> float:
         else None
     )
     frame_period = 1.0 / cfg.camera.fps
+    gcs = mavlink.MAVLink(None, 255, 190)  # the sidestep commands' ground station
+    frame = mavlink.MAV_FRAME_BODY_OFFSET_NED
     next_frame = vehicle.time_s
     t_end = vehicle.time_s + seconds
     n = 0
@@ -57,24 +58,7 @@ def _measure(world, cfg, seconds: float, sidestep: bool, camera: bool) -> float:
         if sidestep and n % 10 == 0:
             right = 1.0 if (n // 200) % 2 == 0 else -1.0
             ap.handle(
-                _GCS.set_position_target_local_ned_encode(
-                    0,
-                    1,
-                    1,
-                    mavlink.MAV_FRAME_BODY_OFFSET_NED,
-                    0x05C7,
-                    0,
-                    0,
-                    0,
-                    0.5,
-                    right,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                )
+                velocity_target(gcs, VelocitySetpoint(0.5, right, 0.0, 0.0, 0.0), frame=frame)
             )
         tick()
         n += 1

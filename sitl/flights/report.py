@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from beesight.sitl.flights.flight import FlightResult  # noqa: E402
+from beesight.sitl.flights.records import FlightResult  # noqa: E402
 from beesight.sitl.world.map import draw_world  # noqa: E402
 from beesight.sitl.world.model import World  # noqa: E402
 from beesight.vision.config import RegionsConfig  # noqa: E402

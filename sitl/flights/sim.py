@@ -10,7 +10,8 @@ from pathlib import Path
 
 from beesight.companion.script import MissionScript
 from beesight.sitl.config import SimulationConfig, load_sim_config
-from beesight.sitl.flights.flight import LockstepFlight, write_run_folder
+from beesight.sitl.flights.flight import LockstepFlight
+from beesight.sitl.flights.records import write_run_folder
 from beesight.sitl.flights.report import write_report
 from beesight.sitl.world.files import load_world
 

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 from beesight.config.errors import ConfigError
+from beesight.config.reader import TableReader
 from beesight.config.schema import CONFIG_DIR, read_toml
 from beesight.sitl.world.model import (
     Box,
@@ -53,113 +53,7 @@ _TOP_KEYS = {
 }
 
 
-class _Reader:
-    """Typed access to one TOML table, every error naming the file and the dotted key."""
-
-    def __init__(self, table: Any, key: str, source: str, allowed: set[str]) -> None:
-        if not isinstance(table, dict):
-            raise ConfigError(f"must be a table; got {table!r}", key=key, source=source)
-        for k in table:
-            if k not in allowed:
-                raise ConfigError(
-                    f"unknown key; allowed here: {', '.join(sorted(allowed))}",
-                    key=self._join(key, k),
-                    source=source,
-                )
-        self.table, self.key, self.source = table, key, source
-
-    @staticmethod
-    def _join(key: str, k: str) -> str:
-        return f"{key}.{k}" if key else k
-
-    def error(self, k: str, reason: str) -> ConfigError:
-        return ConfigError(reason, key=self._join(self.key, k), source=self.source)
-
-    def has(self, k: str) -> bool:
-        return k in self.table
-
-    def raw(self, k: str, default: Any = ...) -> Any:
-        if k not in self.table:
-            if default is ...:
-                raise self.error(k, "missing")
-            return default
-        return self.table[k]
-
-    def number(
-        self,
-        k: str,
-        default: Any = ...,
-        *,
-        ge: float | None = None,
-        gt: float | None = None,
-        le: float | None = None,
-    ) -> float:
-        v = self.raw(k, default)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.error(k, f"must be a finite number; got {v!r}")
-        bad = (
-            (ge is not None and v < ge)
-            or (gt is not None and v <= gt)
-            or (le is not None and v > le)
-        )
-        if bad:
-            rng = " and ".join(
-                s
-                for s in (
-                    f">= {ge}" if ge is not None else "",
-                    f"> {gt}" if gt is not None else "",
-                    f"<= {le}" if le is not None else "",
-                )
-                if s
-            )
-            raise self.error(k, f"must be {rng}; got {v!r}")
-        return float(v)
-
-    def integer(self, k: str, default: Any = ...) -> int:
-        v = self.raw(k, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.error(k, f"must be an integer; got {v!r}")
-        return v
-
-    def string(self, k: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
-        v = self.raw(k, default)
-        if not isinstance(v, str):
-            raise self.error(k, f"must be a string; got {v!r}")
-        if choices is not None and v not in choices:
-            raise self.error(k, f"must be one of {', '.join(choices)}; got {v!r}")
-        return v
-
-    def vector(
-        self,
-        k: str,
-        n: int,
-        default: Any = ...,
-        *,
-        ge: float | None = None,
-        gt: float | None = None,
-    ) -> tuple[float, ...]:
-        v = self.raw(k, default)
-        ok = (
-            isinstance(v, list | tuple)
-            and len(v) == n
-            and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in v
-            )
-        )
-        if not ok:
-            raise self.error(k, f"must be a list of {n} finite numbers; got {v!r}")
-        if ge is not None and any(x < ge for x in v):
-            raise self.error(k, f"every item must be >= {ge}; got {v!r}")
-        if gt is not None and any(x <= gt for x in v):
-            raise self.error(k, f"every item must be > {gt} (no negative or zero sizes); got {v!r}")
-        return tuple(float(x) for x in v)
-
-    def sub(self, k: str, allowed: set[str]) -> _Reader:
-        return _Reader(self.table[k], self._join(self.key, k), self.source, allowed)
-
-
-def _motion(r: _Reader) -> Motion:
+def _motion(r: TableReader) -> Motion:
     r = r.sub(
         "motion",
         {
@@ -205,7 +99,7 @@ def _motion(r: _Reader) -> Motion:
     )
 
 
-def _material(name: str, r: _Reader, world_dir: Path) -> Material:
+def _material(name: str, r: TableReader, world_dir: Path) -> Material:
     texture = r.string("texture", "noise", choices=TEXTURE_KINDS)
     file = None
     if texture == "file":
@@ -230,18 +124,18 @@ def _material(name: str, r: _Reader, world_dir: Path) -> Material:
 
 
 def parse_world(table: dict, source: str, world_dir: Path | None = None) -> World:
-    top = _Reader(table, "", source, _TOP_KEYS)
+    top = TableReader(table, "", source, _TOP_KEYS)
     world_dir = world_dir or Path(source).parent
     materials: dict[str, Material] = {"default": Material("default")}
     if top.has("materials"):
         raw_mats = table["materials"]
         names = set(raw_mats) if isinstance(raw_mats, dict) else set()
-        mats = _Reader(raw_mats, "materials", source, names)
+        mats = TableReader(raw_mats, "materials", source, names)
         for name in mats.table:
             mr = mats.sub(name, {"texture", "color_rgb", "texture_scale_m", "seed", "file"})
             materials[name] = _material(name, mr, world_dir)
 
-    def material_of(r: _Reader, default: str = "default") -> str:
+    def material_of(r: TableReader, default: str = "default") -> str:
         m = r.string("material", default)
         if m not in materials:
             raise r.error(
@@ -259,13 +153,13 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         for i, item in enumerate(items):
             key = f"{shape}[{i}]"
             if shape == "walls":
-                r = _Reader(
+                r = TableReader(
                     item, key, source, common | {"from_ne_m", "to_ne_m", "thickness_m", "height_m"}
                 )
             elif shape == "boxes":
-                r = _Reader(item, key, source, common | {"center_ne_m", "size_m", "yaw_deg"})
+                r = TableReader(item, key, source, common | {"center_ne_m", "size_m", "yaw_deg"})
             else:
-                r = _Reader(item, key, source, common | {"center_ne_m", "radius_m", "height_m"})
+                r = TableReader(item, key, source, common | {"center_ne_m", "radius_m", "height_m"})
             motion = _motion(r) if r.has("motion") else None
             label = r.string("label", f"{shape}[{i}]")
             base = r.number("base_m", 0.0, ge=0.0)
