@@ -32,7 +32,7 @@ from beesight.companion.flight_log import (
 from beesight.companion.link import MavlinkLink
 from beesight.companion.loop_stats import LoopStats, LoopSummary
 from beesight.companion.stream import SetpointStream
-from beesight.config.errors import BeesightError
+from beesight.config.errors import BeesightError, FrameSizeChangedError
 from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.control.types import ControlDecision, Course, VelocitySetpoint
 from beesight.vision.pipeline import VisionPipeline
@@ -171,7 +171,7 @@ class AvoidanceLoop:
         except BeesightError as exc:
             self.stats.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)
-            if "size changed" in str(exc):
+            if isinstance(exc, FrameSizeChangedError):
                 self.pipeline.reset()
                 self._prev_frame_boot_s = None
             return

@@ -270,14 +270,14 @@ class MavlinkLink:
         if not data:
             return 0
         signing = self.mav.signing
-        rejected0 = signing.badsig_count + signing.reject_count
+        rejected0 = signing.reject_count  # one per refused packet (enable_signing)
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
             self.counters["decode_error"] += 1
             log.debug("decode error: %s", exc)
             msgs = []
-        bad_signatures = signing.badsig_count + signing.reject_count - rejected0
+        bad_signatures = signing.reject_count - rejected0
         self.counters["bad_signature"] += bad_signatures
         n = 0
         for msg in msgs:

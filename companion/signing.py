@@ -65,13 +65,23 @@ def enable_signing(
     mav, key: bytes, timestamp: int, link_id: int = 0, require_signed: bool = True
 ) -> None:
     """Sign everything ``mav`` (a pymavlink MAVLink object) sends; reject unsigned input
-    unless ``require_signed`` is False. Wrong-key and replayed packets are always rejected
-    (pymavlink counts them in ``mav.signing``)."""
+    unless ``require_signed`` is False. Wrong-key and replayed packets are always rejected.
+    Every refused packet counts once in ``mav.signing.reject_count``: pymavlink counts an
+    unsigned packet it refuses only when an ``allow_unsigned_callback`` said no
+    (``MAVLink.decode``), so a refusing one is set rather than None."""
     mav.signing.secret_key = key
     mav.signing.sign_outgoing = True
     mav.signing.link_id = link_id
     mav.signing.timestamp = timestamp
-    mav.signing.allow_unsigned_callback = None if require_signed else (lambda _m, _id: True)
+    mav.signing.allow_unsigned_callback = _refuse_unsigned if require_signed else _accept_unsigned
+
+
+def _refuse_unsigned(_mav, _msg_id: int) -> bool:
+    return False
+
+
+def _accept_unsigned(_mav, _msg_id: int) -> bool:
+    return True
 
 
 class LinkSigning:

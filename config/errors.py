@@ -29,6 +29,10 @@ class FrameError(BeesightError):
     """A camera frame cannot be used (empty, wrong dtype or channels, size change, bad time)."""
 
 
+class FrameSizeChangedError(FrameError):
+    """A stream's frame size changed: the flow must start again from the new size."""
+
+
 class RatesError(BeesightError):
     """Body angular rates are missing or not finite."""
 

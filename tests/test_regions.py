@@ -129,3 +129,17 @@ def test_confidence_is_read_below_the_horizon_so_the_sky_is_not_blindness():
     assert max(rf.left.confidence, rf.right.confidence) < 0.3
     # the flow itself is still read over the whole band (the paper's regions)
     assert rf.left.valid_fraction == pytest.approx(0.5)
+
+
+def test_the_grouped_trimmed_means_are_each_groups_own_trimmed_mean():
+    """The per-frame form (all regions in one sort) is the paper's statistic per region."""
+    from beesight.vision.regions import trimmed_means
+
+    rng = np.random.default_rng(3)
+    values = (rng.random(400) * 40 - 5).astype(np.float32)  # negatives too
+    group = rng.integers(-1, 5, 400)  # outside 0..2: ignored
+    got = trimmed_means(values, group, 3, 3)
+    for g in range(3):
+        ref = np.sort(values[group == g])[3:-3].mean()
+        assert got[g] == pytest.approx(float(ref), rel=1e-5)
+    assert np.isnan(trimmed_means(values[:5], np.zeros(5, np.intp), 1, 3)[0])

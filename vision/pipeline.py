@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from beesight.config.errors import FrameError
+from beesight.config.errors import FrameError, FrameSizeChangedError
 from beesight.vision.ahead import surface_points
 from beesight.vision.calibration import CameraModel, PointUndistorter, pinhole
 from beesight.vision.config import VisionConfig
@@ -94,7 +94,7 @@ class VisionPipeline:
         if not isinstance(frame.timestamp_s, int | float) or not math.isfinite(frame.timestamp_s):
             raise FrameError(f"frame timestamp must be a finite number; got {frame.timestamp_s!r}")
         if self._input_shape is not None and shape != self._input_shape:
-            raise FrameError(
+            raise FrameSizeChangedError(
                 f"frame size changed mid-stream from {self._input_shape[1]}x{self._input_shape[0]}"
                 f" to {shape[1]}x{shape[0]} px; call reset() to start a new stream"
             )

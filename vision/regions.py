@@ -8,15 +8,36 @@ from beesight.vision.config import RegionsConfig
 from beesight.vision.types import FUZZY_UNIVERSE_MAX, FlowField, RegionFlow, RegionStats
 
 
+def trimmed_means(values: np.ndarray, group: np.ndarray, n_groups: int, k: int) -> np.ndarray:
+    """The paper's trimmed mean of each group: per group ``g`` in ``0..n_groups-1``, the mean
+    of ``values[group == g]`` without its k largest and k smallest (NaN when it has fewer
+    than 2k+1); values of any other group are ignored. All groups at once, which is what
+    keeps the per-frame path cheap: one sort by (group, value), then each trimmed sum is a
+    difference of one cumulative sum."""
+    group = np.where((group >= 0) & (group < n_groups), group, n_groups)
+    counts = np.bincount(group, minlength=n_groups + 1)
+    starts = np.concatenate(([0], np.cumsum(counts)))
+    # sort by (group, value) at once: offset each group beyond the largest value's magnitude
+    offset = float(np.abs(values).max()) * 2.0 + 1.0 if values.size else 1.0
+    key = np.sort(group * offset + values)
+    csum = np.concatenate(([0.0], np.cumsum(key)))
+    out = np.full(n_groups, np.nan)
+    for g in range(n_groups):
+        n = int(counts[g])
+        if n > 2 * k:
+            lo, hi = starts[g] + k, starts[g] + n - k
+            out[g] = (float(csum[hi] - csum[lo]) - (n - 2 * k) * g * offset) / (n - 2 * k)
+    return out
+
+
 def trimmed_mean(values: np.ndarray, k: int) -> float:
     """Mean of ``values`` without its k largest and k smallest; NaN when fewer than 2k+1."""
-    n = values.shape[0]
-    if n <= 2 * k:
-        return float("nan")
-    if k == 0:
-        return float(values.sum()) / n
-    part = np.partition(values, (k, n - k - 1))
-    return float(part[k : n - k].sum()) / (n - 2 * k)
+    return float(trimmed_means(values, np.zeros(values.shape[0], np.intp), 1, k)[0])
+
+
+def trim_sorted(sorted_values: np.ndarray, k: int) -> np.ndarray:
+    """Ascending ``sorted_values`` without the k smallest and k largest (the paper's trim)."""
+    return sorted_values[k : sorted_values.size - k]
 
 
 def scale_to_universe(magnitude_px_s: float, gain_per_px_s: float) -> float:
@@ -64,8 +85,7 @@ class RegionSplitter:
 
     Flow methods sample a fixed grid, so the assignment is cached for the last points array
     (by identity) and image size; otherwise pure. All three regions are reduced together:
-    one sort by (region, magnitude), then the trimmed sums are differences of a cumulative
-    sum, which is what keeps this cheap on the per-frame path.
+    :func:`trimmed_means`.
     """
 
     def __init__(self, config: RegionsConfig) -> None:
@@ -120,11 +140,7 @@ class RegionSplitter:
         mags = np.sqrt(np.einsum("ij,ij->i", flow, flow))
         region = np.where(field.valid, self._region_of, 3)
         n_valid = np.bincount(region, minlength=4)
-        starts = np.concatenate(([0], np.cumsum(n_valid)))
-        # sort by (region, magnitude) at once: offset each region beyond the largest magnitude
-        offset = float(mags.max()) + 1.0 if mags.size else 1.0
-        key = np.sort(region * offset + mags)
-        csum = np.concatenate(([0.0], np.cumsum(key)))
+        magnitudes = trimmed_means(mags, region, 3, k)
         fx_sum = np.bincount(region, weights=flow[:, 0], minlength=4)
         tracked = np.bincount(np.where(field.valid, self._conf_region_of, 3), minlength=4)[
             :3
@@ -136,11 +152,7 @@ class RegionSplitter:
         stats = []
         for r in range(3):
             n = int(n_valid[r])
-            if n > 2 * k:
-                lo, hi = starts[r] + k, starts[r] + n - k
-                magnitude = (float(csum[hi] - csum[lo]) - (n - 2 * k) * r * offset) / (n - 2 * k)
-            else:
-                magnitude = float("nan")
+            magnitude = float(magnitudes[r])
             cols = max(1, int(e[r + 1] - e[r]))
             texture = float(tex_sum[r]) / (band_rows * cols)
             stats.append(

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from beesight.config.errors import RatesError
+from beesight.vision.regions import trim_sorted
 from beesight.vision.types import CameraIntrinsics, FlowField
 
 MIN_FORWARD_M_S = 0.1
@@ -89,6 +90,6 @@ def time_to_contact_s(
     inverse = np.sort((f[:, 0] * dx[ok] + f[:, 1] * dy[ok]) / r2[ok])
     if inverse.size <= 2 * trim_count + 4:
         return math.inf
-    kept = inverse[trim_count : inverse.size - trim_count]
+    kept = trim_sorted(inverse, trim_count)
     rate = float(kept[kept.size // 2 :].mean())
     return 1.0 / rate if rate > 1e-3 else math.inf

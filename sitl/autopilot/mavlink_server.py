@@ -49,14 +49,35 @@ def _robust_parser(configure_parser):
     return parser
 
 
+class BadSignature(mavlink.MAVLink_bad_data):
+    """A datagram that MAVLink 2 signing refused (counted apart from malformed input)."""
+
+
+def _signing_refusals(parser) -> int:
+    """Packets the signing refused so far (see ``companion.signing.enable_signing``)."""
+    return parser.signing.reject_count
+
+
 def _parse_datagram(parser, data: bytes) -> list:
-    """The messages of one whole datagram; unknown ids and garbage as one BAD_DATA."""
+    """The messages of one whole datagram; unknown ids and garbage as one BAD_DATA, and a
+    datagram the signing refused (pymavlink's ``reject_count`` moved) as
+    one :class:`BadSignature`."""
+    refused0 = _signing_refusals(parser)
     try:
         msgs = parser.parse_buffer(data) or []
     except Exception as exc:  # pymavlink raises on some malformed frames
         msgs = [mavlink.MAVLink_bad_data(data, str(exc))]
     _reset_buffer(parser)  # a datagram is whole: never carry a fragment to the next
+    if _signing_refusals(parser) > refused0:
+        msgs = [m for m in msgs if _is_good(m)] + [BadSignature(data[:64], "bad signature")]
     return msgs
+
+
+def _rejected(data: bytes, bad: list) -> mavlink.MAVLink_bad_data:
+    """The one BAD_DATA a datagram with ``bad`` messages (or none at all) stands for."""
+    return next((m for m in bad if isinstance(m, BadSignature)), None) or (
+        mavlink.MAVLink_bad_data(data[:64], "not MAVLink")
+    )
 
 
 def _is_good(m) -> bool:
@@ -83,10 +104,9 @@ class MemoryLink:
                 return None
             msgs = _parse_datagram(self._parser, data)
             self._pending.extend(m for m in msgs if _is_good(m))
-            bad = [str(getattr(m, "reason", "")) for m in msgs if not _is_good(m)]
+            bad = [m for m in msgs if not _is_good(m)]
             if bad or not msgs:
-                reason = next((r for r in bad if "signature" in r), "not MAVLink")
-                self._pending.append(mavlink.MAVLink_bad_data(data[:64], reason))
+                self._pending.append(_rejected(data, bad))
         return self._pending.pop(0)
 
     @property
@@ -195,9 +215,7 @@ class UdpServerLink:
                 self._pending.extend(good)
             bad = [m for m in msgs if not _is_good(m)]
             if bad or not msgs:  # one BAD_DATA per datagram, whatever pymavlink split it into
-                reasons = [str(getattr(m, "reason", "")) for m in bad]
-                reason = next((r for r in reasons if "signature" in r), "not MAVLink")
-                self._pending.append(mavlink.MAVLink_bad_data(data[:64], reason))
+                self._pending.append(_rejected(data, bad))
             if self._pending:
                 return self._pending.pop(0)
 
@@ -280,7 +298,7 @@ class MavlinkServer:
                 if msg is None:
                     break
                 if msg.get_type() == "BAD_DATA":
-                    bad_sig = "signature" in str(getattr(msg, "reason", ""))
+                    bad_sig = isinstance(msg, BadSignature)
                     self.counters["bad_signature" if bad_sig else "bad_data"] += 1
                     ap.counters["bad_data"] += 1
                     continue
