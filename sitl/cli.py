@@ -227,7 +227,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sm.add_argument(
         "--mission",
         metavar="FILE",
-        help="fly a mission script (run(m); its WORLD unless --world) instead of plain avoidance",
+        help="fly a mission script (a file, or a built-in name such as corner_turn; run(m), its"
+        " WORLD unless --world) instead of plain avoidance",
     )
     sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
     sm.add_argument(

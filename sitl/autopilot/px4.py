@@ -40,6 +40,7 @@ import math
 from beesight.companion.mavlink import mavlink
 from beesight.sitl.autopilot.ardupilot import FORCE_MAGIC, GuidedTarget, SimAutopilot
 from beesight.sitl.autopilot.guided_setpoints import decode_position_target
+from beesight.sitl.autopilot.telemetry import heartbeat_message
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.sitl.vehicle.simulated import IDLE
 
@@ -93,14 +94,9 @@ class SimPx4Autopilot(SimAutopilot):
 
     # ----------------------------------------------------------------- what it sends
     def heartbeat(self):
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.mode in (OFFBOARD, TAKEOFF, LOITER, RTL, LAND, POSCTL):
-            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-        if self.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = mavlink.MAV_STATE_ACTIVE if self.flying else mavlink.MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base, self.mode, status
+        guided = self.mode in (OFFBOARD, TAKEOFF, LOITER, RTL, LAND, POSCTL)
+        return heartbeat_message(
+            self.mav, mavlink.MAV_AUTOPILOT_PX4, self.mode, guided, self.armed, self.flying
         )
 
     # ----------------------------------------------------------------- modes, arming

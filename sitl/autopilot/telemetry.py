@@ -11,15 +11,29 @@ if TYPE_CHECKING:
     from beesight.sitl.autopilot.ardupilot import SimAutopilot
 
 
-def heartbeat(ap: SimAutopilot):
+GUIDED_MODES = (4, 5, 6, 16, 17)
+"""ArduCopter modes that report MAV_MODE_FLAG_GUIDED_ENABLED (GUIDED, LOITER, RTL, POSHOLD,
+BRAKE)."""
+
+
+def heartbeat_message(
+    mav, autopilot: int, custom_mode: int, guided: bool, armed: bool, flying: bool
+):
+    """A quadrotor's HEARTBEAT as ArduCopter and PX4 send it: custom mode, the guided and
+    armed flags, active while flying."""
     base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if ap.mode in (4, 5, 6, 16, 17):
+    if guided:
         base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-    if ap.armed:
+    if armed:
         base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    status = mavlink.MAV_STATE_ACTIVE if ap.flying else mavlink.MAV_STATE_STANDBY
-    return ap.mav.heartbeat_encode(
-        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.mode, status
+    status = mavlink.MAV_STATE_ACTIVE if flying else mavlink.MAV_STATE_STANDBY
+    return mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, autopilot, base, custom_mode, status)
+
+
+def heartbeat(ap: SimAutopilot):
+    guided = ap.mode in GUIDED_MODES
+    return heartbeat_message(
+        ap.mav, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, ap.mode, guided, ap.armed, ap.flying
     )
 
 

@@ -55,7 +55,9 @@ def expansion_flow_px(
 
 def rotation_homography(intrinsics: CameraIntrinsics, rates: BodyRates, dt_s: float) -> np.ndarray:
     """3x3 homography mapping pixels of a frame to the next after the camera rotated at
-    ``rates`` (FRD body, forward camera) for ``dt_s``."""
+    ``rates`` (FRD body, forward camera) for ``dt_s``. OpenCV's Rodrigues on purpose, not
+    :func:`beesight.vision.derotation.camera_rotation`: the ground truth of the derotation
+    tests must not share the code it checks."""
     k = np.array(
         [
             [intrinsics.fx_px, 0, intrinsics.cx_px],
