@@ -32,7 +32,7 @@ def _fly(args: argparse.Namespace) -> int:
             flush=True,
         )
         if args.takeoff is not None:
-            mission.wait_ready()
+            mission.wait_ready(args.ready_timeout)
             mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
             mission.arm()
             mission.takeoff(args.takeoff)
@@ -99,6 +99,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="first set GUIDED/OFFBOARD, arm and take off (SITL and tests)",
     )
     fl.add_argument("--land", action="store_true", help="land at the end")
+    fl.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="with --takeoff: how long to wait for the autopilot's position estimate (default"
+        " 60; a real ArduCopter SITL needs about 45 s after boot)",
+    )
     fl.add_argument("--log-dir", help="folder for this flight's logs")
     fl.add_argument("--record", help="save the camera's frames as a video (.avi) for replay")
     fl.set_defaults(func=_fly)

@@ -42,30 +42,34 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
-def _sitl_json(world, port: int) -> int:
-    import math
+def _sitl_json(args: argparse.Namespace, cfg, world, out: Path) -> int:
+    """``beesight sitl --backend ardupilot-json``: the whole harness (world, camera,
+    collisions, goal, journal) as the physics of a real ArduCopter SITL."""
+    from beesight.sitl.firmware.harness import JsonHarness
 
-    from beesight.sitl.firmware.ardupilot_json import JsonPhysicsServer
-    from beesight.sitl.vehicle.dynamics import QuadDynamics
-
-    n, e, _ = world.start.position_ned_m
-    yaw = math.radians(world.start.yaw_deg)
-    server = JsonPhysicsServer(
-        lambda rate: QuadDynamics(rate_hz=rate, start_ned_m=(n, e, 0.0), start_yaw_rad=yaw),
-        port=port,
-    )
+    out.mkdir(parents=True, exist_ok=True)
+    camera_port = None if args.camera_port < 0 else args.camera_port
+    harness = JsonHarness(world, cfg, out, json_port=args.json_port, camera_port=camera_port)
     stop = _stop_on_signals()
+    harness.journal.event("start", 0.0, world=world.name, autopilot="ardupilot-json")
     print(
-        f"beesight sitl: JSON physics for ArduPilot SITL on udp 127.0.0.1:{server.port}, "
-        f"world {world.name}. Start ArduCopter with: arducopter --model JSON:127.0.0.1 "
-        f"-I0 --home -35.363261,149.165230,584,{world.start.yaw_deg:g}",
+        f"beesight sitl: JSON physics for ArduPilot SITL on udp 127.0.0.1:{harness.server.port}"
+        f", world {world.name}; camera {harness.camera_url or 'off'}. Start ArduCopter with:"
+        f" arducopter --model JSON:127.0.0.1 -I0 --home {harness.home}",
         flush=True,
     )
     try:
-        server.serve(stop.is_set)
+        why = harness.serve(args.duration, stop.is_set)
     finally:
-        server.close()
-    print(f"beesight sitl: ended after {server.frames} physics frames", flush=True)
+        harness.summary().write(out / "sitl_summary.json")
+        harness.close()
+    c = harness.server.counters()
+    print(
+        f"beesight sitl: ended ({why}) at t={harness.time_s:.1f} s after {c['json_frames']}"
+        f" physics frames ({c['json_restarts']} restarts, {c['json_rate_changes']} rate"
+        f" changes); collisions {len(harness.collisions)}",
+        flush=True,
+    )
     return 0
 
 
@@ -83,9 +87,9 @@ def _sitl(args: argparse.Namespace) -> int:
     if args.autopilot:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=args.autopilot))
     world = load_world(args.world or cfg.sitl.world)
-    if args.backend == "ardupilot-json":
-        return _sitl_json(world, args.json_port)
     out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
+    if args.backend == "ardupilot-json":
+        return _sitl_json(args, cfg, world, out)
     px4 = cfg.sitl.autopilot == "px4"
     urls = [
         u
@@ -157,7 +161,23 @@ def _sim(args: argparse.Namespace) -> int:
     )
     if args.duration is None:
         args.duration = 300.0 if script is not None else 40.0
-    if args.processes:
+    if args.firmware:
+        if args.binary is None:
+            raise ConfigError("--firmware needs --binary PATH (the firmware's SITL build)")
+        if script is not None or args.processes:
+            raise ConfigError("--firmware flies plain avoidance (not with --mission, --processes)")
+        from beesight.sitl.firmware.launch import run_firmware
+
+        out, metrics = run_firmware(
+            cfg,
+            args.binary,
+            Path(args.out) if args.out else None,
+            args.duration,
+            firmware=args.firmware,
+            firmware_defaults=[Path(p) for p in args.firmware_defaults or []],
+            speedup=args.speedup,
+        )
+    elif args.processes:
         from beesight.sitl.flights.processes import run_processes
 
         out, metrics = run_processes(cfg, Path(args.out) if args.out else None, args.duration)
@@ -174,6 +194,7 @@ def _sim(args: argparse.Namespace) -> int:
         f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}"
     )
     for k in (
+        "landed",
         "collided",
         "min_clearance_m",
         "goal_reached",
@@ -181,6 +202,7 @@ def _sim(args: argparse.Namespace) -> int:
         "flight_time_s",
         "mean_speed_m_s",
         "centring_error_m",
+        "latency_ms_median",
         "real_time_factor",
     ):
         if k in metrics:
@@ -232,6 +254,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
     sm.add_argument(
+        "--firmware",
+        choices=["ardupilot"],
+        help="real autopilot firmware in the loop (with --binary): the harness as its physics"
+        " and camera, the companion flying it, each a process",
+    )
+    sm.add_argument("--binary", help="the firmware's SITL executable (build/sitl/bin/arducopter)")
+    sm.add_argument(
+        "--firmware-defaults",
+        nargs="+",
+        metavar="FILE",
+        help="parameter files before beesight's own (e.g. ArduPilot's copter.parm)",
+    )
+    sm.add_argument("--speedup", type=float, default=1.0, help="the firmware's --speedup")
+    sm.add_argument(
         "--processes",
         action="store_true",
         help="as deployed: SITL and companion as processes over UDP, real time",
@@ -268,8 +304,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--backend",
         choices=["autopilot", "ardupilot-json"],
         default="autopilot",
-        help="'autopilot': the simulated ArduCopter (default); 'ardupilot-json':"
-        " physics for a real ArduCopter SITL over its JSON interface",
+        help="'autopilot': the simulated ArduCopter (default); 'ardupilot-json': the world,"
+        " camera and physics for a real ArduCopter SITL over its JSON interface",
     )
     st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
     st.add_argument(

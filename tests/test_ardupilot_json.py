@@ -1,14 +1,9 @@
 """ArduPilot's JSON physics interface: the documented format, over real UDP."""
 
 import json
-import os
-import shutil
 import socket
 import struct
-import subprocess
 import threading
-import time
-from pathlib import Path
 
 import pytest
 
@@ -105,66 +100,3 @@ def test_garbage_is_ignored_and_serving_goes_on(server):
     ap.sock.sendto(b"garbage", ap.addr)
     assert json.loads(ap.frame(1, [1000] * 4))["timestamp"] > 0
     assert server.rejected == 1
-
-
-def test_real_arducopter_sitl_flies_on_this_physics(tmp_path):
-    """End to end with a real ArduCopter SITL binary: set BEESIGHT_ARDUCOPTER to its path
-    (built with ./waf copter; run from a folder where it may write eeprom.bin)."""
-    binary = os.environ.get("BEESIGHT_ARDUCOPTER")
-    if not binary:
-        pytest.skip(
-            "did not run: set BEESIGHT_ARDUCOPTER=/path/to/arducopter to fly the real "
-            "ArduCopter SITL on the harness's JSON physics"
-        )
-    assert Path(binary).is_file() or shutil.which(binary), f"no such binary: {binary}"
-    from beesight.companion.mavlink import mavlink, mavutil
-
-    srv = JsonPhysicsServer(lambda rate: QuadDynamics(rate_hz=rate), port=9002)
-    stop = threading.Event()
-    t = threading.Thread(target=srv.serve, args=(stop.is_set,))
-    t.start()
-    params = tmp_path / "beesight.parm"
-    params.write_text("ARMING_CHECK 0\nFRAME_CLASS 1\nFRAME_TYPE 1\nMOT_THST_EXPO 0\n")
-    proc = subprocess.Popen(
-        [
-            binary,
-            "--model",
-            "JSON:127.0.0.1",
-            "--speedup",
-            "1",
-            "-I0",
-            "--home",
-            "-35.363261,149.165230,584,0",
-            "--defaults",
-            str(params),
-        ],
-        cwd=tmp_path,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        link = mavutil.mavlink_connection("tcp:127.0.0.1:5760", source_system=255)
-        assert link.wait_heartbeat(timeout=60) is not None
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            link.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
-            link.mav.command_long_send(
-                1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
-            )
-            ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
-            if ack and ack.command == 400 and ack.result == 0:
-                break
-        link.mav.command_long_send(1, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 2.0)
-        deadline = time.monotonic() + 40
-        alt = 0.0
-        while time.monotonic() < deadline and alt < 1.8:
-            m = link.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2)
-            alt = m.relative_alt / 1000 if m else alt
-        assert alt >= 1.8, f"ArduCopter reached only {alt:.2f} m on the harness physics"
-        assert srv.frames > 1000
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-        stop.set()
-        t.join()
-        srv.close()

@@ -8,9 +8,18 @@ port 9002 and waits for the answer (libraries/SITL/examples/JSON/readme.md):
 
 The physics side answers each with one line of compact JSON, framed as a newline, the
 object, a newline: timestamp (s), imu.gyro (body rad/s), imu.accel_body (specific force,
-about [0, 0, -9.81] at rest), position (NED m), velocity (NED m/s), attitude (roll, pitch,
-yaw rad). Motors 1-4 are ArduCopter's X frame order, which is the harness's. PWM 1000-2000
-maps linearly to 0-100% thrust.
+about [0, 0, -9.81] at rest), position (NED m from the home given with ``--home``), velocity
+(NED m/s), attitude (roll, pitch, yaw rad). Motors 1-4 are ArduCopter's X frame order, which
+is the harness's. PWM 1000-2000 maps linearly to 0-100% thrust.
+
+The lockstep, as ``libraries/SITL/SIM_JSON.cpp`` runs it: ``recv_fdm`` blocks for the answer
+(polling every ``UDP_TIMEOUT_MS`` = 100 ms, resending the same servo packet after about a
+second without one), and ArduPilot's clock advances by the answers' timestamp differences
+(``time_now_us += deltat``): no answer, no time; a repeated frame (the same frame_count) is
+answered again without stepping, so its time does not move. ``frame_count`` restarts from 0
+when SITL restarts: the physics resets the vehicle (``SIM_JSON.cpp`` likewise takes a
+timestamp going back as a physics reset). ``frame_rate`` is SIM_RATE_HZ and may change in
+flight: the physics takes the new step and keeps the state.
 """
 
 from __future__ import annotations
@@ -89,8 +98,11 @@ class JsonPhysicsServer:
     """Answers ArduPilot SITL's servo packets with the JSBSim vehicle's state.
 
     A repeated frame_count is answered again without stepping; a frame_count that goes
-    backwards means SITL restarted, and the vehicle is reset. ``on_state(state)`` is called
-    after each physics step (e.g. to render the camera at its own rate).
+    backwards means SITL restarted, and the vehicle is reset (``on_restart()`` is called); a
+    new frame_rate changes the physics step with the state kept. ``on_state(state)`` is
+    called after each physics step (e.g. to check collisions and render the camera at its own
+    rate). Counters: ``frames`` answered, ``repeats``, ``restarts``, ``rate_changes``,
+    ``rejected`` (not servo packets).
     """
 
     def __init__(
@@ -99,12 +111,16 @@ class JsonPhysicsServer:
         host: str = "127.0.0.1",
         port: int = DEFAULT_PORT,
         on_state: Callable[[RigidBodyState], None] | None = None,
+        on_restart: Callable[[], None] | None = None,
     ) -> None:
         self.make_dynamics = make_dynamics
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.sock.settimeout(0.5)
         self.on_state = on_state
+        self.on_restart = on_restart
+        self.repeats = self.restarts = self.rate_changes = 0
+        self.peer: tuple[str, int] | None = None  # where the firmware sends from
         self.dynamics: QuadDynamics | None = None
         self._last_count: int | None = None
         self._reply = b""
@@ -125,10 +141,24 @@ class JsonPhysicsServer:
             return None
         dyn = self.dynamics
         restarted = self._last_count is not None and packet.frame_count < self._last_count
-        if dyn is None or restarted or abs(dyn.dt_s * packet.frame_rate_hz - 1.0) > 1e-9:
+        if dyn is None or restarted:
+            if restarted:
+                self.restarts += 1
+                log.warning(
+                    "SITL restarted (frame %d after %d): vehicle reset",
+                    packet.frame_count,
+                    self._last_count,
+                )
+                if self.on_restart is not None:
+                    self.on_restart()
             dyn = self.dynamics = self.make_dynamics(packet.frame_rate_hz)
             self._last_count = None
+        elif abs(dyn.dt_s * packet.frame_rate_hz - 1.0) > 1e-9:
+            self.rate_changes += 1
+            log.info("frame rate now %d Hz", packet.frame_rate_hz)
+            dyn.set_rate(packet.frame_rate_hz)
         if self._last_count is not None and packet.frame_count == self._last_count:
+            self.repeats += 1
             return self._reply
         steps = 1 if self._last_count is None else packet.frame_count - self._last_count
         commands = packet.motor_commands()
@@ -150,7 +180,17 @@ class JsonPhysicsServer:
                 continue
             reply = self.handle(data)
             if reply is not None:
+                self.peer = addr
                 self.sock.sendto(reply, addr)
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "json_frames": self.frames,
+            "json_repeats": self.repeats,
+            "json_restarts": self.restarts,
+            "json_rate_changes": self.rate_changes,
+            "json_rejected": self.rejected,
+        }
 
     def close(self) -> None:
         self.sock.close()

@@ -29,6 +29,7 @@ from beesight.control.types import Guard
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.lockstep import SimCamera, build_rig
 from beesight.sitl.flights.metrics import free_distance_m
+from beesight.sitl.flights.monitor import Collision, FlightEnd, Sample
 from beesight.sitl.flights.records import (
     FlightResult,
     FlowSnapshot,
@@ -36,7 +37,7 @@ from beesight.sitl.flights.records import (
     MissionRecord,
     flight_metrics,
 )
-from beesight.sitl.flights.runner import Collision, FlightEnd, Sample, SitlRunner
+from beesight.sitl.flights.runner import SitlRunner
 from beesight.sitl.world.model import World
 
 log = logging.getLogger("beesight.sim")

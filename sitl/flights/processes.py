@@ -139,9 +139,9 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
     fly_summary = LoopSummary.read(out / "fly" / "summary.json")
     with open(out / "sitl" / "trajectory.csv") as fh:
         traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    metrics = _metrics(world, sitl_summary, fly_summary, traj)
+    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    _report(out, world, traj, metrics)
+    process_report(out, world, traj, metrics)
     return out, metrics
 
 
@@ -152,7 +152,9 @@ def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
             fly.send_signal(signal.SIGINT)
 
 
-def _metrics(world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: list[dict]) -> dict:
+def process_metrics(
+    world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: list[dict]
+) -> dict:
     airborne = [r for r in traj if -r["down_m"] > 0.3]
     speed = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in airborne]
     progress = None
@@ -180,7 +182,16 @@ def _metrics(world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: l
     }
 
 
-def _report(out: Path, world, traj: list[dict], metrics: dict) -> None:
+def process_report(
+    out: Path,
+    world,
+    traj: list[dict],
+    metrics: dict,
+    title: str = "SITL and companion as processes",
+    logs: str = "sitl/ (sitl.tlog, trajectory.csv, sitl_summary.json), fly/ (frames.csv, "
+    "companion.tlog, companion.log, summary.json)",
+) -> None:
+    """path.png (the world, the path coloured by speed) and report.html with the metrics."""
     fig, ax = plt.subplots(figsize=(6, 8), dpi=100)
     draw_world(ax, world, traj[-1]["t_s"] if traj else 0.0)
     if traj:
@@ -194,7 +205,7 @@ def _report(out: Path, world, traj: list[dict], metrics: dict) -> None:
             zorder=5,
         )
         fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
-    ax.set_title(f"{world.name} (processes): {metrics['exit_reason']}", fontsize=9)
+    ax.set_title(f"{world.name} ({title}): {metrics['exit_reason']}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "path.png")
     plt.close(fig)
@@ -204,8 +215,6 @@ def _report(out: Path, world, traj: list[dict], metrics: dict) -> None:
     )
     (out / "report.html").write_text(
         f"<!doctype html><html><head><meta charset='utf-8'><title>{world.name}</title></head>"
-        f"<body><h1>{world.name}: SITL and companion as processes</h1><table border=1>{rows}"
-        f"</table><img src='path.png'><p>Logs: sitl/ (sitl.tlog, trajectory.csv, "
-        f"sitl_summary.json), fly/ (frames.csv, companion.tlog, companion.log, summary.json)"
-        f"</p></body></html>"
+        f"<body><h1>{world.name}: {html.escape(title)}</h1><table border=1>{rows}"
+        f"</table><img src='path.png'><p>Logs: {html.escape(logs)}</p></body></html>"
     )

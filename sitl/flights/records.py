@@ -12,7 +12,8 @@ import numpy as np
 
 from beesight.control.types import ControlDecision, VelocitySetpoint
 from beesight.sitl.flights.metrics import FlightMetrics, count_sidesteps
-from beesight.sitl.flights.runner import Collision, FlightEnd, Sample, write_trajectory
+from beesight.sitl.flights.monitor import Collision, FlightEnd, Sample
+from beesight.sitl.flights.runner import write_trajectory
 from beesight.sitl.world.model import World
 from beesight.vision.types import RegionFlow
 

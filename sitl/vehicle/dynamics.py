@@ -167,6 +167,13 @@ class QuadDynamics:
     def time_s(self) -> float:
         return self._time_s
 
+    def set_rate(self, rate_hz: float) -> None:
+        """A new physics step from here on, the state kept (ArduPilot's JSON frame_rate
+        changes with SIM_RATE_HZ while the vehicle flies)."""
+        self.dt_s = 1.0 / rate_hz
+        self.fdm.set_dt(self.dt_s)
+        self._motor_alpha = self.dt_s / (self.params.motor_time_constant_s + self.dt_s)
+
     def set_wind(self, wind_ned_m_s: tuple[float, float, float]) -> None:
         """Wind (where the air moves to), NED m/s."""
         self.wind_ned_m_s = wind_ned_m_s

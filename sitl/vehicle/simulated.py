@@ -51,7 +51,10 @@ class SimVehicle:
         control_hz: float = 200.0,
         params: QuadParams = DEFAULT_PARAMS,
         wind: Wind | None = None,
+        dynamics: QuadDynamics | None = None,
     ) -> None:
+        """``dynamics``: the physics to fly (default JSBSim at ``physics_hz``); e.g. a
+        firmware's far side of ArduPilot's JSON interface (stand-in firmware)."""
         ratio = physics_hz / control_hz
         if physics_hz < 400.0:
             raise ConfigError(f"must be >= 400 Hz; got {physics_hz}", key="sitl.physics_hz")
@@ -61,7 +64,7 @@ class SimVehicle:
                 f"rate {control_hz} Hz",
                 key="sitl.control_hz",
             )
-        self.dynamics = QuadDynamics(params, physics_hz, start_ned_m, start_yaw_rad)
+        self.dynamics = dynamics or QuadDynamics(params, physics_hz, start_ned_m, start_yaw_rad)
         self.controller = FlightController(params)
         self.wind = wind or Wind()
         self.target = IDLE

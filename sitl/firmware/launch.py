@@ -1,0 +1,227 @@
+"""``beesight sim --firmware ardupilot --binary PATH/arducopter``: a whole flight with real
+autopilot firmware in the loop, every part a process as on a bench: the harness
+(``beesight sitl --backend ardupilot-json``: world, physics, camera, collisions), the
+firmware the user built (ArduCopter SITL on the JSON interface), and the companion
+(``beesight fly``, connected to the firmware's MAVLink and the harness's camera), which
+takes off, avoids for the duration and lands. Then the run folder: metrics, path and report,
+from the harness's truth and the companion's own logs.
+
+The firmware is started as ArduPilot's ``sim_vehicle.py`` starts it for an external physics
+backend (libraries/SITL/examples/JSON/readme.md): ``--model JSON:127.0.0.1``, ``-I N`` (its
+MAVLink SERIAL0 on TCP 5760 + 10 N, its servo packets to UDP 9002 + 10 N), ``--speedup``,
+``--home`` (the harness's origin and the world's start heading), ``--serial0 tcp:0`` (start
+without waiting for a client) and ``--defaults`` with beesight's parameters for the
+harness's quadcopter (``config/firmware/arducopter-json.parm``), after the user's own (for
+example ArduPilot's ``Tools/autotest/default_params/copter.parm``) when given. Its working
+folder, where it keeps ``eeprom.bin`` and its logs, is the run folder's ``firmware/``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+from beesight.companion.loop_stats import LoopSummary
+from beesight.config.errors import BeesightError, ConfigError
+from beesight.config.schema import CONFIG_DIR
+from beesight.sitl.config import SimulationConfig
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.processes import CLI, fly_command, process_metrics, process_report
+from beesight.sitl.flights.runner import SitlSummary
+from beesight.sitl.flights.sim import config_text
+from beesight.sitl.world.files import load_world
+
+
+class FirmwareFlightError(BeesightError):
+    """A firmware-in-the-loop flight did not come about (a process failed to start or fly)."""
+
+
+ARDUCOPTER_PARAMS = CONFIG_DIR / "firmware" / "arducopter-json.parm"
+READY_TIMEOUT_S = 150.0  # a real ArduCopter is armable ~42 s after boot (EKF and GPS)
+
+
+def _port_free(port: int, kind: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_instance(first: int = 0, last: int = 30) -> int:
+    """An ArduPilot SITL instance N whose ports (TCP 5760 + 10 N, UDP 9002 + 10 N) are free."""
+    for n in range(first, last + 1):
+        if _port_free(5760 + 10 * n, socket.SOCK_STREAM) and _port_free(
+            9002 + 10 * n, socket.SOCK_DGRAM
+        ):
+            return n
+    raise ConfigError(f"no free ArduPilot SITL instance in {first}..{last}", key="-I")
+
+
+def arducopter_command(
+    binary: Path, instance: int, home: str, defaults: list[Path], speedup: float = 1.0
+) -> list[str]:
+    """The firmware's own start arguments (see the module docstring)."""
+    return [
+        str(binary),
+        "--model",
+        "JSON:127.0.0.1",
+        "-I",
+        str(instance),
+        "--speedup",
+        f"{speedup:g}",
+        "--home",
+        home,
+        "--serial0",
+        "tcp:0",
+        "--defaults",
+        ",".join(str(p) for p in defaults),
+    ]
+
+
+def _harness_command(cfg_path: Path, world: str, json_port: int, camera_port: int, out: Path):
+    return CLI + [
+        "sitl",
+        "--backend",
+        "ardupilot-json",
+        "--world",
+        world,
+        "--json-port",
+        str(json_port),
+        "--camera-port",
+        str(camera_port),
+        "--out",
+        str(out),
+        "--config",
+        str(cfg_path),
+    ]
+
+
+def run_firmware(
+    cfg: SimulationConfig,
+    binary: str | Path,
+    out: Path | None,
+    duration_s: float,
+    firmware: str = "ardupilot",
+    firmware_defaults: list[Path] | None = None,
+    speedup: float = 1.0,
+) -> tuple[Path, dict]:
+    """The flight (see the module docstring); the run folder and its metrics."""
+    if firmware != "ardupilot":
+        raise ConfigError(f"firmware {firmware!r} is not supported here", key="--firmware")
+    binary = Path(binary).resolve()
+    if not (binary.is_file() and os.access(binary, os.X_OK)):
+        raise ConfigError("not an executable file", source=str(binary), key="--binary")
+    world = load_world(cfg.sitl.world)
+    out = out or Path("runs") / (
+        f"sim-firmware-{firmware}-{world.name}-{cfg.control.model}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    for sub in ("sitl", "firmware", "fly"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    cfg_path = out / "config.toml"
+    cfg_path.write_text(config_text(cfg))
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    instance = free_instance()
+    json_port, mavlink_port = 9002 + 10 * instance, 5760 + 10 * instance
+    camera_port = free_port(socket.SOCK_STREAM)
+    started = time.monotonic()
+    harness = subprocess.Popen(
+        _harness_command(cfg_path, cfg.sitl.world, json_port, camera_port, out / "sitl"),
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    procs: list[subprocess.Popen] = [harness]
+    fw_log = None
+    try:
+        ready = harness.stdout.readline()  # the harness listens: its first line
+        home = ready.rsplit("--home ", 1)[-1].strip() if "--home " in ready else "0,0,0,0"
+        defaults = [*(firmware_defaults or []), ARDUCOPTER_PARAMS]
+        fw_log = open(out / "firmware" / "console.txt", "w")  # noqa: SIM115 (closed below)
+        fw = subprocess.Popen(
+            arducopter_command(binary, instance, home, defaults, speedup),
+            cwd=out / "firmware",
+            env=env,
+            stdout=fw_log,
+            stderr=subprocess.STDOUT,
+        )
+        procs.append(fw)
+        fly = subprocess.Popen(
+            fly_command(
+                f"tcp:127.0.0.1:{mavlink_port}",
+                f"http://127.0.0.1:{camera_port}/stream.mjpg",
+                out / "fly",
+                duration_s,
+                cfg_path,
+                takeoff_m=cfg.control.altitude.target_height_m,
+            )
+            + ["--land", "--ready-timeout", f"{READY_TIMEOUT_S:g}"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        procs.append(fly)
+        try:
+            console, _ = fly.communicate(timeout=duration_s + READY_TIMEOUT_S + 120)
+        except subprocess.TimeoutExpired:
+            fly.kill()
+            console, _ = fly.communicate()
+        (out / "fly" / "console.txt").write_text(console)
+    finally:
+        wall_s = time.monotonic() - started
+        for p in reversed(procs[1:]):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in reversed(procs[1:]):
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        harness.send_signal(signal.SIGINT)
+        harness.wait(timeout=30)
+        if fw_log is not None:
+            fw_log.close()
+    for what, path, log in (
+        ("the harness", out / "sitl" / "sitl_summary.json", None),
+        ("the companion", out / "fly" / "summary.json", out / "fly" / "console.txt"),
+    ):
+        if not path.is_file():
+            tail = log.read_text().strip().splitlines()[-1:] if log and log.is_file() else []
+            fw = (out / "firmware" / "console.txt").read_text().strip().splitlines()[-2:]
+            raise FirmwareFlightError(
+                f"{what} wrote no {path.name} (its last words: {tail}; the firmware's: {fw});"
+                f" see {out}"
+            )
+    sitl_summary = SitlSummary.read(out / "sitl" / "sitl_summary.json")
+    fly_summary = LoopSummary.read(out / "fly" / "summary.json")
+    with open(out / "sitl" / "trajectory.csv") as fh:
+        traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
+    final = sitl_summary.final_position_ned_m
+    metrics.update(
+        firmware=firmware,
+        binary=str(binary),
+        landed=bool(final) and -final[2] < 0.15,
+        flight_time_s=sitl_summary.time_s,
+        real_time_factor=round(sitl_summary.time_s / wall_s, 3) if wall_s > 0 else None,
+        physics=sitl_summary.autopilot,
+    )
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    process_report(
+        out,
+        world,
+        traj,
+        metrics,
+        title=f"real {firmware} firmware in the loop",
+        logs="sitl/ (trajectory.csv, events, sitl_summary.json), firmware/ (console.txt, the "
+        "firmware's own logs), fly/ (frames.csv, companion.tlog, companion.log, summary.json)",
+    )
+    return out, metrics
