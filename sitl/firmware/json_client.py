@@ -10,17 +10,11 @@ ArduCopter SITL has it. Quacks like :class:`~beesight.sitl.vehicle.dynamics.Quad
 from __future__ import annotations
 
 import json
-import math
 import socket
 
 from beesight.config.errors import BeesightError
 from beesight.sitl.firmware.ardupilot_json import encode_servo_packet
-from beesight.sitl.vehicle.dynamics import (
-    EARTH_RADIUS_M,
-    HOME_LAT_DEG,
-    HOME_LON_DEG,
-    RigidBodyState,
-)
+from beesight.sitl.vehicle.dynamics import RigidBodyState, lat_lon_of
 
 UDP_TIMEOUT_S = 0.1  # SIM_JSON.cpp UDP_TIMEOUT_MS
 RESEND_AFTER_S = 1.0  # "No JSON sensor message received, resending servos"
@@ -101,10 +95,7 @@ class JsonPhysicsClient:
         a = self._answer
         n, e, d = (float(v) for v in a["position"])
         roll, pitch, yaw = (float(v) for v in a["attitude"])
-        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
-        lon = HOME_LON_DEG + math.degrees(
-            e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
-        )
+        lat, lon = lat_lon_of(n, e)
         return RigidBodyState(
             time_s=self._time_s,
             position_ned_m=(n, e, d),

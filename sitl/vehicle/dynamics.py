@@ -78,6 +78,16 @@ def _quiet_jsbsim():
     return jsbsim
 
 
+def lat_lon_of(north_m: float, east_m: float) -> tuple[float, float]:
+    """Latitude and longitude (deg) of a local position from the harness's home (flat
+    earth: metres across a test range)."""
+    lat = HOME_LAT_DEG + math.degrees(north_m / EARTH_RADIUS_M)
+    lon = HOME_LON_DEG + math.degrees(
+        east_m / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
+    )
+    return lat, lon
+
+
 class QuadDynamics:
     """JSBSim adapter. ``step(thrust_cmd)`` advances one physics step with motor commands in
     [0, 1] (fraction of maximum thrust)."""
