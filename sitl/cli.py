@@ -42,20 +42,32 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
-def _sitl_json(args: argparse.Namespace, cfg, world, out: Path) -> int:
-    """``beesight sitl --backend ardupilot-json``: the whole harness (world, camera,
-    collisions, goal, journal) as the physics of a real ArduCopter SITL."""
-    from beesight.sitl.firmware.harness import JsonHarness
+def _sitl_firmware(args: argparse.Namespace, cfg, world, out: Path) -> int:
+    """``beesight sitl --backend ardupilot-json | px4-hil``: the whole harness (world,
+    camera, collisions, goal, journal) as the physics of a real ArduCopter or PX4 SITL."""
+    from beesight.sitl.firmware.harness import FirmwareHarness
 
     out.mkdir(parents=True, exist_ok=True)
     camera_port = None if args.camera_port < 0 else args.camera_port
-    harness = JsonHarness(world, cfg, out, json_port=args.json_port, camera_port=camera_port)
+    interface = "px4" if args.backend == "px4-hil" else "ardupilot-json"
+    port = args.json_port if interface == "ardupilot-json" else args.hil_port
+    harness = FirmwareHarness(
+        world, cfg, out, json_port=port, camera_port=camera_port, interface=interface
+    )
     stop = _stop_on_signals()
-    harness.journal.event("start", 0.0, world=world.name, autopilot="ardupilot-json")
+    harness.journal.event("start", 0.0, world=world.name, autopilot=args.backend)
+    if interface == "px4":
+        how = (
+            f"simulator for PX4 SITL on tcp 127.0.0.1:{harness.server.port} (PX4 connects:"
+            f" PX4_SYS_AUTOSTART=10016 px4 ...); home {harness.home}"
+        )
+    else:
+        how = (
+            f"JSON physics for ArduPilot SITL on udp 127.0.0.1:{harness.server.port}. Start"
+            f" ArduCopter with: arducopter --model JSON:127.0.0.1 -I0 --home {harness.home}"
+        )
     print(
-        f"beesight sitl: JSON physics for ArduPilot SITL on udp 127.0.0.1:{harness.server.port}"
-        f", world {world.name}; camera {harness.camera_url or 'off'}. Start ArduCopter with:"
-        f" arducopter --model JSON:127.0.0.1 -I0 --home {harness.home}",
+        f"beesight sitl: world {world.name}; camera {harness.camera_url or 'off'}; {how}",
         flush=True,
     )
     try:
@@ -63,11 +75,10 @@ def _sitl_json(args: argparse.Namespace, cfg, world, out: Path) -> int:
     finally:
         harness.summary().write(out / "sitl_summary.json")
         harness.close()
-    c = harness.server.counters()
+    counts = ", ".join(f"{k} {v}" for k, v in harness.server.counters().items())
     print(
-        f"beesight sitl: ended ({why}) at t={harness.time_s:.1f} s after {c['json_frames']}"
-        f" physics frames ({c['json_restarts']} restarts, {c['json_rate_changes']} rate"
-        f" changes); collisions {len(harness.collisions)}",
+        f"beesight sitl: ended ({why}) at t={harness.time_s:.1f} s ({counts}); collisions"
+        f" {len(harness.collisions)}",
         flush=True,
     )
     return 0
@@ -88,8 +99,8 @@ def _sitl(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, sitl=dataclasses.replace(cfg.sitl, autopilot=args.autopilot))
     world = load_world(args.world or cfg.sitl.world)
     out = Path(args.out or f"runs/sitl-{time.strftime('%Y%m%d-%H%M%S')}")
-    if args.backend == "ardupilot-json":
-        return _sitl_json(args, cfg, world, out)
+    if args.backend in ("ardupilot-json", "px4-hil"):
+        return _sitl_firmware(args, cfg, world, out)
     px4 = cfg.sitl.autopilot == "px4"
     urls = [
         u
@@ -255,16 +266,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sm.add_argument("--video", action="store_true", help="also write camera.mp4 with flow")
     sm.add_argument(
         "--firmware",
-        choices=["ardupilot"],
+        choices=["ardupilot", "px4"],
         help="real autopilot firmware in the loop (with --binary): the harness as its physics"
         " and camera, the companion flying it, each a process",
     )
-    sm.add_argument("--binary", help="the firmware's SITL executable (build/sitl/bin/arducopter)")
+    sm.add_argument(
+        "--binary",
+        help="the firmware's SITL executable: build/sitl/bin/arducopter, or"
+        " build/px4_sitl_default/bin/px4",
+    )
     sm.add_argument(
         "--firmware-defaults",
         nargs="+",
         metavar="FILE",
-        help="parameter files before beesight's own (e.g. ArduPilot's copter.parm)",
+        help="parameter files applied before beesight's own (e.g. ArduPilot's copter.parm)",
     )
     sm.add_argument("--speedup", type=float, default=1.0, help="the firmware's --speedup")
     sm.add_argument(
@@ -302,12 +317,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--out", help="folder for sitl.tlog (default runs/sitl-TIMESTAMP)")
     st.add_argument(
         "--backend",
-        choices=["autopilot", "ardupilot-json"],
+        choices=["autopilot", "ardupilot-json", "px4-hil"],
         default="autopilot",
         help="'autopilot': the simulated ArduCopter (default); 'ardupilot-json': the world,"
-        " camera and physics for a real ArduCopter SITL over its JSON interface",
+        " camera and physics for a real ArduCopter SITL over its JSON interface; 'px4-hil':"
+        " the same for a real PX4 SITL over simulator_mavlink (TCP 4560)",
     )
     st.add_argument("--json-port", type=int, default=9002, help="UDP port for ardupilot-json")
+    st.add_argument("--hil-port", type=int, default=4560, help="TCP port for px4-hil")
     st.add_argument(
         "--at-goal",
         choices=["continue", "loiter"],

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from beesight.sitl.firmware.ardupilot_json import encode_servo_packet, hover_pwm
-from beesight.sitl.firmware.harness import JsonHarness
+from beesight.sitl.firmware.harness import FirmwareHarness
 from beesight.sitl.firmware.launch import arducopter_command, free_instance
 from beesight.sitl.flights.sim import configure
 from beesight.sitl.vehicle.dynamics import QuadDynamics
@@ -43,7 +43,7 @@ class Firmware:
 @pytest.fixture
 def harness(tmp_path):
     cfg = configure(None, "straight_corridor", None, None, 0, None, True)
-    h = JsonHarness(load_world("straight_corridor"), cfg, tmp_path, json_port=0, camera_port=0)
+    h = FirmwareHarness(load_world("straight_corridor"), cfg, tmp_path, json_port=0, camera_port=0)
     stop = threading.Event()
     t = threading.Thread(target=h.serve, args=(None, stop.is_set))
     t.start()
@@ -95,7 +95,9 @@ def test_the_firmware_is_started_with_its_own_arguments(tmp_path):
     assert free_instance() >= 0
 
 
-def _sim_firmware(tmp_path: Path, binary: str, world: str, duration_s: float) -> dict:
+def _sim_firmware(
+    tmp_path: Path, binary: str, world: str, duration_s: float, firmware: str = "ardupilot"
+) -> dict:
     out = tmp_path / world
     res = subprocess.run(
         [
@@ -104,7 +106,7 @@ def _sim_firmware(tmp_path: Path, binary: str, world: str, duration_s: float) ->
             "beesight.companion.cli",
             "sim",
             "--firmware",
-            "ardupilot",
+            firmware,
             "--binary",
             binary,
             "--world",

@@ -54,7 +54,7 @@ def test_wheel_holds_every_module_and_the_package_data(wheel):
         for path in (REPO / top).rglob("*"):
             if "__pycache__" in path.parts or path.is_dir():
                 continue
-            if path.suffix in (".py", ".toml", ".xml", ".service", ".parm"):
+            if path.suffix in (".py", ".toml", ".xml", ".service", ".parm", ".params"):
                 rel = path.relative_to(REPO).as_posix()
                 assert f"beesight/{rel}" in names, f"{rel} is not in the wheel"
     assert not any(n.split("/")[0] in PACKAGES for n in names), "a bare top-level package"

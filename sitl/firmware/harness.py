@@ -1,15 +1,17 @@
-"""The SITL world around real ArduPilot firmware: ArduCopter SITL (``--model JSON``) flies
+"""The SITL world around real autopilot firmware: ArduCopter SITL (``--model JSON``) flies
 the harness's JSBSim quadcopter over ArduPilot's JSON physics interface
-(:mod:`beesight.sitl.firmware.ardupilot_json`), and the harness does for it what it does for
+(:mod:`beesight.sitl.firmware.ardupilot_json`), PX4 SITL over its simulator_mavlink HIL
+messages (:mod:`beesight.sitl.firmware.px4_hil`), and the harness does for it what it does for
 its own simulated autopilot (:class:`~beesight.sitl.flights.monitor.WorldMonitor`): the
 world's collisions, clearance and goal judged from the true state, the trajectory journal,
 and the virtual camera rendered at its frame rate from the vehicle the firmware flies,
 published as the same MJPEG stream (``beesight fly --camera http://.../stream.mjpg``).
 
-Time is the firmware's: the physics steps only when a servo packet comes (lockstep), so the
-camera's frames and the checks follow the firmware's clock, real time or its ``--speedup``.
-A firmware restart (frame_count back to 0) resets the vehicle to the start and the
-harness's clock goes on from where it was, so the journal's times never go back."""
+Time is the firmware's: the physics steps only when the firmware answers (a servo packet, an
+actuator message: lockstep), so the camera's frames and the checks follow the firmware's
+clock, real time or its ``--speedup``. A firmware restart (frame_count back to 0; PX4: a new
+connection) resets the vehicle to the start and the harness's clock goes on from where it
+was, so the journal's times never go back."""
 
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ import numpy as np
 
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.firmware.ardupilot_json import DEFAULT_PORT, JsonPhysicsServer
+from beesight.sitl.firmware.px4_hil import DEFAULT_PORT as PX4_PORT
+from beesight.sitl.firmware.px4_hil import Px4HilServer
 from beesight.sitl.flights.journal import FlightJournal
 from beesight.sitl.flights.monitor import WorldMonitor
 from beesight.sitl.flights.runner import SitlSummary
@@ -38,20 +42,25 @@ from beesight.sitl.world.randomize import randomized
 log = logging.getLogger("beesight.sitl.firmware")
 
 WIND_PERIOD_S = 0.02  # the gusts are updated at 50 Hz of physics time
+PX4_PHYSICS_HZ = 1000  # four physics steps per HIL_SENSOR at 250 Hz
 
 
-class JsonHarness(WorldMonitor):
-    """See the module docstring. ``serve(duration_s, should_stop)`` answers the firmware
-    until ``duration_s`` of its time has passed or ``should_stop()``."""
+class FirmwareHarness(WorldMonitor):
+    """See the module docstring. ``interface``: ``"ardupilot-json"`` (ArduPilot's JSON
+    physics, UDP ``port``, default 9002) or ``"px4"`` (PX4's simulator_mavlink HIL messages,
+    TCP ``port``, default 4560: :mod:`beesight.sitl.firmware.px4_hil`). ``serve(duration_s,
+    should_stop)`` answers the firmware until ``duration_s`` of its time has passed or
+    ``should_stop()``."""
 
     def __init__(
         self,
         world: World,
         cfg: SimulationConfig,
         out: Path | None = None,
-        json_port: int = DEFAULT_PORT,
+        json_port: int | None = None,
         camera_port: int | None = 8080,
         frame_sink=None,
+        interface: str = "ardupilot-json",
     ) -> None:
         cfg, world, self.conditions = randomized(cfg, world)
         journal = FlightJournal(out) if out is not None else None
@@ -70,9 +79,22 @@ class JsonHarness(WorldMonitor):
         self._next_wind_s = 0.0
         self._t_offset_s = 0.0  # the harness's clock across firmware restarts
         self.last_state: RigidBodyState | None = None
-        self.server = JsonPhysicsServer(
-            self._dynamics, port=json_port, on_state=self._on_state, on_restart=self._on_restart
-        )
+        self.interface = interface
+        if interface == "px4":
+            self.server = Px4HilServer(
+                lambda: self._dynamics(PX4_PHYSICS_HZ),
+                port=PX4_PORT if json_port is None else json_port,
+                on_state=self._on_state,
+                on_restart=self._on_restart,
+                seed=s.seed,
+            )
+        else:
+            self.server = JsonPhysicsServer(
+                self._dynamics,
+                port=DEFAULT_PORT if json_port is None else json_port,
+                on_state=self._on_state,
+                on_restart=self._on_restart,
+            )
 
     @property
     def home(self) -> str:

@@ -24,6 +24,7 @@ import os
 import signal
 import socket
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -43,6 +44,7 @@ class FirmwareFlightError(BeesightError):
 
 
 ARDUCOPTER_PARAMS = CONFIG_DIR / "firmware" / "arducopter-json.parm"
+PX4_PARAMS = CONFIG_DIR / "firmware" / "px4-hil.params"
 READY_TIMEOUT_S = 150.0  # a real ArduCopter is armable ~42 s after boot (EKF and GPS)
 
 
@@ -86,15 +88,111 @@ def arducopter_command(
     ]
 
 
-def _harness_command(cfg_path: Path, world: str, json_port: int, camera_port: int, out: Path):
+def px4_command(binary: Path, instance: int, workdir: Path) -> list[str]:
+    """PX4 SITL's own start (``bin/px4 -i N -d -w WORKDIR -s etc/init.d-posix/rcS ETC``, as
+    ``Tools/simulation/sitl_multiple_run.sh`` runs it), with its ``etc`` beside ``bin``."""
+    etc = binary.parent.parent / "etc"
+    return [
+        str(binary),
+        "-i",
+        str(instance),
+        "-d",
+        "-w",
+        str(workdir),
+        "-s",
+        "etc/init.d-posix/rcS",
+        str(etc),
+    ]
+
+
+def free_px4_instance(first: int = 0, last: int = 30) -> int:
+    """A PX4 SITL instance N whose ports (simulator TCP 4560 + N, offboard UDP 14540 + N,
+    its own 14580 + N and 18570 + N) are free."""
+    for n in range(first, last + 1):
+        ports = (
+            (4560 + n, socket.SOCK_STREAM),
+            (14540 + n, socket.SOCK_DGRAM),
+            (14580 + n, socket.SOCK_DGRAM),
+            (18570 + n, socket.SOCK_DGRAM),
+        )
+        if all(_port_free(p, k) for p, k in ports):
+            return n
+    raise ConfigError(f"no free PX4 SITL instance in {first}..{last}", key="-i")
+
+
+def read_params(path: Path) -> dict[str, float]:
+    """A parameter file (``NAME VALUE`` lines, # comments), as ArduPilot's and QGC's."""
+    params: dict[str, float] = {}
+    for line in path.read_text().splitlines():
+        fields = line.split("#", 1)[0].replace(",", " ").split()
+        if len(fields) >= 2:
+            params[fields[0]] = float(fields[1])
+    return params
+
+
+def set_px4_params(instance: int, params: dict[str, float], timeout_s: float = 60.0) -> dict:
+    """PARAM_SET each of ``params`` on PX4's GCS link (UDP 18570 + N, where PX4 SITL listens
+    for a ground station) until PARAM_VALUE echoes it; the value each ended at (None: no
+    answer, e.g. a stand-in without parameters)."""
+    from beesight.companion.mavlink import mavlink, mavutil
+
+    link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + instance}", source_system=255)
+    done: dict[str, float | None] = dict.fromkeys(params)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline and any(v is None for v in done.values()):
+            for name, value in params.items():
+                if done[name] is None:
+                    kind = (
+                        mavlink.MAV_PARAM_TYPE_INT32
+                        if value == int(value)
+                        else (mavlink.MAV_PARAM_TYPE_REAL32)
+                    )
+                    link.mav.param_set_send(1, 1, name.encode(), _param_float(value, kind), kind)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                m = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+                if m is not None and m.param_id in done:
+                    done[m.param_id] = _param_value(m.param_value, m.param_type)
+    finally:
+        link.close()
+    return done
+
+
+def _param_float(value: float, kind: int) -> float:
+    """PX4 sends and takes INT32 parameters as their bytes in the float field (MAVLink's
+    byte-wise encoding, ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``)."""
+    import struct
+
+    from beesight.companion.mavlink import mavlink
+
+    if kind == mavlink.MAV_PARAM_TYPE_INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def _param_value(value: float, kind: int) -> float:
+    """A PARAM_VALUE's value (INT32 decoded from its bytes)."""
+    import struct
+
+    from beesight.companion.mavlink import mavlink
+
+    if kind == mavlink.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<i", struct.pack("<f", value))[0])
+    return float(value)
+
+
+def _harness_command(
+    cfg_path: Path, world: str, port: int, camera_port: int, out: Path, backend: str
+):
     return CLI + [
         "sitl",
         "--backend",
-        "ardupilot-json",
+        backend,
         "--world",
         world,
-        "--json-port",
-        str(json_port),
+        "--json-port" if backend == "ardupilot-json" else "--hil-port",
+        str(port),
         "--camera-port",
         str(camera_port),
         "--out",
@@ -114,8 +212,8 @@ def run_firmware(
     speedup: float = 1.0,
 ) -> tuple[Path, dict]:
     """The flight (see the module docstring); the run folder and its metrics."""
-    if firmware != "ardupilot":
-        raise ConfigError(f"firmware {firmware!r} is not supported here", key="--firmware")
+    if firmware not in ("ardupilot", "px4"):
+        raise ConfigError(f"one of 'ardupilot', 'px4'; got {firmware!r}", key="--firmware")
     binary = Path(binary).resolve()
     if not (binary.is_file() and os.access(binary, os.X_OK)):
         raise ConfigError("not an executable file", source=str(binary), key="--binary")
@@ -128,12 +226,19 @@ def run_firmware(
     cfg_path = out / "config.toml"
     cfg_path.write_text(config_text(cfg))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    instance = free_instance()
-    json_port, mavlink_port = 9002 + 10 * instance, 5760 + 10 * instance
+    px4 = firmware == "px4"
+    if px4:
+        instance = free_px4_instance()
+        sim_port, connect = 4560 + instance, f"udpin:127.0.0.1:{14540 + instance}"
+        backend = "px4-hil"
+    else:
+        instance = free_instance()
+        sim_port, connect = 9002 + 10 * instance, f"tcp:127.0.0.1:{5760 + 10 * instance}"
+        backend = "ardupilot-json"
     camera_port = free_port(socket.SOCK_STREAM)
     started = time.monotonic()
     harness = subprocess.Popen(
-        _harness_command(cfg_path, cfg.sitl.world, json_port, camera_port, out / "sitl"),
+        _harness_command(cfg_path, cfg.sitl.world, sim_port, camera_port, out / "sitl", backend),
         env=env,
         stdout=subprocess.PIPE,
         text=True,
@@ -143,19 +248,32 @@ def run_firmware(
     try:
         ready = harness.stdout.readline()  # the harness listens: its first line
         home = ready.rsplit("--home ", 1)[-1].strip() if "--home " in ready else "0,0,0,0"
-        defaults = [*(firmware_defaults or []), ARDUCOPTER_PARAMS]
         fw_log = open(out / "firmware" / "console.txt", "w")  # noqa: SIM115 (closed below)
+        if px4:
+            cmd = px4_command(binary, instance, out / "firmware")
+            fw_env = dict(env, PX4_SYS_AUTOSTART="10016", PX4_SIM_SPEED_FACTOR=f"{speedup:g}")
+        else:
+            defaults = [*(firmware_defaults or []), ARDUCOPTER_PARAMS]
+            cmd = arducopter_command(binary, instance, home, defaults, speedup)
+            fw_env = env
         fw = subprocess.Popen(
-            arducopter_command(binary, instance, home, defaults, speedup),
-            cwd=out / "firmware",
-            env=env,
-            stdout=fw_log,
-            stderr=subprocess.STDOUT,
+            cmd, cwd=out / "firmware", env=fw_env, stdout=fw_log, stderr=subprocess.STDOUT
         )
         procs.append(fw)
+        setter = None
+        if px4:  # while the companion connects and waits for PX4's estimator (~45 s)
+            params = {}
+            for path in [*(firmware_defaults or []), PX4_PARAMS]:
+                params.update(read_params(path))
+            applied: dict = {}
+            setter = threading.Thread(
+                target=lambda: applied.update(set_px4_params(instance, params, 30.0)),
+                daemon=True,
+            )
+            setter.start()
         fly = subprocess.Popen(
             fly_command(
-                f"tcp:127.0.0.1:{mavlink_port}",
+                connect,
                 f"http://127.0.0.1:{camera_port}/stream.mjpg",
                 out / "fly",
                 duration_s,
@@ -175,6 +293,9 @@ def run_firmware(
             fly.kill()
             console, _ = fly.communicate()
         (out / "fly" / "console.txt").write_text(console)
+        if setter is not None:
+            setter.join(timeout=35.0)
+            (out / "firmware" / "params_applied.json").write_text(json.dumps(applied, indent=2))
     finally:
         wall_s = time.monotonic() - started
         for p in reversed(procs[1:]):

@@ -19,11 +19,14 @@ classic use; ``src/modules/simulation/simulator_mavlink/SimulatorMavlink.cpp``, 
 - Lockstep, as the simulators do it: the harness steps its physics by one sensor period only
   once PX4 has answered the last HIL_SENSOR with HIL_ACTUATOR_CONTROLS (PX4 waits for its
   modules, ``px4_lockstep_wait_for_components``, then sends); before PX4's first actuator
-  message (it is booting) sensors go out in real time without waiting. A closed connection
-  is a PX4 restart: the next one starts a fresh vehicle at the start.
+  message (it is booting) sensors go out without waiting. Either way the simulator keeps
+  real time (x ``speedup``, PX4_SIM_SPEED_FACTOR), as Gazebo and jMAVSim do, and PX4 follows
+  its clock. A closed connection is a PX4 restart: the next one starts a fresh vehicle.
 
-Rates (jMAVSim's ``-r 250`` and Gazebo classic's iris): HIL_SENSOR 250 Hz, HIL_GPS 10 Hz,
-HIL_STATE_QUATERNION 50 Hz. Noise (seeded, white, per axis): accel 0.05 m/s2, gyro 0.003
+Rates (jMAVSim's ``-r 250`` and Gazebo classic's iris): HIL_SENSOR 250 Hz (mag and baro in
+every fifth, 50 Hz), HIL_GPS 10 Hz, HIL_STATE_QUATERNION with every HIL_SENSOR once PX4 has
+asked for it (``request_hil_state_quaternion``: MAV_CMD_SET_MESSAGE_INTERVAL, 5000 us).
+Noise (seeded, white, per axis): accel 0.05 m/s2, gyro 0.003
 rad/s, mag 0.002 gauss, baro 0.01 hPa; GPS 0.3 m horizontal / 0.5 m vertical accuracy
 reported with its true position. The magnetic field is the World Magnetic Model's at the
 harness's home (CMAC, -35.36 149.17: 57.5 uT, inclination -65.9, declination +12.4 deg),
@@ -48,7 +51,6 @@ log = logging.getLogger("beesight.sitl.px4")
 DEFAULT_PORT = 4560
 SENSOR_HZ = 250
 GPS_HZ = 10
-STATE_HZ = 50
 HOME_ALT_M = 584.0
 ACCEL_NOISE_M_S2, GYRO_NOISE_RAD_S, MAG_NOISE_GAUSS, BARO_NOISE_HPA = 0.05, 0.003, 0.002, 0.01
 _F, _INC, _DEC = 0.575, math.radians(-65.9), math.radians(12.4)
@@ -62,6 +64,7 @@ MAG_NED_GAUSS = np.array(
 FIELDS_IMU_MAG_BARO = 0b111 | 0b111000 | 0b111000000 | 0b1101000000000
 FIELDS_IMU = 0b111 | 0b111000
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+STATE_MSG_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 
 
 def pressure_hpa(altitude_m: float) -> float:
@@ -172,6 +175,7 @@ class Px4HilServer:
         self.connections = self.sensor_messages = self.actuator_messages = 0
         self.lockstep_waits = self.restarts = 0
         self.armed = False
+        self.state_requested = False
         self._motors = (0.0, 0.0, 0.0, 0.0)
         self._first_actuator = False
         self._awaiting = False  # a HIL_SENSOR went out; its HIL_ACTUATOR_CONTROLS not yet in
@@ -194,7 +198,7 @@ class Px4HilServer:
                 self.on_restart()
         self.conn = conn
         self.dynamics = self.make_dynamics()
-        self._first_actuator = self._awaiting = False
+        self._first_actuator = self._awaiting = self.state_requested = False
         self._motors = (0.0, 0.0, 0.0, 0.0)
         self._wall0 = time.monotonic()
         log.info("PX4 connected (connection %d)", self.connections)
@@ -212,7 +216,10 @@ class Px4HilServer:
         if not data:
             return False
         for msg in self.mav.parse_buffer(data) or []:
-            if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+            kind = msg.get_type()
+            if kind == "COMMAND_LONG" and int(msg.param1) == STATE_MSG_ID:
+                self.state_requested = msg.param2 > 0
+            elif kind == "HIL_ACTUATOR_CONTROLS":
                 self.actuator_messages += 1
                 self.armed = bool(msg.mode & ARMED)
                 self._motors = tuple(min(1.0, max(0.0, c)) for c in msg.controls[:4])
@@ -249,19 +256,23 @@ class Px4HilServer:
             s = dyn.state()
             if self.on_state is not None:
                 self.on_state(s)
-            t_us = int(round(dyn.time_s * 1e6)) + 1
-            k = self.sensor_messages
-            self._send(hil_sensor(self.mav, s, t_us, self.rng, with_mag_baro=k % 5 == 0))
-            if k % (SENSOR_HZ // GPS_HZ) == 0:
-                self._send(hil_gps(self.mav, s, t_us))
-            if k % (SENSOR_HZ // STATE_HZ) == 0:
-                self._send(hil_state_quaternion(self.mav, s, t_us))
+            try:
+                t_us = int(round(dyn.time_s * 1e6)) + 1
+                k = self.sensor_messages
+                self._send(hil_sensor(self.mav, s, t_us, self.rng, with_mag_baro=k % 5 == 0))
+                if k % (SENSOR_HZ // GPS_HZ) == 0:
+                    self._send(hil_gps(self.mav, s, t_us))
+                if self.state_requested:
+                    self._send(hil_state_quaternion(self.mav, s, t_us))
+            except OSError:  # PX4 went away mid-send: its next connection is a restart
+                self._drop()
+                continue
             self.sensor_messages += 1
             self._awaiting = True
-            if not self._first_actuator:  # PX4 booting: its time is real time
-                ahead = dyn.time_s / self.speedup - (time.monotonic() - self._wall0)
-                if ahead > 0:
-                    time.sleep(ahead)
+            # the simulator keeps real time (x speedup), as Gazebo and jMAVSim do; PX4 follows
+            ahead = dyn.time_s / self.speedup - (time.monotonic() - self._wall0)
+            if ahead > 0:
+                time.sleep(ahead)
 
     def counters(self) -> dict[str, int]:
         return {

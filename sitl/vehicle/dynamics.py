@@ -88,6 +88,16 @@ def lat_lon_of(north_m: float, east_m: float) -> tuple[float, float]:
     return lat, lon
 
 
+def local_of(lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    """(north, east) m from the harness's home of a latitude and longitude (the inverse of
+    :func:`lat_lon_of`)."""
+    north = math.radians(lat_deg - HOME_LAT_DEG) * EARTH_RADIUS_M
+    east = (
+        math.radians(lon_deg - HOME_LON_DEG) * EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))
+    )
+    return north, east
+
+
 class QuadDynamics:
     """JSBSim adapter. ``step(thrust_cmd)`` advances one physics step with motor commands in
     [0, 1] (fraction of maximum thrust)."""

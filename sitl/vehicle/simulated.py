@@ -56,7 +56,7 @@ class SimVehicle:
         """``dynamics``: the physics to fly (default JSBSim at ``physics_hz``); e.g. a
         firmware's far side of ArduPilot's JSON interface (stand-in firmware)."""
         ratio = physics_hz / control_hz
-        if physics_hz < 400.0:
+        if physics_hz < 400.0 and dynamics is None:  # an interface's physics has its own rate
             raise ConfigError(f"must be >= 400 Hz; got {physics_hz}", key="sitl.physics_hz")
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ConfigError(
