@@ -120,17 +120,19 @@ def free_px4_instance(first: int = 0, last: int = 30) -> int:
     raise ConfigError(f"no free PX4 SITL instance in {first}..{last}", key="-i")
 
 
-def read_params(path: Path) -> dict[str, float]:
-    """A parameter file (``NAME VALUE`` lines, # comments), as ArduPilot's and QGC's."""
-    params: dict[str, float] = {}
+def read_params(path: Path) -> dict[str, int | float]:
+    """A parameter file (``NAME VALUE`` lines, # comments), as ArduPilot's and QGC's; a value
+    written with a decimal point is a float (PX4 refuses a PARAM_SET of the wrong type)."""
+    params: dict[str, int | float] = {}
     for line in path.read_text().splitlines():
         fields = line.split("#", 1)[0].replace(",", " ").split()
         if len(fields) >= 2:
-            params[fields[0]] = float(fields[1])
+            text = fields[1]
+            params[fields[0]] = float(text) if any(c in text for c in ".eE") else int(text)
     return params
 
 
-def set_px4_params(instance: int, params: dict[str, float], timeout_s: float = 60.0) -> dict:
+def set_px4_params(instance: int, params: dict[str, int | float], timeout_s: float = 60.0) -> dict:
     """PARAM_SET each of ``params`` on PX4's GCS link (UDP 18570 + N, where PX4 SITL listens
     for a ground station) until PARAM_VALUE echoes it; the value each ended at (None: no
     answer, e.g. a stand-in without parameters)."""
@@ -145,8 +147,8 @@ def set_px4_params(instance: int, params: dict[str, float], timeout_s: float = 6
                 if done[name] is None:
                     kind = (
                         mavlink.MAV_PARAM_TYPE_INT32
-                        if value == int(value)
-                        else (mavlink.MAV_PARAM_TYPE_REAL32)
+                        if isinstance(value, int)
+                        else mavlink.MAV_PARAM_TYPE_REAL32
                     )
                     link.mav.param_set_send(1, 1, name.encode(), _param_float(value, kind), kind)
             end = time.monotonic() + 1.0
