@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from beesight.companion.mavlink import mavlink, velocity_target
 from beesight.companion.settings import LinkConfig
 from beesight.companion.signing import LinkSigning
 from beesight.companion.tlog import TlogWriter
-from beesight.companion.transport import Transport, open_transport
+from beesight.companion.transport import Transport, open_transport_retrying
 from beesight.config.errors import BeesightError
 from beesight.control.types import VelocitySetpoint
 
@@ -93,23 +92,14 @@ class MavlinkLink:
         clock: Clock | None = None,
         tlog_path: Path | None = None,
     ) -> MavlinkLink:
-        """A link over the udp / tcp / serial connection that ``url`` names. A connection
-        refused or a device not there yet (a flight controller or SITL still booting) is
-        tried again every half second for ``connect_timeout_s``."""
-        deadline = time.monotonic() + cfg.connect_timeout_s
-        while True:
-            try:
-                transport = open_transport(url, cfg.source_system, cfg.source_component)
-                break
-            except OSError as exc:  # refused, no such device (yet)
-                if time.monotonic() >= deadline:
-                    raise LinkError(
-                        f"cannot open MAVLink link {url!r} within {cfg.connect_timeout_s:g} s:"
-                        f" {exc}"
-                    ) from None
-                time.sleep(0.5)
-            except Exception as exc:
-                raise LinkError(f"cannot open MAVLink link {url!r}: {exc}") from None
+        """A link over the udp / tcp / serial connection that ``url`` names (a refused one is
+        tried again for ``connect_timeout_s``: :func:`open_transport_retrying`)."""
+        try:
+            transport = open_transport_retrying(
+                url, cfg.source_system, cfg.source_component, cfg.connect_timeout_s
+            )
+        except Exception as exc:
+            raise LinkError(f"cannot open MAVLink link {url!r}: {exc}") from None
         return cls(transport, cfg, clock, tlog_path, url=url)
 
     # ------------------------------------------------------------ sending

@@ -13,6 +13,7 @@ blocks), ``wait(timeout_s)`` (until something may be read), ``close()``.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Protocol
@@ -119,4 +120,27 @@ def open_transport(url: str, source_system: int, source_component: int) -> Trans
     return MavutilTransport(url, source_system, source_component)
 
 
-__all__ = ["MavutilTransport", "MemoryTransport", "Transport", "memory_pipe", "open_transport"]
+def open_transport_retrying(
+    url: str, source_system: int, source_component: int, timeout_s: float
+) -> Transport:
+    """:func:`open_transport`, tried again every half second for ``timeout_s`` while the
+    connection is refused or the device is not there yet (a flight controller or SITL still
+    booting); then the last error."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return open_transport(url, source_system, source_component)
+        except OSError as exc:  # refused, no such device (yet)
+            if time.monotonic() >= deadline:
+                raise OSError(f"{exc} (for {timeout_s:g} s)") from None
+            time.sleep(0.5)
+
+
+__all__ = [
+    "MavutilTransport",
+    "MemoryTransport",
+    "Transport",
+    "memory_pipe",
+    "open_transport",
+    "open_transport_retrying",
+]
