@@ -137,9 +137,10 @@ def test_the_grouped_trimmed_means_are_each_groups_own_trimmed_mean():
 
     rng = np.random.default_rng(3)
     values = (rng.random(400) * 40 - 5).astype(np.float32)  # negatives too
-    group = rng.integers(-1, 5, 400)  # outside 0..2: ignored
-    got = trimmed_means(values, group, 3, 3)
+    group = rng.integers(0, 4, 400)  # 3: ignored
+    got, counts = trimmed_means(values, group, 3, 3)
     for g in range(3):
         ref = np.sort(values[group == g])[3:-3].mean()
         assert got[g] == pytest.approx(float(ref), rel=1e-5)
-    assert np.isnan(trimmed_means(values[:5], np.zeros(5, np.intp), 1, 3)[0])
+        assert counts[g] == np.count_nonzero(group == g)
+    assert np.isnan(trimmed_means(values[:5], np.zeros(5, np.intp), 1, 3)[0][0])

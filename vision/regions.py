@@ -8,17 +8,24 @@ from beesight.vision.config import RegionsConfig
 from beesight.vision.types import FUZZY_UNIVERSE_MAX, FlowField, RegionFlow, RegionStats
 
 
-def trimmed_means(values: np.ndarray, group: np.ndarray, n_groups: int, k: int) -> np.ndarray:
-    """The paper's trimmed mean of each group: per group ``g`` in ``0..n_groups-1``, the mean
-    of ``values[group == g]`` without its k largest and k smallest (NaN when it has fewer
-    than 2k+1); values of any other group are ignored. All groups at once, which is what
-    keeps the per-frame path cheap: one sort by (group, value), then each trimmed sum is a
-    difference of one cumulative sum."""
-    group = np.where((group >= 0) & (group < n_groups), group, n_groups)
+def trimmed_means(
+    values: np.ndarray, group: np.ndarray, n_groups: int, k: int, nonnegative: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's trimmed mean of each group, and each group's count: per group ``g`` in
+    ``0..n_groups-1``, the mean of ``values[group == g]`` without its k largest and k
+    smallest (NaN when it has fewer than 2k+1); ``group == n_groups`` marks values to ignore.
+    All groups at once, which is what keeps the per-frame path cheap: one sort by (group,
+    value), then each trimmed sum is a difference of one cumulative sum. ``nonnegative``:
+    the caller knows no value is negative (magnitudes), which saves a pass."""
     counts = np.bincount(group, minlength=n_groups + 1)
     starts = np.concatenate(([0], np.cumsum(counts)))
-    # sort by (group, value) at once: offset each group beyond the largest value's magnitude
-    offset = float(np.abs(values).max()) * 2.0 + 1.0 if values.size else 1.0
+    # sort by (group, value) at once: offset each group beyond the values' whole range
+    if not values.size:
+        offset = 1.0
+    elif nonnegative:
+        offset = float(values.max()) + 1.0
+    else:
+        offset = 2.0 * max(float(values.max()), -float(values.min())) + 1.0
     key = np.sort(group * offset + values)
     csum = np.concatenate(([0.0], np.cumsum(key)))
     out = np.full(n_groups, np.nan)
@@ -27,12 +34,12 @@ def trimmed_means(values: np.ndarray, group: np.ndarray, n_groups: int, k: int) 
         if n > 2 * k:
             lo, hi = starts[g] + k, starts[g] + n - k
             out[g] = (float(csum[hi] - csum[lo]) - (n - 2 * k) * g * offset) / (n - 2 * k)
-    return out
+    return out, counts[:n_groups]
 
 
 def trimmed_mean(values: np.ndarray, k: int) -> float:
     """Mean of ``values`` without its k largest and k smallest; NaN when fewer than 2k+1."""
-    return float(trimmed_means(values, np.zeros(values.shape[0], np.intp), 1, k)[0])
+    return float(trimmed_means(values, np.zeros(values.shape[0], np.intp), 1, k)[0][0])
 
 
 def trim_sorted(sorted_values: np.ndarray, k: int) -> np.ndarray:
@@ -139,8 +146,7 @@ class RegionSplitter:
         flow = field.flow_px_s
         mags = np.sqrt(np.einsum("ij,ij->i", flow, flow))
         region = np.where(field.valid, self._region_of, 3)
-        n_valid = np.bincount(region, minlength=4)
-        magnitudes = trimmed_means(mags, region, 3, k)
+        magnitudes, n_valid = trimmed_means(mags, region, 3, k, nonnegative=True)
         fx_sum = np.bincount(region, weights=flow[:, 0], minlength=4)
         tracked = np.bincount(np.where(field.valid, self._conf_region_of, 3), minlength=4)[
             :3
