@@ -21,20 +21,10 @@ from pathlib import Path
 from beesight.sitl.autopilot.ardupilot import SimAutopilot
 from beesight.sitl.autopilot.mavlink_server import MavlinkServer
 from beesight.sitl.firmware.json_client import JsonPhysicsClient
+from beesight.sitl.firmware.launch import read_params
 from beesight.sitl.vehicle.simulated import SimVehicle
 
 AUTOPILOT_PERIOD_S = 0.01  # the personality's logic and telemetry at 100 Hz
-
-
-def read_params(paths: str) -> dict[str, float]:
-    """ArduPilot parameter files (``NAME VALUE`` or ``NAME,VALUE`` lines, # comments)."""
-    params: dict[str, float] = {}
-    for path in filter(None, paths.split(",")):
-        for line in Path(path).read_text().splitlines():
-            line = line.split("#", 1)[0].replace(",", " ").split()
-            if len(line) >= 2:
-                params[line[0]] = float(line[1])
-    return params
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.model.startswith("JSON:"):
         print(f"stand-in: only --model JSON:HOST; got {args.model}", file=sys.stderr)
         return 2
-    params = read_params(args.defaults)
+    params: dict[str, float] = {}
+    for path in filter(None, args.defaults.split(",")):
+        params.update(read_params(Path(path)))
     rate = int(params.get("SIM_RATE_HZ", 1200))
     json_port, tcp_port = 9002 + 10 * args.instance, 5760 + 10 * args.instance
     physics = JsonPhysicsClient(args.model.split(":", 1)[1], json_port, rate)

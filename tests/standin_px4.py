@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"INFO  [simulator_mavlink] Simulator connected on TCP port {4560 + args.instance}.")
     vehicle = SimVehicle(physics_hz=250.0, control_hz=250.0, dynamics=physics)
     autopilot = SimPx4Autopilot(vehicle, ready_after_s=2.0)
-    holder["ap"] = autopilot
+    physics.armed = lambda: autopilot.armed  # the controls' armed flag
     server = MavlinkServer(autopilot, [f"udpout:127.0.0.1:{14540 + args.instance}"])
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -27,9 +27,9 @@ from pathlib import Path
 from beesight.companion.mavlink import mavlink
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal
+from beesight.sitl.flights.monitor import SitlSummary
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.processes import fly_command, sitl_command
-from beesight.sitl.flights.runner import SitlSummary
 
 FAULT_AT_S = 9.0  # after the proxies start: the vehicle is up and avoiding by then
 FAULT_FOR_S = 3.0

@@ -27,8 +27,7 @@ from beesight.sitl.firmware.ardupilot_json import DEFAULT_PORT, JsonPhysicsServe
 from beesight.sitl.firmware.px4_hil import DEFAULT_PORT as PX4_PORT
 from beesight.sitl.firmware.px4_hil import Px4HilServer
 from beesight.sitl.flights.journal import FlightJournal
-from beesight.sitl.flights.monitor import WorldMonitor
-from beesight.sitl.flights.runner import SitlSummary
+from beesight.sitl.flights.monitor import SitlSummary, WorldMonitor
 from beesight.sitl.vehicle.dynamics import (
     HOME_LAT_DEG,
     HOME_LON_DEG,
@@ -62,10 +61,10 @@ class FirmwareHarness(WorldMonitor):
         frame_sink=None,
         interface: str = "ardupilot-json",
     ) -> None:
-        cfg, world, self.conditions = randomized(cfg, world)
+        cfg, world, conditions = randomized(cfg, world)
         journal = FlightJournal(out) if out is not None else None
         super().__init__(
-            world, cfg, journal=journal, camera_port=camera_port, frame_sink=frame_sink
+            world, cfg, conditions, journal=journal, camera_port=camera_port, frame_sink=frame_sink
         )
         n, e, _ = world.start.position_ned_m
         self._start = ((n, e, 0.0), math.radians(world.start.yaw_deg))
@@ -142,26 +141,12 @@ class FirmwareHarness(WorldMonitor):
 
     def summary(self) -> SitlSummary:
         s = self.last_state
-        return SitlSummary(
-            world=self.world.name,
-            conditions=self.conditions.as_dict(),
-            time_s=round(self.time_s, 3),
-            collisions=[
-                {
-                    "t_s": round(c.t_s, 2),
-                    "with": c.label,
-                    "position_ned_m": [round(v, 2) for v in c.position_ned_m],
-                }
-                for c in self.collisions
-            ],
-            goal_reached_s=self.goal_reached_s,
-            min_clearance_m=(
-                round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
-            ),
-            final_position_ned_m=[round(v, 3) for v in s.position_ned_m] if s else [],
-            autopilot=self.server.counters(),
-            message_rates_hz={},
-            server={"frames_published": self.frames_published},
+        return self.truth_summary(
+            self.time_s,
+            s.position_ned_m if s else (),
+            self.server.counters(),
+            {},
+            {"frames_published": self.frames_published},
         )
 
     def close(self) -> None:

@@ -23,12 +23,14 @@ import json
 import os
 import signal
 import socket
+import struct
 import subprocess
 import threading
 import time
 from pathlib import Path
 
 from beesight.companion.loop_stats import LoopSummary
+from beesight.companion.mavlink import mavlink, mavutil
 from beesight.config.errors import BeesightError, ConfigError
 from beesight.config.schema import CONFIG_DIR
 from beesight.sitl.config import SimulationConfig
@@ -136,8 +138,6 @@ def set_px4_params(instance: int, params: dict[str, int | float], timeout_s: flo
     """PARAM_SET each of ``params`` on PX4's GCS link (UDP 18570 + N, where PX4 SITL listens
     for a ground station) until PARAM_VALUE echoes it; the value each ended at (None: no
     answer, e.g. a stand-in without parameters)."""
-    from beesight.companion.mavlink import mavlink, mavutil
-
     link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + instance}", source_system=255)
     done: dict[str, float | None] = dict.fromkeys(params)
     deadline = time.monotonic() + timeout_s
@@ -164,10 +164,6 @@ def set_px4_params(instance: int, params: dict[str, int | float], timeout_s: flo
 def _param_float(value: float, kind: int) -> float:
     """PX4 sends and takes INT32 parameters as their bytes in the float field (MAVLink's
     byte-wise encoding, ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``)."""
-    import struct
-
-    from beesight.companion.mavlink import mavlink
-
     if kind == mavlink.MAV_PARAM_TYPE_INT32:
         return struct.unpack("<f", struct.pack("<i", int(value)))[0]
     return float(value)
@@ -175,10 +171,6 @@ def _param_float(value: float, kind: int) -> float:
 
 def _param_value(value: float, kind: int) -> float:
     """A PARAM_VALUE's value (INT32 decoded from its bytes)."""
-    import struct
-
-    from beesight.companion.mavlink import mavlink
-
     if kind == mavlink.MAV_PARAM_TYPE_INT32:
         return float(struct.unpack("<i", struct.pack("<f", value))[0])
     return float(value)

@@ -5,13 +5,17 @@ frame rate from that state and published as MJPEG (the companion's camera) or to
 
 from __future__ import annotations
 
+import dataclasses
 import enum
+import json
 import logging
 import math
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +25,7 @@ from beesight.sitl.render.camera import VirtualCamera
 from beesight.sitl.render.mjpeg import MjpegServer
 from beesight.sitl.world.geometry import WorldGeometry
 from beesight.sitl.world.model import World
+from beesight.sitl.world.randomize import Conditions
 
 log = logging.getLogger("beesight.sitl")
 
@@ -79,6 +84,29 @@ class StageTimes:
         )
 
 
+@dataclass(frozen=True)
+class SitlSummary:
+    """What ``sitl_summary.json`` holds at the end of a standalone SITL's run."""
+
+    world: str
+    conditions: dict[str, Any]
+    time_s: float
+    collisions: list[dict[str, Any]]  # t_s, with, position_ned_m
+    goal_reached_s: float | None
+    min_clearance_m: float | None
+    final_position_ned_m: list[float]
+    autopilot: dict[str, int]  # the simulated autopilot's counters
+    message_rates_hz: dict[str, float]  # per message id, as clients asked at the end
+    server: dict[str, int]  # the MAVLink endpoints' counters
+
+    def write(self, path: Path) -> None:
+        path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
+
+    @classmethod
+    def read(cls, path: Path) -> SitlSummary:
+        return cls(**json.loads(path.read_text()))
+
+
 class WorldMonitor:
     """See the module docstring. ``observe(state, t)`` after each period of whatever flies
     the vehicle: the checks run every ``CHECK_PERIOD_S``, the camera every frame period.
@@ -87,12 +115,14 @@ class WorldMonitor:
     (None: no MJPEG; 0: any free port). ``frame_sink(image, t_s, state)`` also receives every
     rendered frame (the lockstep SITL's virtual camera). ``stop_at_collision`` ends the run
     (``end``) at the first collision; otherwise collisions are logged and it flies on.
-    ``on_goal`` is called once when the vehicle reaches the world's goal."""
+    ``on_goal`` is called once when the vehicle reaches the world's goal. ``world`` and
+    ``cfg`` are the randomized ones, ``conditions`` what the seed drew."""
 
     def __init__(
         self,
         world: World,
         cfg: SimulationConfig,
+        conditions: Conditions,
         journal: FlightJournal | None = None,
         camera_port: int | None = None,
         frame_sink: FrameSink | None = None,
@@ -103,6 +133,7 @@ class WorldMonitor:
     ) -> None:
         self.world = world
         self.cfg = cfg
+        self.conditions = conditions  # what the seed drew (world.randomize.randomized)
         self.geometry = WorldGeometry(world)
         self.min_clearance_m = math.inf
         self.collisions: list[Collision] = []
@@ -189,6 +220,38 @@ class WorldMonitor:
                 self.end = FlightEnd.GOAL_REACHED
             if self.on_goal is not None:
                 self.on_goal()
+
+    def truth_summary(
+        self,
+        time_s: float,
+        final_position_ned_m,
+        autopilot: dict,
+        message_rates_hz: dict,
+        server: dict,
+    ) -> SitlSummary:
+        """The run's ``sitl_summary.json``: the truth this monitor kept (collisions, goal,
+        clearance, conditions) with what flew the vehicle says of itself."""
+        return SitlSummary(
+            world=self.world.name,
+            conditions=self.conditions.as_dict(),
+            time_s=round(time_s, 3),
+            collisions=[
+                {
+                    "t_s": round(c.t_s, 2),
+                    "with": c.label,
+                    "position_ned_m": [round(v, 2) for v in c.position_ned_m],
+                }
+                for c in self.collisions
+            ],
+            goal_reached_s=self.goal_reached_s,
+            min_clearance_m=(
+                round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
+            ),
+            final_position_ned_m=[round(v, 3) for v in final_position_ned_m],
+            autopilot=autopilot,
+            message_rates_hz=message_rates_hz,
+            server=server,
+        )
 
     def close_camera(self) -> None:
         if self.mjpeg is not None:

@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 
 from beesight.companion.loop_stats import LoopSummary  # noqa: E402
 from beesight.sitl.config import SimulationConfig  # noqa: E402
+from beesight.sitl.flights.monitor import SitlSummary  # noqa: E402
 from beesight.sitl.flights.ports import free_port  # noqa: E402
-from beesight.sitl.flights.runner import SitlSummary  # noqa: E402
 from beesight.sitl.flights.sim import config_text  # noqa: E402
 from beesight.sitl.world.files import load_world  # noqa: E402
 from beesight.sitl.world.map import draw_world  # noqa: E402

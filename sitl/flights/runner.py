@@ -4,15 +4,11 @@ time (optionally scaled) or lockstep (as fast as the CPU allows)."""
 from __future__ import annotations
 
 import csv
-import dataclasses
-import json
 import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -21,7 +17,7 @@ from beesight.sitl.autopilot.mavlink_server import MavlinkServer
 from beesight.sitl.autopilot.px4 import SimPx4Autopilot
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.journal import TRAJECTORY_COLUMNS, FlightJournal, trajectory_row
-from beesight.sitl.flights.monitor import FrameSink, WorldMonitor
+from beesight.sitl.flights.monitor import FrameSink, SitlSummary, WorldMonitor
 from beesight.sitl.vehicle.simulated import SimVehicle, Wind
 from beesight.sitl.world.model import World
 from beesight.sitl.world.randomize import randomized
@@ -59,39 +55,11 @@ def build_autopilot(vehicle: SimVehicle, cfg: SimulationConfig) -> SimAutopilot:
 PX4_URLS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 
 
-@dataclass(frozen=True)
-class SitlSummary:
-    """What ``sitl_summary.json`` holds at the end of a standalone SITL's run."""
-
-    world: str
-    conditions: dict[str, Any]
-    time_s: float
-    collisions: list[dict[str, Any]]  # t_s, with, position_ned_m
-    goal_reached_s: float | None
-    min_clearance_m: float | None
-    final_position_ned_m: list[float]
-    autopilot: dict[str, int]  # the simulated autopilot's counters
-    message_rates_hz: dict[str, float]  # per message id, as clients asked at the end
-    server: dict[str, int]  # the MAVLink endpoints' counters
-
-    def write(self, path: Path) -> None:
-        path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
-
-    @classmethod
-    def read(cls, path: Path) -> SitlSummary:
-        return cls(**json.loads(path.read_text()))
-
-
 class SitlRunner(WorldMonitor):
     """World + vehicle + simulated autopilot, stepped one autopilot period at a time, served
     over MAVLink on the given endpoints (sockets, or in-memory ends for the lockstep SITL);
-    the truth checks and the camera are the :class:`WorldMonitor`'s.
-
-    ``camera_port``: publish the virtual camera as MJPEG on http://127.0.0.1:PORT/stream.mjpg
-    (None: no MJPEG; 0: any free port). ``frame_sink(image, t_s, state)`` also receives every
-    rendered frame (the lockstep SITL's virtual camera). ``stop_at_collision`` ends the run
-    (``end``) at the first collision; otherwise collisions are logged and it flies on.
-    ``on_goal`` is called once when the vehicle reaches the world's goal."""
+    the truth checks and the camera, and the arguments for them, are the
+    :class:`WorldMonitor`'s."""
 
     def __init__(
         self,
@@ -108,9 +76,7 @@ class SitlRunner(WorldMonitor):
         journal: FlightJournal | None = None,
     ) -> None:
         # the seed's conditions (start, camera, gusts, textures, obstacle timing)
-        cfg, world, self.conditions = randomized(cfg, world)
-        self.world = world
-        self.cfg = cfg
+        cfg, world, conditions = randomized(cfg, world)
         self.vehicle = build_vehicle(world, cfg)
         self.autopilot = build_autopilot(self.vehicle, cfg)
         if urls is None and cfg.sitl.autopilot == "px4":
@@ -126,6 +92,7 @@ class SitlRunner(WorldMonitor):
             self,
             world,
             cfg,
+            conditions,
             journal=journal,
             camera_port=camera_port,
             frame_sink=frame_sink,
@@ -221,31 +188,16 @@ class SitlRunner(WorldMonitor):
         write_trajectory(path, [s for s in self.samples if s.t_s >= t0_s - 1e-9], t0_s)
 
     def summary(self) -> SitlSummary:
-        s = self.vehicle.state
-        return SitlSummary(
-            world=self.world.name,
-            conditions=self.conditions.as_dict(),
-            time_s=round(self.vehicle.time_s, 3),
-            collisions=[
-                {
-                    "t_s": round(c.t_s, 2),
-                    "with": c.label,
-                    "position_ned_m": [round(v, 2) for v in c.position_ned_m],
-                }
-                for c in self.collisions
-            ],
-            goal_reached_s=self.goal_reached_s,
-            min_clearance_m=(
-                round(self.min_clearance_m, 3) if math.isfinite(self.min_clearance_m) else None
-            ),
-            final_position_ned_m=[round(v, 3) for v in s.position_ned_m],
-            autopilot=dict(self.autopilot.counters),
+        return self.truth_summary(
+            self.vehicle.time_s,
+            self.vehicle.state.position_ned_m,
+            dict(self.autopilot.counters),
             # the rate each message streams at when the run ended (as clients asked for)
-            message_rates_hz={
+            {
                 str(msg_id): round(1.0 / interval, 3)
                 for msg_id, interval in self.autopilot.intervals_s.items()
             },
-            server=dict(self.server.counters),
+            dict(self.server.counters),
         )
 
     def close(self) -> None:
