@@ -18,6 +18,9 @@ SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
 NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
 PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
 GROUND_FACTOR = 1.1
+CREDIBLE = 0.35  # a point counts ahead where its depth's sigma is at most this much of the
+# distance left to it: a far, noisy measurement carried close by the vehicle's motion is not
+# a near surface (the minimum over many such points is biased near); a near one measures again
 
 
 class DepthProfile:
@@ -99,8 +102,8 @@ class DepthProfile:
 
 def surface_points(
     ahead, height_m: float | None, cfg: FrontalConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(X right, Z forward) of the samples that are surely in the way: measured
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X right, Z forward, sigma of Z) of the samples that are surely in the way: measured
     significantly (inverse depth ``NOISE_K`` sigma above zero), within the height band,
     and, below the horizon, surely nearer than the ground along their ray (the ground at
     ``height_m``, the horizon allowed ``PITCH_MARGIN`` for the vehicle's tilt): the
@@ -115,4 +118,5 @@ def surface_points(
         ground = np.maximum(y + np.float32(PITCH_MARGIN), 0.0) / np.float32(height_m)
         sel &= sure > np.float32(GROUND_FACTOR) * ground
         sel &= down < np.float32(height_m - cfg.ground_margin_m)
-    return (x * z)[sel], z[sel]
+    sigma_z = ahead.sigma_per_m * z * z  # d(1/rho) = sigma_rho / rho^2
+    return (x * z)[sel], z[sel], sigma_z[sel]

@@ -39,6 +39,7 @@ import numpy as np
 from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import (
     BIN_M,
+    CREDIBLE,
     SIDE_SAFE_M,
     SPAN_M,
     DepthProfile,
@@ -143,10 +144,12 @@ class FrontalStage:
             keep = (fresh | leaving) & (self._z > -0.5)
             keep &= timestamp_s - self._t <= MEMORY_MAX_S
             self._x, self._z, self._t = self._x[keep], self._z[keep], self._t[keep]
+            self._sz = self._sz[keep]
             self._seen_at_m = self._seen_at_m[keep]
         self.looming_s = math.inf
         if ahead is not None and ahead.count:
-            x, z = surface_points(ahead, height_m, self.cfg)
+            x, z, sz = surface_points(ahead, height_m, self.cfg)
+            self._sz = np.concatenate([self._sz, sz])[-MAX_POINTS:]
             self._x = np.concatenate([self._x, x])[-MAX_POINTS:]
             self._z = np.concatenate([self._z, z])[-MAX_POINTS:]
             self._t = np.concatenate([self._t, np.full(z.size, timestamp_s)])[-MAX_POINTS:]
@@ -182,7 +185,7 @@ class FrontalStage:
             # boxed in by something that moved (an obstacle coming past): its points were
             # placed by a static-world depth and are wrong; forget them, measure again
             self._forget()
-        front = self._z >= MIN_AHEAD_M
+        front = (self._z >= MIN_AHEAD_M) & (self._sz <= CREDIBLE * self._z)
         self.profile = DepthProfile.of(self._x[front], self._z[front])
         self.beside = DepthProfile.of(self._x, self._z)
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
@@ -190,6 +193,7 @@ class FrontalStage:
     def _clear_points(self) -> None:
         self._x = np.empty(0, np.float32)
         self._z = np.empty(0, np.float32)
+        self._sz = np.empty(0, np.float32)
         self._t = np.empty(0, np.float64)
         self._seen_at_m = np.empty(0, np.float64)
 
