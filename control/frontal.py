@@ -19,9 +19,9 @@ the nearest surface ahead. Then, after the fuzzy model:
   (or a side is closed) is it ``blocked`` (boxed in: ahead and both sides).
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
-  sidestepped the same way; with no side free, the vehicle backs away along the way it came
-  (``retreat_speed_m_s``, at most ``retreat_max_m``): the only move the paper's forward-only
-  robot lacks against "a car coming toward the robot".
+  sidestepped the same way while backing away along the way it came (``retreat_speed_m_s``,
+  at most ``retreat_max_m``; straight back with no side free): the move the paper's
+  forward-only robot lacks against "a car coming toward the robot".
 - **moving things**: something moving across the image centre holds the vehicle until it has
   passed; something moving on one side is stepped away from; and a vehicle boxed in by
   something that moved forgets what it measured (a static-world depth of a moving thing is
@@ -45,6 +45,7 @@ from beesight.control.depth_profile import (
     DepthProfile,
     surface_points,
 )
+from beesight.control.shaping import Streak
 from beesight.control.types import Course, Guard, Phase
 from beesight.vision.types import RegionFlow
 
@@ -61,21 +62,6 @@ MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved f
 MOVED_RECENT_S = 8.0  # (and it moved within this), what is remembered is not trusted: start over
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
 CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
-
-
-class Streak:
-    """Whether the same non-empty observation came ``frames`` frames running (one noisy frame
-    is not a threat)."""
-
-    def __init__(self, frames: int = 2) -> None:
-        self.frames = frames
-        self._last: object = None
-        self._count = 0
-
-    def __call__(self, seen: object) -> bool:
-        self._count = self._count + 1 if seen and seen == self._last else (1 if seen else 0)
-        self._last = seen
-        return self._count >= self.frames
 
 
 class FrontalStage:
@@ -309,15 +295,17 @@ class FrontalStage:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
-        harm); with both closed, back away along the way it came (flown a moment ago, so
-        free), at most ``retreat_max_m``."""
+        harm), backing away meanwhile along the way it came (flown a moment ago, so free;
+        it also leaves the place beside it, where something else may be moving); with both
+        sides closed, straight back; at most ``retreat_max_m``."""
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
+        back = -cfg.retreat_speed_m_s if self.retreated_m < cfg.retreat_max_m else 0.0
         for d in (prefer, -prefer):
             if not self.beside.side_closed(d, cfg.path_half_width_m):
                 self.phase, self._side = Phase.REMEASURING, d
-                return 0.0, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
+                return back, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
             return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING

@@ -81,3 +81,18 @@ def altitude_down_m_s(height_m: float | None, cfg: AltitudeConfig) -> float:
     if not cfg.enabled or height_m is None or not math.isfinite(height_m):
         return 0.0
     return clamp(cfg.gain_per_s * (height_m - cfg.target_height_m), cfg.max_vertical_m_s)
+
+
+class Streak:
+    """Whether the same non-empty observation came ``frames`` frames running (one noisy frame
+    is not a threat)."""
+
+    def __init__(self, frames: int = 2) -> None:
+        self.frames = frames
+        self._last: object = None
+        self._count = 0
+
+    def __call__(self, seen: object) -> bool:
+        self._count = self._count + 1 if seen and seen == self._last else (1 if seen else 0)
+        self._last = seen
+        return self._count >= self.frames

@@ -170,8 +170,13 @@ def _sim(args: argparse.Namespace) -> int:
     cfg = configure(
         args.config, world, args.model, args.flow, args.seed, args.autopilot, args.nominal
     )
-    if args.duration is None:
-        args.duration = 300.0 if script is not None else 40.0
+    if args.duration is None and script is not None:
+        args.duration = 300.0
+    elif args.duration is None:
+        from beesight.sitl.world.files import load_world
+        from beesight.sitl.world.model import flight_duration_s
+
+        args.duration = flight_duration_s(load_world(cfg.sitl.world), None)
     if args.firmware:
         if args.binary is None:
             raise ConfigError("--firmware needs --binary PATH (the firmware's SITL build)")
@@ -253,7 +258,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sm.add_argument(
         "--duration",
         type=float,
-        help="avoidance seconds at most (default 40; a mission: 300 for the whole mission)",
+        help="avoidance seconds at most (default: the world's goal time_limit_s, else 40; "
+        "a mission: 300 for the whole mission)",
     )
     sm.add_argument("--config", help="TOML file overriding config/default.toml")
     sm.add_argument("--out", help="run folder (default runs/sim-WORLD-MODEL-FLOW-sSEED-TIME)")

@@ -34,3 +34,19 @@ def test_the_open_ground_worlds_have_gates_and_a_bad_one_is_named(tmp_path):
     bad.write_text('name = "w"\n[goal]\ncenter_ne_m = [5.0, 0.0]\ngate_half_width_m = -1.0\n')
     with pytest.raises(ConfigError, match="gate_half_width_m"):
         load_world(str(bad))
+
+
+def test_a_world_sets_how_long_its_flights_may_take(tmp_path):
+    """``[goal] time_limit_s``: the flight's duration when the user gives none (the dynamic
+    world's crate must pass before the way is free); the user's duration wins."""
+    from beesight.sitl.world.files import load_world
+    from beesight.sitl.world.model import DEFAULT_DURATION_S, flight_duration_s
+
+    assert flight_duration_s(load_world("dynamic"), None) == 60.0
+    assert flight_duration_s(load_world("pillars"), None) == DEFAULT_DURATION_S
+    assert flight_duration_s(load_world("dynamic"), 12.0) == 12.0
+    bad = tmp_path / "w.toml"
+    bad.write_text('name = "w"\n[goal]\ncenter_ne_m = [5.0, 0.0]\ntime_limit_s = 0\n')
+    with pytest.raises(ConfigError, match="time_limit_s") as err:
+        load_world(str(bad))
+    assert "w.toml" in str(err.value)

@@ -171,7 +171,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         choices=["ardupilot", "px4"],
         help="simulated autopilots to compare on identical conditions",
     )
-    bf.add_argument("--duration", type=float, default=40.0)
+    bf.add_argument(
+        "--duration",
+        type=float,
+        help="avoidance seconds per flight (default: the world's goal time_limit_s, else 40)",
+    )
     bf.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
     bf.add_argument("--ray", help="Ray cluster address, or 'local' for a local Ray instance")
     bf.add_argument("--config", help="TOML file overriding config/default.toml")

@@ -80,7 +80,7 @@ class FlightJob:
     model: str
     flow: str
     seed: int
-    duration_s: float
+    duration_s: float | None  # None: the world's time limit, else 40 s
     config: str | None
     autopilot: str = "ardupilot"
     nominal: bool = False
@@ -95,13 +95,16 @@ def fly_job(job: FlightJob) -> dict:
     from beesight.sitl.flights.flight import LockstepFlight
     from beesight.sitl.flights.sim import configure
     from beesight.sitl.world.files import load_world
+    from beesight.sitl.world.model import flight_duration_s
 
     cv2.setNumThreads(1)
     cfg = configure(
         job.config, job.world, job.model, job.flow, job.seed, job.autopilot, job.nominal
     )
     script = load_script(job.mission) if job.mission else None
-    result = LockstepFlight(cfg, load_world(job.world), job.duration_s, script=script).run()
+    world = load_world(job.world)
+    duration_s = flight_duration_s(world, job.duration_s)
+    result = LockstepFlight(cfg, world, duration_s, script=script).run()
     extra = {}
     if result.mission is not None:
         legs = result.mission.legs
@@ -252,7 +255,7 @@ def run_batch(
     flows,
     seeds: int,
     out: Path,
-    duration_s: float = 40.0,
+    duration_s: float | None = None,
     workers: int | None = None,
     ray: str | None = None,
     config: str | None = None,

@@ -5,7 +5,7 @@ Layout (see config/worlds/*.toml for complete examples):
     name = "straight_corridor"
     description = "..."
     [start]     position_ned_m = [0, 0, -1.5], yaw_deg = 0
-    [goal]      center_ne_m = [30, 0], radius_m = 1.5
+    [goal]      center_ne_m = [30, 0], radius_m = 1.5, time_limit_s (the default duration)
     [lighting]  ambient, directional, direction_ned, sky_rgb
     [ground]    material = "floor"
     [ceiling]   height_m = 3.0, material = "roof"           (optional)
@@ -232,13 +232,14 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         )
     goal = None
     if top.has("goal"):
-        gr = top.sub("goal", {"center_ne_m", "radius_m", "gate_half_width_m"})
+        gr = top.sub("goal", {"center_ne_m", "radius_m", "gate_half_width_m", "time_limit_s"})
         gate = gr.number("gate_half_width_m", 0.0, ge=0.0)
         goal = Goal(
             gr.vector("center_ne_m", 2),
             gr.number("radius_m", 1.5, gt=0.0),
             gate_half_width_m=gate or None,
             from_ne_m=(start.position_ned_m[0], start.position_ned_m[1]),
+            time_limit_s=gr.number("time_limit_s", gt=0.0) if gr.has("time_limit_s") else None,
         )
 
     name = top.string("name")

@@ -160,6 +160,17 @@ class Start:
     yaw_deg: float = 0.0
 
 
+DEFAULT_DURATION_S = 40.0  # a flight's avoidance seconds when neither the user nor the world says
+
+
+def flight_duration_s(world: World, duration_s: float | None) -> float:
+    """The user's duration, else the world's goal's ``time_limit_s``, else the default."""
+    if duration_s is not None:
+        return duration_s
+    limit = world.goal.time_limit_s if world.goal is not None else None
+    return limit if limit is not None else DEFAULT_DURATION_S
+
+
 @dataclass(frozen=True)
 class Goal:
     """Where a flight succeeds. A circle: reached within ``radius_m`` (horizontally) of the
@@ -173,6 +184,9 @@ class Goal:
     radius_m: float = 1.5
     gate_half_width_m: float | None = None
     from_ne_m: tuple[float, float] = (0.0, 0.0)
+    # how long a flight of this world may take, where waiting is part of the task (moving
+    # obstacles that must pass): the flight's duration when none is given
+    time_limit_s: float | None = None
 
     def _axes(self, position_ne_m) -> tuple[float, float]:
         """(to go along the start-to-centre line, across it) from ``position_ne_m``, m."""

@@ -1,0 +1,81 @@
+"""The frontal stage's measurement and escape, frame by frame (control.frontal): what it
+counts as a surface ahead, and how it gets out of the way of something coming."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from beesight.control.config import ControlConfig
+from beesight.control.controller import AvoidanceController, build_evaluator
+from beesight.control.frontal import FrontalStage
+from beesight.control.types import Guard
+from beesight.vision.ahead import AheadPoints
+from beesight.vision.translation import CameraVelocity
+from tests.test_controller import FRONTAL_ON, flow, seen, wall
+
+
+def pile(t, forward_m, relative_sigma, speed_m_s=1.0):
+    """A frame at ``speed_m_s`` with a post straight ahead at ``forward_m`` (30 samples),
+    their inverse depth known to ``relative_sigma`` of itself."""
+    n = 30
+    z = np.full(n, forward_m, np.float32)
+    x = np.tile(np.array([-0.1, 0.0, 0.1], np.float32), n // 3)
+    y = np.repeat(np.linspace(-0.3, 0.2, n // 3).astype(np.float32), 3)
+    ahead = AheadPoints(
+        x=x / z,
+        y=y / z,
+        rho_per_m=1.0 / z,
+        sigma_per_m=np.float32(relative_sigma) / z,
+        velocity=CameraVelocity(speed_m_s, 0.0, 0.0),
+        timestamp_s=t,
+    )
+    return replace(flow(2.0, 2.0, t=t), forward_m_s=speed_m_s, ahead=ahead)
+
+
+def fly_past_a_measurement(relative_sigma):
+    """Seen three frames at 3 m, then flown toward for 1.2 s with nothing new measured."""
+    stage = FrontalStage(FRONTAL_ON)
+    t = 0.0
+    for _ in range(3):
+        t += 0.1
+        stage.observe(pile(t, 3.0, relative_sigma), t, 1.5, (1.0, 0.0))
+    first = stage.ahead_m
+    for _ in range(12):
+        t += 0.1
+        stage.observe(replace(pile(t, 3.0, 0.0), ahead=None), t, 1.5, (1.0, 0.0))
+    return first, stage.ahead_m
+
+
+def test_a_far_noisy_depth_carried_close_is_not_a_near_surface():
+    """A depth measured to 30 % at 3 m (+-0.9 m) says little about 1.8 m: carried there by
+    the vehicle's motion, it no longer counts (the minimum over many such points made
+    phantom walls in a narrow corridor); the same points measured to 2 % still do."""
+    first, later = fly_past_a_measurement(0.30)
+    assert 2.5 < first < 3.1, first
+    assert math.isinf(later), later
+    first, later = fly_past_a_measurement(0.02)
+    assert 2.5 < first < 3.1 and 1.6 < later < 2.0, (first, later)
+
+
+def test_something_coming_with_a_side_free_is_escaped_backing_away():
+    """Held 1.2 m short of a wide wall (no clear way within reach) while what is ahead looms
+    (something coming head-on): the vehicle steps aside and backs away at once, the way it
+    came; with nothing looming it never goes backwards."""
+
+    def run(looming_s):
+        cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
+        c = AvoidanceController(cfg, build_evaluator(cfg))
+        for i in range(15):
+            rf = seen(0.1 * i, wall(1.2, 4.0), speed_m_s=0.0)
+            rf = replace(rf, ahead=replace(rf.ahead, looming_s=looming_s))
+            d = c.step(rf, 0.1 * i, 1.5)
+        return d
+
+    d = run(0.8)
+    assert d.guard is Guard.EVADING_AHEAD, d
+    assert d.setpoint.forward_m_s < -0.3 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
+    quiet = run(math.inf)
+    assert quiet.setpoint.forward_m_s >= 0.0, quiet
