@@ -14,9 +14,10 @@ the nearest surface ahead. Then, after the fuzzy model:
   nearest lateral offset whose path is clear (so away from the side where what is ahead
   concentrates), never into a surface beside the vehicle;
 - **re-measure**: held short with no clear offset known, the vehicle sidesteps slowly
-  (``remeasure_speed_m_s``) toward the more open side; its parallax measures what is ahead
-  again, and it goes on when a way opens. Only when it has tried ``remeasure_max_m`` each side
-  (or a side is closed) is it ``blocked`` (boxed in: ahead and both sides).
+  (``remeasure_speed_m_s``) on the way it was evading, else toward the more open side; its
+  parallax measures what is ahead again, and it goes on when a way opens. Only when it has
+  tried ``remeasure_max_m`` each side (or a side is closed) is it ``blocked`` (boxed in:
+  ahead and both sides).
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
   sidestepped the same way while backing away along the way it came (``retreat_speed_m_s``,
@@ -271,7 +272,8 @@ class FrontalStage:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
                 right = math.copysign(speed, shift)
-                self._side, self._offset_m = 0, 0.0
+                # held short later, it re-measures on the way it was going, not back
+                self._side, self._offset_m = (1 if shift > 0 else -1), 0.0
                 return forward, right, Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             if shift is not None:  # the path itself reads clear: only looming remains
                 self.phase = Phase.BRAKING

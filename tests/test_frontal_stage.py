@@ -79,3 +79,28 @@ def test_something_coming_with_a_side_free_is_escaped_backing_away():
     assert d.setpoint.forward_m_s < -0.3 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
     quiet = run(math.inf)
     assert quiet.setpoint.forward_m_s >= 0.0, quiet
+
+
+def test_held_short_while_evading_it_re_measures_on_the_way_it_was_going():
+    """Sidestepping right past a post when a wall closes the way ahead: the re-measuring goes
+    on to the right (in a maze the opening is often the next step that way) even though the
+    region flow reads the right as nearer; turning back wasted a maze's time."""
+    from beesight.control.types import Phase
+
+    stage = FrontalStage(FRONTAL_ON)
+    post = [(-0.2, 2.5), (-0.1, 2.5)]  # left of the path: the nearest clear way is right
+    t = 0.0
+    for _ in range(4):
+        t += 0.1
+        rf = seen(t, post, left=2.0, right=6.0)
+        stage.observe(rf, t, 1.5, (1.0, 0.0))
+        _, right, _ = stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+    assert stage.phase is Phase.EVADING and right > 0.0
+    assert stage._open_side(rf) == -1  # by the flow alone, the left is the open side
+    for _ in range(4):
+        t += 0.1
+        rf = seen(t, wall(1.0), speed_m_s=0.0, left=2.0, right=6.0)
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+        forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+    assert stage.phase is Phase.REMEASURING and guard is Guard.REMEASURING
+    assert forward == 0.0 and right > 0.0
