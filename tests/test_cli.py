@@ -246,3 +246,18 @@ def test_body_velocity_uses_the_full_attitude():
     )
     r = rotation_world_from_body(0.2, -0.1, 1.1)
     np.testing.assert_allclose(st.body_velocity_m_s(), r.T @ np.array([1.0, 0.5, -0.2]))
+
+
+def test_bench_control_prints_each_model_and_the_frontal_stage_cost():
+    out = subprocess.run(
+        [sys.executable, "-m", "beesight.companion.cli", "bench", "control", "--samples", "50"],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=True,
+    ).stdout
+    assert all(m in out for m in ("center_flying", "center_flying_speed", "turn_at_threshold"))
+    frontal = [line for line in out.splitlines() if line.startswith("frontal stage:")]
+    assert frontal and "ms a frame median" in frontal[0], out
+    points = int(frontal[0].split(" points remembered")[0].split()[-1])
+    assert points > 200, frontal  # the memory filled: the figure is for a working stage

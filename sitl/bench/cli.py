@@ -23,7 +23,9 @@ def _bench_control(args: argparse.Namespace) -> int:
     from beesight.companion.config import load_config
     from beesight.sitl.bench import control as bench_control
 
-    bench_control.run(load_config(args.config).control, samples=args.samples)
+    cfg = load_config(args.config).control
+    bench_control.run(cfg, samples=args.samples)
+    bench_control.run_frontal(cfg)
     return 0
 
 

@@ -11,7 +11,11 @@ from beesight.control.compiled import CompiledModel
 from beesight.control.config import ControlConfig
 from beesight.control.controller import AvoidanceController
 from beesight.control.exact import ExactModel
+from beesight.control.frontal import FrontalStage
 from beesight.control.model import load_model
+from beesight.control.types import Guard
+from beesight.vision.ahead import AheadPoints
+from beesight.vision.translation import CameraVelocity
 from beesight.vision.types import RegionFlow, RegionStats
 
 MODELS = ("center_flying", "center_flying_speed", "turn_at_threshold")
@@ -74,3 +78,46 @@ def run(cfg: ControlConfig, samples: int = 1000, seed: int = 7) -> None:
             f"{exact_us:>10.0f}{compiled_us:>13.2f}{exact_us / compiled_us:>8.0f}x"
             f"{step_us:>9.2f}{err:>11.3f}"
         )
+
+
+def _corridor_frames(rng: np.random.Generator, n: int, speed_m_s: float = 1.0):
+    """Frames flown at ``speed_m_s`` down a 3 m corridor, ~110 samples each (what the
+    pipeline measures at 320x200), their depths known to 5-30 %, as the frontal stage gets
+    them."""
+    frames = []
+    for i in range(n):
+        x = rng.uniform(-0.9, 0.9, 110).astype(np.float32)
+        y = rng.uniform(-0.5, 0.5, 110).astype(np.float32)
+        z = np.minimum(1.5 / np.maximum(np.abs(x), 1e-3), 6.0).astype(np.float32)
+        rel = rng.uniform(0.05, 0.3, 110).astype(np.float32)
+        rho = (1.0 / z) * (1.0 + rel * rng.standard_normal(110).astype(np.float32))
+        ahead = AheadPoints(
+            x=x,
+            y=y,
+            rho_per_m=np.maximum(rho, 1e-3),
+            sigma_per_m=rel / z,
+            velocity=CameraVelocity(speed_m_s, 0.0, 0.0),
+            timestamp_s=0.1 * i,
+        )
+        rf = _region_flows(rng, 1)[0]
+        frames.append(RegionFlow(rf.left, rf.middle, rf.right, 0.1 * i, 0.1, True, ahead=ahead))
+    return frames
+
+
+def run_frontal(cfg: ControlConfig, frames: int = 600, seed: int = 7) -> None:
+    """The frontal stage's per-frame cost (observe + shape), beside the fuzzy step."""
+    stage = FrontalStage(cfg.frontal)
+    times, points = [], []
+    for rf in _corridor_frames(np.random.default_rng(seed), frames):
+        t0 = time.perf_counter()
+        stage.observe(rf, rf.timestamp_s, 1.5, (1.0, 0.0))
+        stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+        times.append(time.perf_counter() - t0)
+        points.append(stage.point_count)
+    warm = times[frames // 4 :]  # once the memory has filled
+    print(
+        f"frontal stage: {1e3 * statistics.median(warm):.3f} ms a frame median, "
+        f"p99 {1e3 * float(np.percentile(warm, 99)):.3f} ms, "
+        f"{statistics.mean(points[frames // 4 :]):.0f} points remembered "
+        f"({frames} corridor frames at 1 m/s, 110 samples each)"
+    )
