@@ -177,7 +177,7 @@ class AvoidanceController:
         else:
             forward, right = self._forward_m_s, self._right_m_s
         # never backwards, but for the frontal stage's bounded retreat from something coming
-        # backward only when the frontal stage backs away from something coming
+        # (straight back, or stepping aside while backing away)
         escaping = guard in (Guard.RETREATING, Guard.EVADING_AHEAD)
         backward = cfg.frontal.retreat_speed_m_s if escaping else 0.0
         forward = min(sp.max_forward_m_s, max(-backward, forward))

@@ -102,3 +102,15 @@ def test_needless_sidesteps_count_a_swerve_in_a_corridor():
     assert count_sidesteps(cmd, middle) == 1
     assert count_sidesteps(cmd, near_wall) == 0
     assert count_sidesteps(cmd, blocked) == 0
+
+
+def test_the_crate_beside_the_sliding_wall_and_the_narrowing_corridor():
+    """The sweep's last failures, flown again: in ``dynamic`` seed 1 the crate met the vehicle
+    beside the sliding wall's track (it collided with the wall while neither the escape
+    backed away nor the re-measuring kept the way it was evading; either alone avoids it);
+    in ``tapered_corridor`` seed 1, far noisy depths carried close made a wall in the 1.6 m
+    corridor (blocked before depths were credited by their sigma)."""
+    crate = fly("dynamic", seed=1, duration_s=60.0).metrics
+    assert not crate.collided and crate.exit_reason == "goal_reached", crate
+    narrow = fly("tapered_corridor", seed=1).metrics
+    assert narrow.exit_reason == "goal_reached" and narrow.min_clearance_m > 0.4, narrow
