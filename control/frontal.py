@@ -20,9 +20,9 @@ the nearest surface ahead. Then, after the fuzzy model:
   ahead and both sides).
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
-  sidestepped the same way; with no side free, the vehicle backs away along the way it came
-  (``retreat_speed_m_s``, at most ``retreat_max_m``): the only move the paper's forward-only
-  robot lacks against "a car coming toward the robot".
+  sidestepped the same way while backing away along the way it came (``retreat_speed_m_s``,
+  at most ``retreat_max_m``; straight back with no side free): the move the paper's
+  forward-only robot lacks against "a car coming toward the robot".
 - **moving things**: something moving across the image centre holds the vehicle until it has
   passed; something moving on one side is stepped away from; and a vehicle boxed in by
   something that moved forgets what it measured (a static-world depth of a moving thing is
@@ -297,15 +297,17 @@ class FrontalStage:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
-        harm); with both closed, back away along the way it came (flown a moment ago, so
-        free), at most ``retreat_max_m``."""
+        harm), backing away meanwhile along the way it came (flown a moment ago, so free;
+        it also leaves the place beside it, where something else may be moving); with both
+        sides closed, straight back; at most ``retreat_max_m``."""
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
+        back = -cfg.retreat_speed_m_s if self.retreated_m < cfg.retreat_max_m else 0.0
         for d in (prefer, -prefer):
             if not self.beside.side_closed(d, cfg.path_half_width_m):
                 self.phase, self._side = Phase.REMEASURING, d
-                return 0.0, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
+                return back, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
             return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
