@@ -21,8 +21,8 @@ the nearest surface ahead. Then, after the fuzzy model:
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
   sidestepped the same way while backing away along the way it came (``retreat_speed_m_s``,
-  at most ``retreat_max_m``; straight back with no side free): the move the paper's
-  forward-only robot lacks against "a car coming toward the robot".
+  at most ``retreat_max_m``; straight back with no side free; not while already
+  sidestepping, whose parallax looms): the move the paper's forward-only robot lacks.
 - **moving things**: something moving across the image centre holds the vehicle until it has
   passed; something moving on one side is stepped away from; and a vehicle boxed in by
   something that moved forgets what it measured (a static-world depth of a moving thing is
@@ -94,6 +94,7 @@ class FrontalStage:
         self._moved_s = -math.inf  # when something last moved (across or beside)
         self._careful_until_m = -math.inf
         self.retreated_m = 0.0  # backed away from what is coming, since it last was
+        self._lateral_m_s = 0.0
         self._tried: set[int] = set()
 
     # ------------------------------------------------------------------ the memory
@@ -115,6 +116,7 @@ class FrontalStage:
             fwd, right = ahead.velocity.forward_m_s, ahead.velocity.right_m_s
         else:
             fwd, right = commanded_m_s
+        self._lateral_m_s = right
         if dt > 0.0 and self.phase in (Phase.EVADING, Phase.REMEASURING, Phase.RETURNING):
             self.off_track_m += right * dt
         if dt > 0.0:
@@ -303,7 +305,9 @@ class FrontalStage:
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
-        back = -cfg.retreat_speed_m_s if self.retreated_m < cfg.retreat_max_m else 0.0
+        # sidestepping, the trailing side's parallax reads as looming: no backing away on it
+        still = abs(self._lateral_m_s) < LOOMING_MAX_FORWARD_M_S
+        back = -cfg.retreat_speed_m_s if still and self.retreated_m < cfg.retreat_max_m else 0.0
         for d in (prefer, -prefer):
             if not self.beside.side_closed(d, cfg.path_half_width_m):
                 self.phase, self._side = Phase.REMEASURING, d

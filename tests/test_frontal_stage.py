@@ -109,31 +109,3 @@ def test_held_short_while_evading_it_re_measures_on_the_way_it_was_going():
         forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
     assert stage.phase is Phase.REMEASURING and guard is Guard.REMEASURING
     assert forward == 0.0 and right > 0.0
-
-
-def _field(flow_of, k):
-    """A 20 px grid over a 320x200 image, flow from ``flow_of(x, y)`` (normalised coords)."""
-    from beesight.vision.types import FlowField
-
-    u, v = np.meshgrid(np.arange(10, 320, 20), np.arange(10, 200, 20))
-    pts = np.stack([u.ravel(), v.ravel()], 1).astype(np.float32)
-    x, y = (pts[:, 0] - k.cx_px) / k.fx_px, (pts[:, 1] - k.cy_px) / k.fy_px
-    fu, fv = flow_of(x, y)
-    flow = np.stack([fu * k.fx_px, fv * k.fy_px], 1).astype(np.float32)
-    return FlowField(pts, flow, np.ones(len(pts), bool), 0.1, 1.0, (200, 320))
-
-
-def test_sidestepping_before_a_wall_does_not_loom_but_something_coming_does():
-    """Sidestepping at 0.7 m/s 1 m before a wall, the trailing side's parallax points away
-    from the image centre: read as expansion it said "coming, 0.3 s to contact", and the
-    escape backed a vehicle at a wall off again and again. The flow a static surface
-    explains is not looming; a crate coming at 1 m/s from 3 m while hovering is."""
-    from beesight.vision.ahead import surface_points
-    from beesight.vision.types import CameraIntrinsics
-
-    k = CameraIntrinsics.from_hfov(320, 200, 60.0)
-    sliding = _field(lambda x, y: (-0.7 / 1.0 + 0 * x, 0 * y), k)  # u = -Tx / Z
-    assert math.isinf(surface_points(sliding, k, CameraVelocity(0.0, 0.7, 0.0)).looming_s)
-    coming = _field(lambda x, y: (x * 1.0 / 3.0, y * 1.0 / 3.0), k)  # expansion, Tz / Z
-    ttc = surface_points(coming, k, CameraVelocity(0.0, 0.0, 0.0)).looming_s
-    assert 2.0 < ttc < 4.0, ttc

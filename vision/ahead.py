@@ -103,8 +103,7 @@ def surface_points(
     # measurable (away from the focus of expansion), near enough, and what a static surface
     # shows: along a, the residual within the noise (a mis-track, noise in the sky, a moving
     # object's own motion point elsewhere)
-    measurable = n2 > np.float32(MIN_TRANSLATION_PX_S**2)
-    ok = field.valid & measurable
+    ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
     ok &= rho > np.float32(1.0 / MAX_RANGE_M)
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
@@ -120,7 +119,7 @@ def surface_points(
         sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, dx, dy, r2, centre, k, measurable, ru, rv),
+        looming_s=_looming_s(field, dx, dy, r2, centre, k),
     )
 
 
@@ -149,20 +148,13 @@ def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
     )
 
 
-def _looming_s(
-    field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, measurable, ru, rv
-) -> float:
+def _looming_s(field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics) -> float:
     """Time to contact of the fastest-expanding part of the central third: the second
-    largest looming rate among its samples (one mis-track is not a threat). Where the
-    camera's own translation moves a sample measurably, only the flow a static surface at
-    some depth cannot explain counts (``ru``, ``rv``): sidestepping before a wall, the
-    trailing side's parallax points away from the centre and read as something coming at a
-    0.3 s time to contact."""
+    largest looming rate among its samples (one mis-track is not a threat)."""
     ok = field.valid & centre & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
     if int(ok.sum()) < LOOMING_MIN_SAMPLES:
         return math.inf
-    fu = np.where(measurable, ru, field.flow_px_s[:, 0])[ok]
-    fv = np.where(measurable, rv, field.flow_px_s[:, 1])[ok]
-    rate = (fu * dx[ok] + fv * dy[ok]) / r2[ok]
+    f = field.flow_px_s[ok]
+    rate = (f[:, 0] * dx[ok] + f[:, 1] * dy[ok]) / r2[ok]
     top = np.partition(rate, rate.size - 2)[rate.size - 2]
     return 1.0 / float(top) if top > 1e-3 else math.inf
