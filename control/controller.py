@@ -177,9 +177,7 @@ class AvoidanceController:
         else:
             forward, right = self._forward_m_s, self._right_m_s
         # never backwards, but for the frontal stage's bounded retreat from something coming
-        # (straight back, or stepping aside while backing away)
-        escaping = guard in (Guard.RETREATING, Guard.EVADING_AHEAD)
-        backward = cfg.frontal.retreat_speed_m_s if escaping else 0.0
+        backward = cfg.frontal.retreat_speed_m_s if guard is Guard.RETREATING else 0.0
         forward = min(sp.max_forward_m_s, max(-backward, forward))
         right = clamp(right, sp.max_lateral_m_s)
         self._forward_m_s, self._right_m_s, self._last_t_s = forward, right, timestamp_s

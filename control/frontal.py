@@ -20,9 +20,9 @@ the nearest surface ahead. Then, after the fuzzy model:
   ahead and both sides).
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
-  sidestepped the same way while backing away along the way it came (``retreat_speed_m_s``,
-  at most ``retreat_max_m``; straight back with no side free; not while already
-  sidestepping, whose parallax looms): the move the paper's forward-only robot lacks.
+  sidestepped the same way; with no side free, the vehicle backs away along the way it came
+  (``retreat_speed_m_s``, at most ``retreat_max_m``): the only move the paper's forward-only
+  robot lacks against "a car coming toward the robot".
 - **moving things**: something moving across the image centre holds the vehicle until it has
   passed; something moving on one side is stepped away from; and a vehicle boxed in by
   something that moved forgets what it measured (a static-world depth of a moving thing is
@@ -94,7 +94,6 @@ class FrontalStage:
         self._moved_s = -math.inf  # when something last moved (across or beside)
         self._careful_until_m = -math.inf
         self.retreated_m = 0.0  # backed away from what is coming, since it last was
-        self._lateral_m_s = 0.0
         self._tried: set[int] = set()
 
     # ------------------------------------------------------------------ the memory
@@ -116,7 +115,6 @@ class FrontalStage:
             fwd, right = ahead.velocity.forward_m_s, ahead.velocity.right_m_s
         else:
             fwd, right = commanded_m_s
-        self._lateral_m_s = right
         if dt > 0.0 and self.phase in (Phase.EVADING, Phase.REMEASURING, Phase.RETURNING):
             self.off_track_m += right * dt
         if dt > 0.0:
@@ -299,19 +297,15 @@ class FrontalStage:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
-        harm), backing away meanwhile along the way it came (flown a moment ago, so free;
-        it also leaves the place beside it, where something else may be moving); with both
-        sides closed, straight back; at most ``retreat_max_m``."""
+        harm); with both closed, back away along the way it came (flown a moment ago, so
+        free), at most ``retreat_max_m``."""
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
-        # sidestepping, the trailing side's parallax reads as looming: no backing away on it
-        still = abs(self._lateral_m_s) < LOOMING_MAX_FORWARD_M_S
-        back = -cfg.retreat_speed_m_s if still and self.retreated_m < cfg.retreat_max_m else 0.0
         for d in (prefer, -prefer):
             if not self.beside.side_closed(d, cfg.path_half_width_m):
                 self.phase, self._side = Phase.REMEASURING, d
-                return back, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
+                return 0.0, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
             return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING

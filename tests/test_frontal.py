@@ -106,8 +106,8 @@ def test_needless_sidesteps_count_a_swerve_in_a_corridor():
 
 def test_the_crate_beside_the_sliding_wall_and_the_narrowing_corridor():
     """The sweep's last failures, flown again: in ``dynamic`` seed 1 the crate met the vehicle
-    beside the sliding wall's track (it collided with the wall while neither the escape
-    backed away nor the re-measuring kept the way it was evading; either alone avoids it);
+    beside the sliding wall's track (it collided with the wall before the re-measuring kept
+    the way it was evading, instead of turning back onto the wall's track);
     in ``tapered_corridor`` seed 1, far noisy depths carried close made a wall in the 1.6 m
     corridor (blocked before depths were credited by their sigma)."""
     crate = fly("dynamic", seed=1, duration_s=60.0).metrics

@@ -60,11 +60,11 @@ def test_a_far_noisy_depth_carried_close_is_not_a_near_surface():
     assert 2.5 < first < 3.1 and 1.6 < later < 2.0, (first, later)
 
 
-def test_something_coming_is_escaped_backing_away():
+def test_something_coming_is_stepped_aside_from_or_backed_away_from():
     """Held 1.2 m short of a wide wall (no clear way within reach) while what is ahead looms
-    (something coming head-on): with a side free the vehicle steps aside at the evade speed
-    and backs away the way it came at once; with both sides closed beside it, it backs
-    straight away; with nothing looming it never goes backwards."""
+    (something coming head-on): with a side free the vehicle steps aside at the evade speed;
+    with both sides closed beside it, it backs away the way it came; with nothing looming it
+    never goes backwards."""
     sides = [(x, 0.5) for x in (0.55, 0.58, 0.61, -0.6, -0.62, -0.64)]
 
     def run(looming_s, boxed=False):
@@ -78,7 +78,7 @@ def test_something_coming_is_escaped_backing_away():
 
     d = run(0.8)
     assert d.guard is Guard.EVADING_AHEAD, d
-    assert d.setpoint.forward_m_s < -0.3 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
+    assert d.setpoint.forward_m_s == 0.0 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
     boxed = run(0.8, boxed=True)
     assert boxed.guard is Guard.RETREATING, boxed
     assert boxed.setpoint.forward_m_s < -0.3 and boxed.setpoint.right_m_s == 0.0, boxed
