@@ -118,5 +118,5 @@ def surface_points(
         ground = np.maximum(y + np.float32(PITCH_MARGIN), 0.0) / np.float32(height_m)
         sel &= sure > np.float32(GROUND_FACTOR) * ground
         sel &= down < np.float32(height_m - cfg.ground_margin_m)
-    sigma_z = ahead.sigma_per_m * z * z  # d(1/rho) = sigma_rho / rho^2
-    return (x * z)[sel], z[sel], sigma_z[sel]
+    z = z[sel]
+    return (x[sel] * z), z, ahead.sigma_per_m[sel] * z * z  # sigma of 1/rho: sigma_rho / rho^2

@@ -2,6 +2,18 @@ import subprocess
 import sys
 
 
+def beesight(*args: str, timeout: float = 120) -> str:
+    """``beesight ARGS`` as a user runs it (a fresh process); its stdout, failing on an
+    error exit."""
+    return subprocess.run(
+        [sys.executable, "-m", "beesight.companion.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=True,
+    ).stdout
+
+
 def test_bench_vision_prints_a_row_per_method():
     out = subprocess.run(
         [
@@ -67,25 +79,13 @@ def test_world_preview_writes_view_and_map(tmp_path):
 
 
 def test_world_list_names_every_builtin_world():
-    out = subprocess.run(
-        [sys.executable, "-m", "beesight.companion.cli", "world", "list"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=True,
-    ).stdout
+    out = beesight("world", "list", timeout=60)
     for name in ("maze", "pillars", "dynamic", "dark_room", "zigzag"):
         assert name in out
 
 
 def test_bench_render_prints_every_world():
-    out = subprocess.run(
-        [sys.executable, "-m", "beesight.companion.cli", "bench", "render", "--frames", "4"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=True,
-    ).stdout
+    out = beesight("bench", "render", "--frames", "4", timeout=120)
     assert "straight_corridor" in out and "ms/frame" in out
 
 
@@ -127,13 +127,7 @@ def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
 
 
 def test_bench_sitl_prints_real_time_factors():
-    out = subprocess.run(
-        [sys.executable, "-m", "beesight.companion.cli", "bench", "sitl", "--seconds", "1"],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        check=True,
-    ).stdout
+    out = beesight("bench", "sitl", "--seconds", "1", timeout=180)
     assert "hover, physics only" in out
     flight = next(line for line in out.splitlines() if line.startswith("lockstep flight"))
     assert float(flight.split()[-1].rstrip("x")) > 0
@@ -141,13 +135,7 @@ def test_bench_sitl_prints_real_time_factors():
 
 
 def test_bench_companion_prints_latency():
-    out = subprocess.run(
-        [sys.executable, "-m", "beesight.companion.cli", "bench", "companion", "--seconds", "3"],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        check=True,
-    ).stdout
+    out = beesight("bench", "companion", "--seconds", "3", timeout=180)
     assert "frame -> setpoint latency" in out and "p99" in out
 
 
@@ -249,13 +237,7 @@ def test_body_velocity_uses_the_full_attitude():
 
 
 def test_bench_control_prints_each_model_and_the_frontal_stage_cost():
-    out = subprocess.run(
-        [sys.executable, "-m", "beesight.companion.cli", "bench", "control", "--samples", "50"],
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=True,
-    ).stdout
+    out = beesight("bench", "control", "--samples", "50", timeout=240)
     assert all(m in out for m in ("center_flying", "center_flying_speed", "turn_at_threshold"))
     frontal = [line for line in out.splitlines() if line.startswith("frontal stage:")]
     assert frontal and "ms a frame median" in frontal[0], out

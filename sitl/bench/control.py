@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -99,8 +100,7 @@ def _corridor_frames(rng: np.random.Generator, n: int, speed_m_s: float = 1.0):
             velocity=CameraVelocity(speed_m_s, 0.0, 0.0),
             timestamp_s=0.1 * i,
         )
-        rf = _region_flows(rng, 1)[0]
-        frames.append(RegionFlow(rf.left, rf.middle, rf.right, 0.1 * i, 0.1, True, ahead=ahead))
+        frames.append(replace(_region_flows(rng, 1)[0], timestamp_s=0.1 * i, ahead=ahead))
     return frames
 
 
