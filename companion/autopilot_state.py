@@ -16,6 +16,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.types import BodyRates
 
@@ -105,6 +107,8 @@ class AutopilotState:
     rates: BodyRates | None = None  # the latest ATTITUDE's
     # ATTITUDE rates by autopilot boot time, for the mean over a frame interval
     rate_history: deque = field(default_factory=lambda: deque(maxlen=RATE_HISTORY))
+    # LOCAL_POSITION_NED velocities by autopilot boot time, for the mean over a frame interval
+    velocity_history: deque = field(default_factory=lambda: deque(maxlen=RATE_HISTORY))
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
@@ -140,13 +144,20 @@ class AutopilotState:
         position_ned_m: tuple[float, float, float],
         velocity_ned_m_s: tuple[float, float, float],
         now_s: float,
+        boot_s: float | None = None,
     ) -> None:
-        """A LOCAL_POSITION_NED estimate (ignored unless the height and velocity are finite)."""
+        """A LOCAL_POSITION_NED estimate (ignored unless the height and velocity are finite),
+        stamped ``boot_s`` in autopilot time (its ``time_boot_ms``) when known."""
         if all(math.isfinite(v) for v in (position_ned_m[2], *velocity_ned_m_s)):
             self.height_m = -position_ned_m[2]
             self.position_ned_m = position_ned_m
             self.velocity_ned_m_s = velocity_ned_m_s
             self.last_position_s = now_s
+            if boot_s is not None:
+                h = self.velocity_history
+                if h and boot_s < h[-1][0]:
+                    h.clear()  # the autopilot rebooted (or reordered): start afresh
+                h.append((boot_s, *velocity_ned_m_s))
 
     def on_global_position(self, lat_deg: float, lon_deg: float) -> None:
         """A GLOBAL_POSITION_INT fix, kept with the local position at that moment."""
@@ -173,10 +184,23 @@ class AutopilotState:
             return self.rates
         return BodyRates(*mean_over_interval(self.rate_history, t0_boot_s, t1_boot_s))
 
-    def body_velocity_m_s(self) -> tuple[float, float, float]:
-        """The NED velocity estimate in the body frame (FRD), from the latest attitude."""
+    def body_velocity_m_s(
+        self, t0_boot_s: float | None = None, t1_boot_s: float | None = None
+    ) -> tuple[float, float, float]:
+        """The NED velocity estimate in the body frame (FRD), from the latest attitude: the
+        mean over the autopilot-time interval [t0, t1] when given (the interval a frame's flow
+        measures: braking at 1 m/s^2, the latest velocity is ~0.1 m/s below the mean over the
+        last frame, which reads everything ahead ~15% nearer at 0.5 m/s), else the latest."""
+        v = self.velocity_ned_m_s
+        if (
+            t0_boot_s is not None
+            and t1_boot_s is not None
+            and t1_boot_s > t0_boot_s
+            and self.velocity_history
+        ):
+            v = mean_over_interval(self.velocity_history, t0_boot_s, t1_boot_s)
         r = rotation_world_from_body(self.roll_rad, self.pitch_rad, self.yaw_rad)
-        fwd, right, down = r.T @ self.velocity_ned_m_s
+        fwd, right, down = r.T @ np.asarray(v, dtype=float)
         return float(fwd), float(right), float(down)
 
     @property

@@ -137,18 +137,25 @@ class AvoidanceLoop:
         self.recorder = VideoRecorder(record_path, cfg.camera.fps) if record_path else None
 
     # -------------------------------------------------------------- per frame
-    def _frame_rates(self, frame: Frame) -> BodyRates | None:
-        """The mean body rates over the interval this frame's flow measures: from the previous
-        frame the pipeline took to this one, both mapped to the autopilot's boot time, so the
-        ATTITUDE messages that count are those stamped in it (not those that happened to
-        arrive since the last frame)."""
-        st = self.link.state
+    def _frame_interval(self, frame: Frame) -> tuple[float | None, float | None]:
+        """The interval this frame's flow measures in the autopilot's boot time: from the
+        previous frame the pipeline took to this one, so the ATTITUDE and LOCAL_POSITION_NED
+        messages that count are those stamped in it (not those that happened to arrive since
+        the last frame). (None, None) before the boot clock is known."""
         t1 = self.link.to_boot_s(frame.timestamp_s)
         if t1 is None:
-            return st.rates
+            return None, None
         t0 = self._prev_frame_boot_s
         if t0 is None:
             t0 = t1 - 1.0 / self.cfg.camera.fps
+        return t0, t1
+
+    def _frame_rates(self, frame: Frame) -> BodyRates | None:
+        """The mean body rates over the interval this frame's flow measures."""
+        st = self.link.state
+        t0, t1 = self._frame_interval(frame)
+        if t1 is None:
+            return st.rates
         return st.mean_rates(t0, t1)
 
     def _process(self, frame: Frame) -> None:
@@ -166,7 +173,10 @@ class AvoidanceLoop:
             self.pipeline.reset()
             self._prev_frame_boot_s = None
         try:
-            velocity = CameraVelocity(*st.body_velocity_m_s()) if self.link.position_ok() else None
+            t0, t1 = self._frame_interval(frame)
+            velocity = (
+                CameraVelocity(*st.body_velocity_m_s(t0, t1)) if self.link.position_ok() else None
+            )
             rf = self.pipeline.process(frame, self._frame_rates(frame), velocity)
         except BeesightError as exc:
             self.stats.bad_frames += 1

@@ -328,7 +328,8 @@ class MavlinkLink:
             else:
                 self.counters["nan_attitude"] += 1
         elif kind == "LOCAL_POSITION_NED":
-            st.on_local_position((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), now)
+            pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+            st.on_local_position(pos, vel, now, msg.time_boot_ms / 1000.0)
         elif kind == "GLOBAL_POSITION_INT":
             if msg.lat or msg.lon:  # 0/0: no fix yet
                 st.on_global_position(msg.lat * 1e-7, msg.lon * 1e-7)

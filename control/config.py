@@ -77,7 +77,7 @@ class FrontalConfig(Section):
     band_below_m: float = setting(1.0, gt=0.0, le=20.0, help="and lower below the camera")
     ground_margin_m: float = setting(0.35, ge=0.0, le=5.0, help="the ground is never ahead")
     remeasure_speed_m_s: float = setting(0.25, gt=0.0, le=2.0, help="held: parallax sidestep")
-    remeasure_max_m: float = setting(1.5, gt=0.0, le=20.0, help="each side, then blocked")
+    remeasure_max_m: float = setting(10.0, gt=0.0, le=20.0, help="each side, then blocked")
     return_speed_m_s: float = setting(
         0.3, ge=0.0, le=2.0, help="the way clear: back toward the track it stepped off; 0 = stay"
     )

@@ -14,7 +14,7 @@ import numpy as np
 from beesight.control.compiled import CompiledModel
 from beesight.control.config import ControlConfig
 from beesight.control.features import feature_vector
-from beesight.control.frontal import FrontalStage
+from beesight.control.frontal import KEEP_BACK_M_S, FrontalStage
 from beesight.control.model import FuzzyModel, load_model, model_path
 from beesight.control.shaping import (
     altitude_down_m_s,
@@ -177,7 +177,12 @@ class AvoidanceController:
         else:
             forward, right = self._forward_m_s, self._right_m_s
         # never backwards, but for the frontal stage's bounded retreat from something coming
-        backward = cfg.frontal.retreat_speed_m_s if guard is Guard.RETREATING else 0.0
+        # and its easing back to the stop distance while it slides along what is ahead
+        backward = 0.0
+        if cfg.frontal.enabled and guard is Guard.RETREATING:
+            backward = cfg.frontal.retreat_speed_m_s
+        elif cfg.frontal.enabled and guard in (Guard.EVADING_AHEAD, Guard.REMEASURING):
+            backward = min(KEEP_BACK_M_S, cfg.frontal.retreat_speed_m_s)
         forward = min(sp.max_forward_m_s, max(-backward, forward))
         right = clamp(right, sp.max_lateral_m_s)
         self._forward_m_s, self._right_m_s, self._last_t_s = forward, right, timestamp_s

@@ -11,10 +11,18 @@ import numpy as np
 from beesight.control.config import FrontalConfig
 
 BIN_M = 0.15  # lateral resolution of the depth profile
-SPAN_M = 4.0  # the profile covers +-SPAN_M
+SPAN_M = 3.9  # the profile covers +-SPAN_M (a multiple of BIN_M: bin edges at 0 and +-k BIN_M, so
+# a band [-w, w] is symmetric; 4.0 put them at -0.4 and +0.5 around the swept +-0.45)
 CONFIRM_POINTS = 6  # points of a bin that must agree on a depth for a surface to be there
 CONFIRM_SPREAD = 0.2  # ... within this fraction of it
-SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side
+SIDE_SAFE_M = 0.9  # a surface this near beside the swept band closes that side (moving on)
+SIDE_HELD_M = 0.65  # ... held (no forward motion), sidestepping slowly: only what a sideways
+# move would touch closes it (the disc, radius 0.25 m, sweeps forward offsets within
+# path_half_width_m of its centre; 0.2 m is left for depth error and drift); between the two, a
+# held vehicle sidesteps at the re-measure speed. A wall spanning ahead at the stop distance
+# (1.0 m) must not close the sides (sliding along it is how the way on is found), while a wall
+# beside, which the camera sees only from where it enters the view, is seen from farther than
+# a slow sidestep needs to stop
 NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
 PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
 GROUND_FACTOR = 1.1
@@ -63,11 +71,13 @@ class DepthProfile:
         prefer: int,
         beside: DepthProfile,
         closed: frozenset[int] = frozenset(),
+        way_m: float = SIDE_SAFE_M,
     ) -> float | None:
         """The smallest lateral shift whose swept band is clear beyond the evade distance and
-        whose way there passes nothing nearer than ``SIDE_SAFE_M``; ties go to ``prefer``
-        (+1 right, -1 left); never toward a side in ``closed`` (one the camera cannot see).
-        None: no such shift within ``max_shift_m``."""
+        whose way there passes nothing nearer than ``way_m`` (``SIDE_SAFE_M`` moving on,
+        ``SIDE_HELD_M`` held: a sideways move passes along what it is held short of); ties go
+        to ``prefer`` (+1 right, -1 left); never toward a side in ``closed`` (one the camera
+        cannot see). None: no such shift within ``max_shift_m``."""
         hw = cfg.path_half_width_m
         steps = int(round(cfg.max_shift_m / BIN_M))
         for i in range(steps + 1):
@@ -78,7 +88,7 @@ class DepthProfile:
                 if self.path(s, hw) <= cfg.evade_distance_m:
                     continue
                 lo, hi = (min(0.0, s) - hw, max(0.0, s) + hw)
-                if beside.band(lo, hi) > SIDE_SAFE_M:
+                if beside.band(lo, hi) > way_m:
                     return s
         return None
 
@@ -93,11 +103,12 @@ class DepthProfile:
         centre = float(self.offsets_m[sel][close].mean())
         return -1 if centre > 0 else 1
 
-    def side_closed(self, direction: int, half_width_m: float) -> bool:
-        """Something within ``SIDE_SAFE_M`` just beyond the swept band on that side."""
+    def side_closed(self, direction: int, half_width_m: float, within_m: float = SIDE_SAFE_M) -> bool:
+        """Something nearer than ``within_m`` just beyond the swept band on that side
+        (``SIDE_HELD_M`` for a vehicle that is not moving forward)."""
         if direction > 0:
-            return self.band(half_width_m, half_width_m + 0.4) < SIDE_SAFE_M
-        return self.band(-half_width_m - 0.4, -half_width_m) < SIDE_SAFE_M
+            return self.band(half_width_m, half_width_m + 0.4) < within_m
+        return self.band(-half_width_m - 0.4, -half_width_m) < within_m
 
 
 def surface_points(

@@ -41,6 +41,7 @@ from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import (
     BIN_M,
     CREDIBLE,
+    SIDE_HELD_M,
     SIDE_SAFE_M,
     SPAN_M,
     DepthProfile,
@@ -63,6 +64,11 @@ MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved f
 MOVED_RECENT_S = 8.0  # (and it moved within this), what is remembered is not trusted: start over
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
 CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
+KEEP_MARGIN_M = 0.1  # held nearer than the stop distance less this (a wall ahead slanting toward
+KEEP_BACK_M_S = 0.15  # the way it slides), it eases back at up to this: sliding along a wall
+# at the stop distance, the wall beside the sides stays beyond SIDE_SAFE_M (the faster search)
+REAPPROACH_M = 1.0  # boxed in where it was held (both sides closed at once): back off this far
+REAPPROACH_STILL_M = 0.3  # (sidestepped less than this since held) and approach again, once
 
 
 class FrontalStage:
@@ -95,6 +101,10 @@ class FrontalStage:
         self._careful_until_m = -math.inf
         self.retreated_m = 0.0  # backed away from what is coming, since it last was
         self._tried: set[int] = set()
+        self._searched_m = 0.0  # the farthest the held search got from where it was held
+        self._reapproached = False  # backed off to look again since the way was last clear
+        # backing off to look again: from this (travel, time)
+        self._back_from: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ the memory
     def observe(
@@ -174,7 +184,11 @@ class FrontalStage:
             self._forget()
         front = (self._z >= MIN_AHEAD_M) & (self._sz <= CREDIBLE * self._z)
         self.profile = DepthProfile.of(self._x[front], self._z[front])
-        self.beside = DepthProfile.of(self._x, self._z)
+        # beside the path the same rule, against at least the distance at which something
+        # beside closes a side: what passes beside is kept as it leaves the view, while a far,
+        # noisy measurement carried close is not a surface beside
+        beside = self._sz <= CREDIBLE * np.maximum(self._z, np.float32(SIDE_SAFE_M))
+        self.beside = DepthProfile.of(self._x[beside], self._z[beside])
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
 
     def _clear_points(self) -> None:
@@ -256,8 +270,22 @@ class FrontalStage:
             return min(forward_m_s, cap), away, g
         if not threat:
             self.retreated_m = 0.0
+        if self._back_from is not None:
+            back_m = min(REAPPROACH_M, cfg.retreat_max_m)
+            from_m, from_s = self._back_from
+            # as far as it measures having moved, or as long as that takes (held by wind)
+            if (
+                self._travel_m - from_m < back_m
+                and (self._last_s or 0.0) - from_s < 2.0 * back_m / cfg.retreat_speed_m_s
+            ):
+                self.phase = Phase.RETREATING
+                return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
+            # backed off: approach again, measuring what is ahead anew on the way
+            self._back_from, self._tried, self._side = None, set(), 0
+            self.phase = Phase.CLEAR
         if not threat and math.isinf(cap):
             self._tried, self._side, self._offset_m = set(), 0, 0.0
+            self._reapproached = False
             return forward_m_s, self._keep_off_sides(self._return(right_m_s, guard, course)), guard
         forward = min(forward_m_s, cap)
         if threat:
@@ -267,13 +295,33 @@ class FrontalStage:
             closed = (
                 frozenset() if coming else frozenset(d for d in (1, -1) if guard.blind_toward(d))
             )
-            shift = self.profile.gap(cfg, prefer, self.beside, closed)
+            held = forward <= CREEP_M_S
+            way = SIDE_HELD_M if held else SIDE_SAFE_M
+            if held and not coming:
+                closed = closed | frozenset(self._tried)  # searched that way already
+            shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
-                right = math.copysign(speed, shift)
+                d = 1 if shift > 0 else -1
+                if held:
+                    # sliding along what it is held short of toward a way that reads clear
+                    # (often only unseen: beyond the view's edge at the stop distance): part
+                    # of the search, at most remeasure_max_m that way; slowly where
+                    # something is near beside
+                    if self.beside.side_closed(d, cfg.path_half_width_m, SIDE_SAFE_M):
+                        speed = min(speed, cfg.remeasure_speed_m_s)
+                    if self._side == 0:  # a new search (a moving evade leaves its side, 0 m)
+                        self._offset_m, self._searched_m = 0.0, 0.0
+                    self._side = d
+                    self._step_search(d * speed, dt_s)
+                    if d * self._offset_m >= cfg.remeasure_max_m:
+                        self._tried.add(d)
+                    g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
+                    return self._keep_distance(), d * speed, g
                 # held short later, it re-measures on the way it was going, not back
-                self._side, self._offset_m = (1 if shift > 0 else -1), 0.0
+                self._side, self._offset_m = d, 0.0
+                right = math.copysign(speed, shift)
                 return forward, right, Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             if shift is not None:  # the path itself reads clear: only looming remains
                 self.phase = Phase.BRAKING
@@ -283,7 +331,8 @@ class FrontalStage:
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
                 blind = guard.blind_toward(right) and not coming
-                return 0.0, 0.0 if blind else right, self._held_guard(guard)
+                keep = self._keep_distance() if right and not blind else 0.0
+                return keep, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
         if not threat and course is not None:
@@ -303,9 +352,10 @@ class FrontalStage:
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
         for d in (prefer, -prefer):
-            if not self.beside.side_closed(d, cfg.path_half_width_m):
+            speed = self._held_side_speed(d, cfg.evade_speed_m_s)
+            if speed > 0.0:
                 self.phase, self._side = Phase.REMEASURING, d
-                return 0.0, d * cfg.evade_speed_m_s, Guard.EVADING_AHEAD
+                return 0.0, d * speed, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
             return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
@@ -370,6 +420,8 @@ class FrontalStage:
         if self._side == 0:
             self._side = self._open_side(rf)
             self._offset_m = 0.0
+            if not self._tried:
+                self._searched_m = 0.0
         moved, _, moved_s = self._moved_at
         if (
             moved
@@ -379,13 +431,54 @@ class FrontalStage:
         ):
             self._side, self._offset_m = -moved, 0.0  # not toward what moves there
         self.phase = Phase.REMEASURING
-        self._offset_m += cfg.remeasure_speed_m_s * dt_s * self._side
+        # something coming closer (looming): get out of its way at the evade speed
+        fast = cfg.evade_speed_m_s if self.coming else cfg.remeasure_speed_m_s
+        speed = self._held_side_speed(self._side, fast)
         exhausted = self._side * self._offset_m >= cfg.remeasure_max_m
-        if exhausted or self.beside.side_closed(self._side, cfg.path_half_width_m):
+        if exhausted or speed <= 0.0:
             self._tried.add(self._side)
             if -self._side in self._tried:
+                if (
+                    not self._reapproached
+                    and cfg.retreat_max_m > 0.0
+                    and self._searched_m < REAPPROACH_STILL_M
+                ):
+                    # boxed in where it stopped (a narrow place): what it measured on the way
+                    # in may be wrong (a narrow corridor's walls mis-tracked into the path);
+                    # back off along the way it came and approach again, once
+                    self._reapproached = True
+                    self._back_from = (self._travel_m, self._last_s or 0.0)
+                    self.phase = Phase.RETREATING
+                    return 0.0
                 self.phase = Phase.BLOCKED
                 return 0.0
             self._side = -self._side
-        # something coming closer (looming): get out of its way at the evade speed
-        return self._side * (cfg.evade_speed_m_s if self.coming else cfg.remeasure_speed_m_s)
+            speed = self._held_side_speed(self._side, fast)
+        self._step_search(self._side * speed, dt_s)
+        return self._side * speed
+
+    def _step_search(self, right_m_s: float, dt_s: float) -> None:
+        """The held search's bookkeeping: where it is from where it was held (+ right), and
+        the farthest it has been (a search that could not move at all backs off instead)."""
+        self._offset_m += right_m_s * dt_s
+        self._searched_m = max(self._searched_m, abs(self._offset_m))
+
+    def _keep_distance(self) -> float:
+        """Held and sliding: the forward speed (<= 0) that eases back to the stop distance
+        from what is ahead when it has come nearer (a wall slanting toward the way it slides,
+        a drift), so what it slides along stays where the sides are judged from."""
+        cfg = self.cfg
+        short = cfg.stop_distance_m - KEEP_MARGIN_M - self.ahead_m
+        return -min(KEEP_BACK_M_S, short) if short > 0.0 and cfg.retreat_max_m > 0.0 else 0.0
+
+    def _held_side_speed(self, direction: int, fast_m_s: float) -> float:
+        """How fast a held vehicle may sidestep toward ``direction``: 0 where something is
+        nearer than ``SIDE_HELD_M`` just beside the swept band (closed), the re-measure speed
+        where something is nearer than ``SIDE_SAFE_M`` (it stops within what it can see, a
+        wall beside entering the view at its edge), else ``fast_m_s``."""
+        hw = self.cfg.path_half_width_m
+        if self.beside.side_closed(direction, hw, SIDE_HELD_M):
+            return 0.0
+        if self.beside.side_closed(direction, hw, SIDE_SAFE_M):
+            return min(fast_m_s, self.cfg.remeasure_speed_m_s)
+        return fast_m_s

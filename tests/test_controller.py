@@ -209,7 +209,8 @@ FRONTAL_ON = FrontalConfig(enabled=True)
 
 
 def test_frontal_stage_brakes_and_stops_short_of_a_wall():
-    cfg = ControlConfig(model="turn_at_threshold", frontal=FRONTAL_ON)
+    # a wall without end (it moves with the vehicle): searched 1.5 m each way, then blocked
+    cfg = ControlConfig(model="turn_at_threshold", frontal=replace(FRONTAL_ON, remeasure_max_m=1.5))
     c = AvoidanceController(cfg, build_evaluator(cfg))
     assert c.step(seen(0.0, [], 1.0), 0.0, 1.5).guard is Guard.NORMAL
     ahead, speed, t, commands = 6.0, 1.0, 0.0, []

@@ -12,7 +12,12 @@ which is how a vehicle held short of something re-measures it.
 
 Separately, the looming rate of each sample, (f . d) / |d|^2 with d its offset from the
 principal point, is the inverse of its time to contact whatever moves: an obstacle coming
-head-on at a hovering vehicle expands although the vehicle's own translation is zero.
+head-on at a hovering vehicle expands although the vehicle's own translation is zero. Where
+the vehicle's translation moves a sample measurably, only the flow its translation cannot
+explain (the residual across ``a``) counts: a sidestep's parallax shifts the whole centre one
+way, which read as expansion on the side it moves away from (a wall beside a vehicle
+sliding along it at 0.7 m/s read as 0.3 s to contact), while something coming still expands
+across the sidestep's direction.
 """
 
 from __future__ import annotations
@@ -80,9 +85,9 @@ def surface_points(
     field: FlowField, intrinsics: CameraIntrinsics, velocity: CameraVelocity
 ) -> AheadPoints:
     """The samples of ``field`` (derotated, not yet made forward-only) whose depth the
-    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``; with the counts of
-    samples moving as no static surface does and the looming time of the centre. The sample
-    geometry, inverse depths and residuals are computed once, for all three."""
+    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``; with the
+    counts of samples moving as no static surface does and the looming time of the centre.
+    The sample geometry, inverse depths and residuals are computed once, for all three."""
     k = intrinsics
     p = field.points_xy_px
     fx, fy = np.float32(k.fx_px), np.float32(k.fy_px)
@@ -119,7 +124,7 @@ def surface_points(
         sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, dx, dy, r2, centre, k),
+        looming_s=_looming_s(field, dx, dy, r2, centre, k, ru, rv, n2),
     )
 
 
@@ -148,13 +153,18 @@ def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
     )
 
 
-def _looming_s(field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics) -> float:
+def _looming_s(
+    field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, n2
+) -> float:
     """Time to contact of the fastest-expanding part of the central third: the second
-    largest looming rate among its samples (one mis-track is not a threat)."""
+    largest looming rate among its samples (one mis-track is not a threat), of the flow the
+    vehicle's own translation does not explain (``ru``, ``rv``) where it explains any."""
     ok = field.valid & centre & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
     if int(ok.sum()) < LOOMING_MIN_SAMPLES:
         return math.inf
-    f = field.flow_px_s[ok]
-    rate = (f[:, 0] * dx[ok] + f[:, 1] * dy[ok]) / r2[ok]
+    own = (n2 > np.float32(MIN_TRANSLATION_PX_S**2))[ok]
+    fu = np.where(own, ru[ok], field.flow_px_s[ok, 0])
+    fv = np.where(own, rv[ok], field.flow_px_s[ok, 1])
+    rate = (fu * dx[ok] + fv * dy[ok]) / r2[ok]
     top = np.partition(rate, rate.size - 2)[rate.size - 2]
     return 1.0 / float(top) if top > 1e-3 else math.inf
