@@ -103,7 +103,9 @@ class DepthProfile:
         centre = float(self.offsets_m[sel][close].mean())
         return -1 if centre > 0 else 1
 
-    def side_closed(self, direction: int, half_width_m: float, within_m: float = SIDE_SAFE_M) -> bool:
+    def side_closed(
+        self, direction: int, half_width_m: float, within_m: float = SIDE_SAFE_M
+    ) -> bool:
         """Something nearer than ``within_m`` just beyond the swept band on that side
         (``SIDE_HELD_M`` for a vehicle that is not moving forward)."""
         if direction > 0:

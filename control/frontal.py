@@ -13,11 +13,15 @@ the nearest surface ahead. Then, after the fuzzy model:
 - **evade**: a surface in the path nearer than ``evade_distance_m`` is sidestepped, toward the
   nearest lateral offset whose path is clear (so away from the side where what is ahead
   concentrates), never into a surface beside the vehicle;
-- **re-measure**: held short with no clear offset known, the vehicle sidesteps slowly
-  (``remeasure_speed_m_s``) on the way it was evading, else toward the more open side; its
-  parallax measures what is ahead again, and it goes on when a way opens. Only when it has
-  tried ``remeasure_max_m`` each side (or a side is closed) is it ``blocked`` (boxed in:
-  ahead and both sides).
+- **re-measure**: held short with no clear way known, the vehicle slides along what it is
+  held short of, on the way it was evading, else toward the more open side; its parallax
+  measures what is ahead again, and it goes on when a way opens. Held, a side is closed only
+  by what a sideways move would touch (``SIDE_HELD_M``); where something is near beside
+  (``SIDE_SAFE_M``) it slides at ``remeasure_speed_m_s``, else toward a way that reads
+  clear at the evade speed; nearer than the stop distance it eases back to it. Only when it
+  has searched ``remeasure_max_m`` each side (or a side is closed) is it ``blocked`` (boxed
+  in: ahead and both sides); boxed in before it could move at all, it first backs off
+  ``REAPPROACH_M`` and approaches again.
 - **head-on**: something expanding in the centre of the image faster than
   ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
   sidestepped the same way; with no side free, the vehicle backs away along the way it came

@@ -83,6 +83,25 @@ def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
     assert st.mean_rates(0.5, 0.6).roll_rad_s == pytest.approx(1.0), "held past the last"
 
 
+def test_the_flow_gets_the_mean_velocity_over_the_frame_interval_by_boot_time():
+    """Braking from 1 m/s at 1 m/s^2: the velocity a frame's flow measures is the mean over
+    its interval, not the latest estimate (0.1 m/s lower, which read everything ~10% near)."""
+    from beesight.companion.autopilot_state import AutopilotState
+
+    st = AutopilotState()
+    for k in range(11):  # LOCAL_POSITION_NED at 20 Hz, braking north at 1 m/s^2
+        t = 0.05 * k
+        st.on_local_position((t, 0.0, -1.5), (1.0 - t, 0.0, 0.0), now_s=t, boot_s=t)
+    st.yaw_rad = 0.0
+    assert st.body_velocity_m_s()[0] == pytest.approx(0.5), "the latest"
+    fwd, right, down = st.body_velocity_m_s(0.4, 0.5)
+    assert fwd == pytest.approx(0.55) and right == pytest.approx(0.0)
+    st.yaw_rad = math.pi / 2  # facing east: the north velocity is to the left
+    assert st.body_velocity_m_s(0.4, 0.5)[1] == pytest.approx(-0.55)
+    st.on_local_position((0.0, 0.0, -1.5), (0.0, 0.0, 0.0), now_s=9.0, boot_s=0.01)
+    assert len(st.velocity_history) == 1, "boot time went back: a reboot starts afresh"
+
+
 def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
     from beesight.companion.autopilot_state import AutopilotState, BootTime
     from beesight.vision.types import BodyRates

@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from beesight.control.config import ControlConfig
 from beesight.control.controller import AvoidanceController, build_evaluator
@@ -109,3 +110,128 @@ def test_held_short_while_evading_it_re_measures_on_the_way_it_was_going():
         forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
     assert stage.phase is Phase.REMEASURING and guard is Guard.REMEASURING
     assert forward == 0.0 and right > 0.0
+
+
+def _field(flow_of, velocity):
+    """Flow on the 320x200 grid (90 deg), ``flow_of(dx, dy)`` px/s at each sample's offset
+    from the principal point; the ahead points the vehicle's ``velocity`` measures."""
+    from beesight.vision.ahead import surface_points
+    from beesight.vision.types import CameraIntrinsics, FlowField
+
+    k = CameraIntrinsics.from_hfov(320, 200, 90.0)
+    ys, xs = np.mgrid[9.5:200:20, 9.5:320:20]
+    pts = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float32)
+    dx, dy = pts[:, 0] - k.cx_px, pts[:, 1] - k.cy_px
+    flow = np.stack(flow_of(dx, dy), 1).astype(np.float32)
+    field = FlowField(pts, flow, np.ones(len(pts), bool), 0.1, 1.0, (200, 320))
+    return surface_points(field, k, CameraVelocity(*velocity))
+
+
+def test_a_sidestep_along_a_wall_does_not_loom_and_something_coming_still_does():
+    """Sliding right at 0.7 m/s along a wall 1 m ahead shifts the whole image left (160
+    px/m * 0.7 m/s): a per-sample expansion read that as 0.2 s to contact on the side the
+    flow points outward (the false cue that kept a vehicle sliding); the flow the sidestep
+    does not explain expands nowhere. An object 2 s from contact expanding in the centre
+    reads about 2 s, hovering or sidestepping."""
+    f, tc = 160.0, 2.0
+    slide = _field(lambda dx, dy: (np.full_like(dx, -f * 0.7 / 1.0), 0.0 * dy), (0.0, 0.7, 0.0))
+    assert math.isinf(slide.looming_s), slide.looming_s
+    hover = _field(lambda dx, dy: (dx / tc, dy / tc), (0.0, 0.0, 0.0))
+    assert 1.5 < hover.looming_s < 2.5, hover.looming_s
+    both = _field(lambda dx, dy: (dx / tc - f * 0.7, dy / tc), (0.0, 0.7, 0.0))
+    assert 1.5 < both.looming_s < 2.5, both.looming_s
+
+
+def _held_at(wall_m, extra=(), steps=30):
+    """A stage held short of a wall spanning ahead at ``wall_m`` (and ``extra`` surfaces),
+    re-measuring: its commands over ``steps`` frames."""
+    stage = FrontalStage(replace(FRONTAL_ON, remeasure_max_m=1.5))
+    out, t = [], 0.0
+    for _ in range(steps):
+        t += 0.1
+        rf = seen(t, wall(wall_m) + list(extra), speed_m_s=0.0)
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+        out.append(stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1))
+    return stage, out
+
+
+def test_a_wall_spanning_ahead_does_not_close_the_sides_of_a_held_vehicle():
+    """Held 0.8 m short of a wall spanning ahead (nearer than SIDE_SAFE_M, as a wall slanting
+    toward the way it slides brings it): sliding along it is how the way on is found, so it
+    slides (slowly: something is near beside) and eases back toward the stop distance;
+    only what a sideways move would touch (a wall beside, 0.5 m ahead) closes a side."""
+    from beesight.control.types import Phase
+
+    stage, out = _held_at(0.8)
+    forward, right, guard = out[-1]
+    assert stage.phase is Phase.REMEASURING and guard is Guard.REMEASURING
+    assert 0.0 < abs(right) <= FRONTAL_ON.remeasure_speed_m_s + 1e-9, right
+    assert -0.2 <= forward < 0.0, "eases back to the stop distance"
+    beside = [(0.6 + 0.02 * i, z) for i in range(3) for z in (0.35, 0.45, 0.55)]
+    stage, out = _held_at(0.8, beside)
+    assert all(r <= 0.0 for _, r, _ in out), "never toward the wall beside on the right"
+    assert any(r < 0.0 for _, r, _ in out)
+    mirrored = [(-x, z) for x, z in beside]
+    stage, out = _held_at(0.8, mirrored)
+    assert all(r >= 0.0 for _, r, _ in out) and any(r > 0.0 for _, r, _ in out)
+
+
+def test_boxed_in_where_it_stopped_it_backs_off_and_looks_again_once():
+    """Held with both sides closed at once (a narrow place, or its walls mis-tracked into
+    the path): it backs off along the way it came, about REAPPROACH_M, approaches again
+    (measuring anew), and only the second time ends blocked."""
+    from beesight.control.frontal import REAPPROACH_M
+    from beesight.control.types import Phase
+
+    sides = [(s * (0.55 + 0.03 * i), z) for s in (1, -1) for i in range(3) for z in (0.4, 0.5)]
+    stage = FrontalStage(FRONTAL_ON)
+    t, backed_m, phases = 0.0, 0.0, []
+    for _ in range(80):
+        t += 0.1
+        fwd = -FRONTAL_ON.retreat_speed_m_s if stage.phase is Phase.RETREATING else 0.0
+        rf = seen(t, wall(1.0) + sides, speed_m_s=fwd)
+        stage.observe(rf, t, 1.5, (fwd, 0.0))
+        forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+        backed_m -= min(forward, 0.0) * 0.1
+        phases.append(stage.phase)
+        assert right == 0.0, "never into a closed side"
+    assert Phase.RETREATING in phases
+    assert REAPPROACH_M - 0.1 <= backed_m <= REAPPROACH_M + 0.2, backed_m
+    assert phases[-1] is Phase.BLOCKED
+    assert phases.count(Phase.RETREATING) < 40, "backed off once"
+
+
+def test_the_swept_band_is_symmetric():
+    """The profile's bins have edges at 0 and +-k BIN_M: +-0.44 m is in the +-0.45 m band on
+    both sides, +-0.46 m on neither (4.0 m spans put the edges at -0.4 and +0.5)."""
+    from beesight.control.depth_profile import DepthProfile
+
+    for x in (-0.44, 0.44):
+        p = DepthProfile.of(np.full(6, x, np.float32), np.full(6, 2.0, np.float32))
+        assert p.path(0.0, 0.45) == pytest.approx(2.0), x
+    for x in (-0.46, 0.46):
+        p = DepthProfile.of(np.full(6, x, np.float32), np.full(6, 2.0, np.float32))
+        assert math.isinf(p.path(0.0, 0.45)), x
+
+
+def test_a_far_noisy_depth_carried_close_does_not_close_a_side_either():
+    """Beside the path the same rule: a wall 0.6 m to the right measured to 30 % at 2.5 m and
+    carried to 0.6 m by the vehicle's motion does not close the right (it stopped a maze's
+    search short of its way on); measured to 2 % it does."""
+
+    def closed(relative_sigma):
+        stage = FrontalStage(FRONTAL_ON)
+        t = 0.0
+        for _ in range(3):
+            t += 0.1
+            rf = seen(t, [(0.6 + 0.03 * i, 2.5) for i in range(4)])
+            sigma = np.full(rf.ahead.count, relative_sigma / 2.5, np.float32)
+            stage.observe(replace(rf, ahead=replace(rf.ahead, sigma_per_m=sigma)), t, 1.5, (1, 0))
+        for _ in range(16):
+            t += 0.1
+            stage.observe(replace(seen(t, []), ahead=None), t, 1.5, (1.0, 0.0))
+        assert stage.point_count > 0 and float(stage._z.max()) < 1.0
+        return stage.beside.side_closed(1, FRONTAL_ON.path_half_width_m)
+
+    assert not closed(0.30)
+    assert closed(0.02)

@@ -153,9 +153,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
     )
 
 
-def _looming_s(
-    field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, n2
-) -> float:
+def _looming_s(field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, n2) -> float:
     """Time to contact of the fastest-expanding part of the central third: the second
     largest looming rate among its samples (one mis-track is not a threat), of the flow the
     vehicle's own translation does not explain (``ru``, ``rv``) where it explains any."""
