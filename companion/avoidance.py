@@ -37,7 +37,7 @@ from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.control.types import ControlDecision, Course, VelocitySetpoint
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.translation import CameraVelocity
-from beesight.vision.types import BodyRates, Frame, RegionFlow
+from beesight.vision.types import Frame, RegionFlow
 
 BURST_FRACTION = 0.5
 """Frames closer together than this share of the camera's frame period come in a burst."""
@@ -150,14 +150,6 @@ class AvoidanceLoop:
             t0 = t1 - 1.0 / self.cfg.camera.fps
         return t0, t1
 
-    def _frame_rates(self, frame: Frame) -> BodyRates | None:
-        """The mean body rates over the interval this frame's flow measures."""
-        st = self.link.state
-        t0, t1 = self._frame_interval(frame)
-        if t1 is None:
-            return st.rates
-        return st.mean_rates(t0, t1)
-
     def _process(self, frame: Frame) -> None:
         wall0 = time.perf_counter()
         if self.recorder is not None:
@@ -173,11 +165,12 @@ class AvoidanceLoop:
             self.pipeline.reset()
             self._prev_frame_boot_s = None
         try:
+            # the mean rates and velocity over the interval the frame's flow measures
             t0, t1 = self._frame_interval(frame)
-            velocity = (
-                CameraVelocity(*st.body_velocity_m_s(t0, t1)) if self.link.position_ok() else None
-            )
-            rf = self.pipeline.process(frame, self._frame_rates(frame), velocity)
+            rates = st.rates if t1 is None else st.mean_rates(t0, t1)
+            ok = self.link.position_ok()
+            velocity = CameraVelocity(*st.body_velocity_m_s(t0, t1)) if ok else None
+            rf = self.pipeline.process(frame, rates, velocity)
         except BeesightError as exc:
             self.stats.bad_frames += 1
             log.warning("bad frame %d dropped: %s", frame.index, exc)

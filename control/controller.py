@@ -14,7 +14,8 @@ import numpy as np
 from beesight.control.compiled import CompiledModel
 from beesight.control.config import ControlConfig
 from beesight.control.features import feature_vector
-from beesight.control.frontal import KEEP_BACK_M_S, FrontalStage
+from beesight.control.frontal import FrontalStage
+from beesight.control.held_search import KEEP_BACK_M_S
 from beesight.control.model import FuzzyModel, load_model, model_path
 from beesight.control.shaping import (
     altitude_down_m_s,

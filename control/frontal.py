@@ -44,35 +44,26 @@ import numpy as np
 from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import (
     BIN_M,
-    CREDIBLE,
     SIDE_HELD_M,
     SIDE_SAFE_M,
     SPAN_M,
     DepthProfile,
     surface_points,
 )
+from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
 from beesight.control.shaping import Streak
+from beesight.control.surface_memory import SurfaceMemory
 from beesight.control.types import Course, Guard, Phase
 from beesight.vision.types import RegionFlow
 
-MAX_POINTS = 4000
-MEMORY_MAX_S = 12.0  # however still the vehicle, a point older than this is forgotten
 CREEP_M_S = 0.05  # a braking cap below this is a stop
 MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running: hold
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
 RETURN_DEADBAND_M = 0.15
-MIN_AHEAD_M = 0.3  # nearer surfaces are beside the camera (out of view), not in the path
-BESIDE_KEEP_M = 1.5  # points this near, outside the swept band, are kept until passed: they
-# are leaving the view, cannot be measured again, and are what closes a side
-MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long,
-MOVED_RECENT_S = 8.0  # (and it moved within this), what is remembered is not trusted: start over
+MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long
+# (and it moved within MOVED_RECENT_S), what is remembered is not trusted: start over
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
 CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
-KEEP_MARGIN_M = 0.1  # held nearer than the stop distance less this (a wall ahead slanting toward
-KEEP_BACK_M_S = 0.15  # the way it slides), it eases back at up to this: sliding along a wall
-# at the stop distance, the wall beside the sides stays beyond SIDE_SAFE_M (the faster search)
-REAPPROACH_M = 1.0  # boxed in where it was held (both sides closed at once): back off this far
-REAPPROACH_STILL_M = 0.3  # (sidestepped less than this since held) and approach again, once
 
 
 class FrontalStage:
@@ -83,7 +74,7 @@ class FrontalStage:
         self.reset()
 
     def reset(self) -> None:
-        self._clear_points()
+        self.memory = SurfaceMemory()
         self._travel_m = 0.0
         self._last_s: float | None = None
         self.phase = Phase.CLEAR
@@ -91,8 +82,7 @@ class FrontalStage:
         self.beside = self.profile
         self.ahead_m = math.inf
         self.looming_s = math.inf
-        self._side = 0  # re-measuring toward (+1 right, -1 left)
-        self._offset_m = 0.0  # sidestepped since it was held (signed, + right)
+        self.search = HeldSearch(self.cfg)
         self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
         self._looming = Streak()
         self._moving = Streak()
@@ -104,11 +94,6 @@ class FrontalStage:
         self._moved_s = -math.inf  # when something last moved (across or beside)
         self._careful_until_m = -math.inf
         self.retreated_m = 0.0  # backed away from what is coming, since it last was
-        self._tried: set[int] = set()
-        self._searched_m = 0.0  # the farthest the held search got from where it was held
-        self._reapproached = False  # backed off to look again since the way was last clear
-        # backing off to look again: from this (travel, time)
-        self._back_from: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ the memory
     def observe(
@@ -135,28 +120,13 @@ class FrontalStage:
             self._travel_m += math.hypot(fwd, right) * dt
             if fwd < 0.0:
                 self.retreated_m -= fwd * dt
-        if dt > 0.0 and self._z.size:
-            self._x = self._x - np.float32(right * dt)
-            self._z = self._z - np.float32(fwd * dt)
-            # points are forgotten by the distance flown since they were seen (a held vehicle
-            # measures nothing new, and what it saw is still there), or after MEMORY_MAX_S
-            fresh = self._travel_m - self._seen_at_m <= cfg.memory_m
-            leaving = (self._z < BESIDE_KEEP_M) & (np.abs(self._x) > cfg.path_half_width_m)
-            keep = (fresh | leaving) & (self._z > -0.5)
-            keep &= timestamp_s - self._t <= MEMORY_MAX_S
-            self._x, self._z, self._t = self._x[keep], self._z[keep], self._t[keep]
-            self._sz = self._sz[keep]
-            self._seen_at_m = self._seen_at_m[keep]
+        if dt > 0.0:
+            hw = cfg.path_half_width_m
+            self.memory.move(fwd * dt, right * dt, self._travel_m, timestamp_s, cfg.memory_m, hw)
         self.looming_s = math.inf
         if ahead is not None and ahead.count:
             x, z, sz = surface_points(ahead, height_m, self.cfg)
-            self._sz = np.concatenate([self._sz, sz])[-MAX_POINTS:]
-            self._x = np.concatenate([self._x, x])[-MAX_POINTS:]
-            self._z = np.concatenate([self._z, z])[-MAX_POINTS:]
-            self._t = np.concatenate([self._t, np.full(z.size, timestamp_s)])[-MAX_POINTS:]
-            self._seen_at_m = np.concatenate([self._seen_at_m, np.full(z.size, self._travel_m)])[
-                -MAX_POINTS:
-            ]
+            self.memory.add(x, z, sz, timestamp_s, self._travel_m)
         self.moving_ahead = self._moving(ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES)
         # which side something moves on: keep away from it
         side = 0
@@ -186,32 +156,20 @@ class FrontalStage:
             # boxed in by something that moved (an obstacle coming past): its points were
             # placed by a static-world depth and are wrong; forget them, measure again
             self._forget()
-        front = (self._z >= MIN_AHEAD_M) & (self._sz <= CREDIBLE * self._z)
-        self.profile = DepthProfile.of(self._x[front], self._z[front])
-        # beside the path the same rule, against at least the distance at which something
-        # beside closes a side: what passes beside is kept as it leaves the view, while a far,
-        # noisy measurement carried close is not a surface beside
-        beside = self._sz <= CREDIBLE * np.maximum(self._z, np.float32(SIDE_SAFE_M))
-        self.beside = DepthProfile.of(self._x[beside], self._z[beside])
+        self.profile, self.beside = self.memory.profiles()
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
 
-    def _clear_points(self) -> None:
-        self._x = np.empty(0, np.float32)
-        self._z = np.empty(0, np.float32)
-        self._sz = np.empty(0, np.float32)
-        self._t = np.empty(0, np.float64)
-        self._seen_at_m = np.empty(0, np.float64)
-
     def _forget(self) -> None:
-        self._clear_points()
+        self.memory.clear()
         self._moved_s = -math.inf
-        self.phase, self._tried, self._side, self._offset_m = Phase.CLEAR, set(), 0, 0.0
+        self.phase = Phase.CLEAR
+        self.search.clear()
         self._careful_until_m = self._travel_m + CAREFUL_M  # nothing known ahead: creep
 
     @property
     def point_count(self) -> int:
         """Surface points remembered (the per-frame cost grows with them)."""
-        return int(self._z.size)
+        return self.memory.count
 
     # ------------------------------------------------------------------ the command
     @property
@@ -274,26 +232,18 @@ class FrontalStage:
             return min(forward_m_s, cap), away, g
         if not threat:
             self.retreated_m = 0.0
-        if self._back_from is not None:
-            back_m = min(REAPPROACH_M, cfg.retreat_max_m)
-            from_m, from_s = self._back_from
-            # as far as it measures having moved, or as long as that takes (held by wind)
-            if (
-                self._travel_m - from_m < back_m
-                and (self._last_s or 0.0) - from_s < 2.0 * back_m / cfg.retreat_speed_m_s
-            ):
-                self.phase = Phase.RETREATING
-                return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
-            # backed off: approach again, measuring what is ahead anew on the way
-            self._back_from, self._tried, self._side = None, set(), 0
+        backing = self.search.backing(self._travel_m, self._last_s or 0.0)
+        if backing:
+            self.phase = Phase.RETREATING
+            return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
+        if backing is False:  # backed off: approach again, measuring what is ahead anew
             self.phase = Phase.CLEAR
         if not threat and math.isinf(cap):
-            self._tried, self._side, self._offset_m = set(), 0, 0.0
-            self._reapproached = False
+            self.search.way_clear()
             return forward_m_s, self._keep_off_sides(self._return(right_m_s, guard, course)), guard
         forward = min(forward_m_s, cap)
         if threat:
-            prefer = self._side or self._open_side(rf)
+            prefer = self.search.side or self._open_side(rf)
             # never sidestep toward a side the camera cannot see, unless something is coming
             # at the vehicle: then being hit is the surer harm
             closed = (
@@ -302,29 +252,20 @@ class FrontalStage:
             held = forward <= CREEP_M_S
             way = SIDE_HELD_M if held else SIDE_SAFE_M
             if held and not coming:
-                closed = closed | frozenset(self._tried)  # searched that way already
+                closed = closed | frozenset(self.search.tried)  # searched that way already
             shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
                 d = 1 if shift > 0 else -1
-                if held:
-                    # sliding along what it is held short of toward a way that reads clear
-                    # (often only unseen: beyond the view's edge at the stop distance): part
-                    # of the search, at most remeasure_max_m that way; slowly where
-                    # something is near beside
+                if held:  # sliding along what it is held short of: part of the search
                     if self.beside.side_closed(d, cfg.path_half_width_m, SIDE_SAFE_M):
-                        speed = min(speed, cfg.remeasure_speed_m_s)
-                    if self._side == 0:  # a new search (a moving evade leaves its side, 0 m)
-                        self._offset_m, self._searched_m = 0.0, 0.0
-                    self._side = d
-                    self._step_search(d * speed, dt_s)
-                    if d * self._offset_m >= cfg.remeasure_max_m:
-                        self._tried.add(d)
+                        speed = min(speed, cfg.remeasure_speed_m_s)  # something near beside
+                    self.search.slide(d, speed, dt_s)
                     g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
-                    return self._keep_distance(), d * speed, g
+                    return self.search.keep_distance_m_s(self.ahead_m), d * speed, g
                 # held short later, it re-measures on the way it was going, not back
-                self._side, self._offset_m = d, 0.0
+                self.search.side, self.search.offset_m = d, 0.0
                 right = math.copysign(speed, shift)
                 return forward, right, Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             if shift is not None:  # the path itself reads clear: only looming remains
@@ -335,7 +276,7 @@ class FrontalStage:
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
                 blind = guard.blind_toward(right) and not coming
-                keep = self._keep_distance() if right and not blind else 0.0
+                keep = self.search.keep_distance_m_s(self.ahead_m) if right and not blind else 0.0
                 return keep, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR
@@ -356,9 +297,9 @@ class FrontalStage:
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
         for d in (prefer, -prefer):
-            speed = self._held_side_speed(d, cfg.evade_speed_m_s)
+            speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s)
             if speed > 0.0:
-                self.phase, self._side = Phase.REMEASURING, d
+                self.phase, self.search.side = Phase.REMEASURING, d
                 return 0.0, d * speed, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
@@ -416,73 +357,17 @@ class FrontalStage:
         return right_m_s
 
     def _remeasure(self, rf: RegionFlow | None, dt_s: float) -> float:
-        """Held short: sidestep slowly toward the open side, at most ``remeasure_max_m`` each
-        way from where it stopped; then the other side; then blocked."""
-        cfg = self.cfg
+        """Held short: the search's sidestep (control.held_search); boxed in, it stays held
+        until the pilot or a mission takes over."""
         if self.phase is Phase.BLOCKED:
-            return 0.0  # boxed in: held until the pilot or a mission takes over
-        if self._side == 0:
-            self._side = self._open_side(rf)
-            self._offset_m = 0.0
-            if not self._tried:
-                self._searched_m = 0.0
-        moved, _, moved_s = self._moved_at
-        if (
-            moved
-            and self._side == moved
-            and self._last_s - moved_s <= MOVED_RECENT_S
-            and -moved not in self._tried
-        ):
-            self._side, self._offset_m = -moved, 0.0  # not toward what moves there
-        self.phase = Phase.REMEASURING
-        # something coming closer (looming): get out of its way at the evade speed
-        fast = cfg.evade_speed_m_s if self.coming else cfg.remeasure_speed_m_s
-        speed = self._held_side_speed(self._side, fast)
-        exhausted = self._side * self._offset_m >= cfg.remeasure_max_m
-        if exhausted or speed <= 0.0:
-            self._tried.add(self._side)
-            if -self._side in self._tried:
-                if (
-                    not self._reapproached
-                    and cfg.retreat_max_m > 0.0
-                    and self._searched_m < REAPPROACH_STILL_M
-                ):
-                    # boxed in where it stopped (a narrow place): what it measured on the way
-                    # in may be wrong (a narrow corridor's walls mis-tracked into the path);
-                    # back off along the way it came and approach again, once
-                    self._reapproached = True
-                    self._back_from = (self._travel_m, self._last_s or 0.0)
-                    self.phase = Phase.RETREATING
-                    return 0.0
-                self.phase = Phase.BLOCKED
-                return 0.0
-            self._side = -self._side
-            speed = self._held_side_speed(self._side, fast)
-        self._step_search(self._side * speed, dt_s)
-        return self._side * speed
-
-    def _step_search(self, right_m_s: float, dt_s: float) -> None:
-        """The held search's bookkeeping: where it is from where it was held (+ right), and
-        the farthest it has been (a search that could not move at all backs off instead)."""
-        self._offset_m += right_m_s * dt_s
-        self._searched_m = max(self._searched_m, abs(self._offset_m))
-
-    def _keep_distance(self) -> float:
-        """Held and sliding: the forward speed (<= 0) that eases back to the stop distance
-        from what is ahead when it has come nearer (a wall slanting toward the way it slides,
-        a drift), so what it slides along stays where the sides are judged from."""
-        cfg = self.cfg
-        short = cfg.stop_distance_m - KEEP_MARGIN_M - self.ahead_m
-        return -min(KEEP_BACK_M_S, short) if short > 0.0 and cfg.retreat_max_m > 0.0 else 0.0
-
-    def _held_side_speed(self, direction: int, fast_m_s: float) -> float:
-        """How fast a held vehicle may sidestep toward ``direction``: 0 where something is
-        nearer than ``SIDE_HELD_M`` just beside the swept band (closed), the re-measure speed
-        where something is nearer than ``SIDE_SAFE_M`` (it stops within what it can see, a
-        wall beside entering the view at its edge), else ``fast_m_s``."""
-        hw = self.cfg.path_half_width_m
-        if self.beside.side_closed(direction, hw, SIDE_HELD_M):
             return 0.0
-        if self.beside.side_closed(direction, hw, SIDE_SAFE_M):
-            return min(fast_m_s, self.cfg.remeasure_speed_m_s)
-        return fast_m_s
+        right, self.phase = self.search.remeasure(
+            self._open_side(rf) if self.search.side == 0 else self.search.side,
+            self.beside,
+            self.coming,
+            self._moved_at,
+            self._travel_m,
+            self._last_s or 0.0,
+            dt_s,
+        )
+        return right

@@ -180,7 +180,7 @@ def test_boxed_in_where_it_stopped_it_backs_off_and_looks_again_once():
     """Held with both sides closed at once (a narrow place, or its walls mis-tracked into
     the path): it backs off along the way it came, about REAPPROACH_M, approaches again
     (measuring anew), and only the second time ends blocked."""
-    from beesight.control.frontal import REAPPROACH_M
+    from beesight.control.held_search import REAPPROACH_M
     from beesight.control.types import Phase
 
     sides = [(s * (0.55 + 0.03 * i), z) for s in (1, -1) for i in range(3) for z in (0.4, 0.5)]
@@ -230,7 +230,7 @@ def test_a_far_noisy_depth_carried_close_does_not_close_a_side_either():
         for _ in range(16):
             t += 0.1
             stage.observe(replace(seen(t, []), ahead=None), t, 1.5, (1.0, 0.0))
-        assert stage.point_count > 0 and float(stage._z.max()) < 1.0
+        assert stage.point_count > 0 and float(stage.memory.z.max()) < 1.0
         return stage.beside.side_closed(1, FRONTAL_ON.path_half_width_m)
 
     assert not closed(0.30)

@@ -156,8 +156,8 @@ def _fly_yaw_step(window_shift_s: float = 0.0):
     loop = AvoidanceLoop(cfg, rig.link, rig.camera, print_status=False)
     loop.controller = YawStep(loop.controller, t_step, YAW_RATE_RAD_S)
     if window_shift_s:  # the fault the issue found: rates of another interval
-        real = loop._frame_rates
-        loop._frame_rates = lambda f: real(
+        real = loop._frame_interval
+        loop._frame_interval = lambda f: real(
             dataclasses.replace(f, timestamp_s=f.timestamp_s - window_shift_s)
         )
     events = []
