@@ -83,3 +83,18 @@ def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
         )
 
     assert [r for _, r in comparable(local)] == [r for _, r in comparable(remote)]
+
+
+def test_a_bad_world_name_fails_before_any_flight(tmp_path, monkeypatch):
+    """``--worlds maze doorway`` (no such world): the error names the built-in worlds at
+    once, not after the maze's flights have been flown."""
+    import pytest
+
+    import beesight.sitl.bench.flights as flights
+    from beesight.config.errors import ConfigError
+
+    flown = []
+    monkeypatch.setattr(flights, "_run_local", lambda jobs, *a: flown.extend(jobs) or [])
+    with pytest.raises(ConfigError, match="no built-in world 'doorway'.*maze"):
+        run_batch(["maze", "doorway"], ["center_flying"], ["lucas_kanade"], 1, tmp_path)
+    assert flown == []

@@ -275,6 +275,10 @@ def run_batch(
         flown = [(load_script(p).world, str(p)) for p in missions]
     else:
         flown = [(w, None) for w in worlds]
+    from beesight.sitl.world.files import load_world
+
+    for world in dict.fromkeys(w for w, _ in flown):
+        load_world(world)  # a bad name or file fails now, not after the flights before it
     jobs = [
         FlightJob(w, m, f, s, duration_s, config, a, nominal, mission)
         for a, (w, mission), m, f, s in itertools.product(
