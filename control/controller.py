@@ -163,6 +163,7 @@ class AvoidanceController:
             forward, right, guard = self.frontal.shape(
                 forward, right, guard, rf, dt_s if math.isfinite(dt_s) else 0.0, course
             )
+        easing = cfg.frontal.enabled and forward < 0.0  # the stage eases back this frame
         if course is not None:
             forward = min(forward, math.sqrt(2.0 * ARRIVAL_BRAKING_M_S2 * course.to_go_m))
         sp = cfg.setpoint
@@ -179,10 +180,11 @@ class AvoidanceController:
             forward, right = self._forward_m_s, self._right_m_s
         # never backwards, but for the frontal stage's bounded retreat from something coming
         # and its easing back to the stop distance while it slides along what is ahead
+        # (only while the stage asks for it this frame: no smoothed leftover of a retreat)
         backward = 0.0
         if cfg.frontal.enabled and guard is Guard.RETREATING:
             backward = cfg.frontal.retreat_speed_m_s
-        elif cfg.frontal.enabled and guard in (Guard.EVADING_AHEAD, Guard.REMEASURING):
+        elif cfg.frontal.enabled and easing and guard in (Guard.EVADING_AHEAD, Guard.REMEASURING):
             backward = min(KEEP_BACK_M_S, cfg.frontal.retreat_speed_m_s)
         forward = min(sp.max_forward_m_s, max(-backward, forward))
         right = clamp(right, sp.max_lateral_m_s)

@@ -163,7 +163,7 @@ class FrontalStage:
         self.memory.clear()
         self._moved_s = -math.inf
         self.phase = Phase.CLEAR
-        self.search.clear()
+        self.search.forget()
         self._careful_until_m = self._travel_m + CAREFUL_M  # nothing known ahead: creep
 
     @property
@@ -230,8 +230,9 @@ class FrontalStage:
             self.phase = Phase.EVADING
             g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
             return min(forward_m_s, cap), away, g
-        if not threat:
+        if not threat:  # the way clear (whatever is farther): a later hold searches anew
             self.retreated_m = 0.0
+            self.search.clear()
         backing = self.search.backing(self._travel_m, self._last_s or 0.0)
         if backing:
             self.phase = Phase.RETREATING
@@ -239,7 +240,7 @@ class FrontalStage:
         if backing is False:  # backed off: approach again, measuring what is ahead anew
             self.phase = Phase.CLEAR
         if not threat and math.isinf(cap):
-            self.search.way_clear()
+            self.search.side = 0
             return forward_m_s, self._keep_off_sides(self._return(right_m_s, guard, course)), guard
         forward = min(forward_m_s, cap)
         if threat:
@@ -263,7 +264,7 @@ class FrontalStage:
                         speed = min(speed, cfg.remeasure_speed_m_s)  # something near beside
                     self.search.slide(d, speed, dt_s)
                     g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
-                    return self.search.keep_distance_m_s(self.ahead_m), d * speed, g
+                    return self.search.keep_distance_m_s(self.ahead_m, dt_s), d * speed, g
                 # held short later, it re-measures on the way it was going, not back
                 self.search.side, self.search.offset_m = d, 0.0
                 right = math.copysign(speed, shift)
@@ -276,7 +277,8 @@ class FrontalStage:
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
                 right = self._remeasure(rf, dt_s)
                 blind = guard.blind_toward(right) and not coming
-                keep = self.search.keep_distance_m_s(self.ahead_m) if right and not blind else 0.0
+                held_right = right and not blind
+                keep = self.search.keep_distance_m_s(self.ahead_m, dt_s) if held_right else 0.0
                 return keep, 0.0 if blind else right, self._held_guard(guard)
         braking = forward < forward_m_s
         self.phase = Phase.BRAKING if braking else Phase.CLEAR

@@ -26,16 +26,22 @@ class HeldSearch:
     def __init__(self, cfg: FrontalConfig) -> None:
         self.cfg = cfg
         self.clear()
-        self.reapproached = False
         self.back_from: tuple[float, float] | None = None
 
     def clear(self) -> None:
-        self.side, self.offset_m, self.tried, self.searched_m = 0, 0.0, set(), 0.0
-
-    def way_clear(self) -> None:
-        """The way is clear again: a later hold starts a new search, with its back-off."""
-        self.clear()
+        """A new search, with its back-off (``side`` and a back-off under way are kept)."""
+        self.offset_m, self.tried, self.searched_m, self.eased_m = 0.0, set(), 0.0, 0.0
+        self.side = getattr(self, "side", 0)
         self.reapproached = False
+
+    def forget(self) -> None:
+        """Nothing known ahead any more: no search, no side, no back-off."""
+        self.clear()
+        self.side, self.back_from = 0, None
+
+    @property
+    def can_back_off(self) -> bool:
+        return self.cfg.retreat_max_m > 0.0 and self.cfg.retreat_speed_m_s > 0.0
 
     def step(self, right_m_s: float, dt_s: float) -> None:
         self.offset_m += right_m_s * dt_s
@@ -67,13 +73,18 @@ class HeldSearch:
         self.back_from, self.tried, self.side = None, set(), 0
         return False
 
-    def keep_distance_m_s(self, ahead_m: float) -> float:
+    def keep_distance_m_s(self, ahead_m: float, dt_s: float) -> float:
         """Held and sliding: the forward speed (<= 0) that eases back to the stop distance
         from what is ahead when it has come nearer (a wall slanting toward the way it slides,
-        a drift), so what it slides along stays where the sides are judged from."""
+        a drift), so what it slides along stays where the sides are judged from; at most
+        ``retreat_max_m`` in all during a search (behind it, it has not looked lately)."""
         cfg = self.cfg
         short = cfg.stop_distance_m - KEEP_MARGIN_M - ahead_m
-        return -min(KEEP_BACK_M_S, short) if short > 0.0 and cfg.retreat_max_m > 0.0 else 0.0
+        if short <= 0.0 or not self.can_back_off or self.eased_m >= cfg.retreat_max_m:
+            return 0.0
+        speed = min(KEEP_BACK_M_S, short, cfg.retreat_speed_m_s)
+        self.eased_m += speed * dt_s
+        return -speed
 
     def side_speed(self, beside: DepthProfile, direction: int, fast_m_s: float) -> float:
         """How fast a held vehicle may sidestep toward ``direction``: 0 where something is
@@ -118,7 +129,7 @@ class HeldSearch:
             if -self.side in self.tried:
                 if (
                     not self.reapproached
-                    and cfg.retreat_max_m > 0.0
+                    and self.can_back_off
                     and self.searched_m < REAPPROACH_STILL_M
                 ):
                     # boxed in where it stopped (a narrow place): what it measured on the way

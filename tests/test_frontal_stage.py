@@ -235,3 +235,52 @@ def test_a_far_noisy_depth_carried_close_does_not_close_a_side_either():
 
     assert not closed(0.30)
     assert closed(0.02)
+
+
+def test_a_search_starts_anew_after_the_way_was_clear_and_never_divides_by_zero():
+    """A search that tried the right and backed off, then a clear way (a wall 5 m ahead,
+    beyond the evade distance): the next hold searches both ways again, with its back-off.
+    With ``retreat_speed_m_s = 0`` (no backing at all) a vehicle boxed in at once is
+    blocked, not crashed."""
+    from beesight.control.types import Phase
+
+    stage = FrontalStage(FRONTAL_ON)
+    stage.search.tried, stage.search.offset_m, stage.search.reapproached = {1}, -6.0, True
+    t = 0.0
+    for _ in range(5):
+        t += 0.1
+        rf = seen(t, wall(5.0), speed_m_s=1.0)
+        stage.observe(rf, t, 1.5, (1.0, 0.0))
+        stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+    s = stage.search
+    assert (s.tried, s.offset_m, s.reapproached) == (set(), 0.0, False)
+
+    sides = [(d * (0.55 + 0.03 * i), z) for d in (1, -1) for i in range(3) for z in (0.4, 0.5)]
+    stage = FrontalStage(replace(FRONTAL_ON, retreat_speed_m_s=0.0))
+    for i in range(30):
+        rf = seen(0.1 * (i + 1), wall(1.0) + sides, speed_m_s=0.0)
+        stage.observe(rf, 0.1 * (i + 1), 1.5, (0.0, 0.0))
+        forward, right, _ = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+        assert forward == 0.0 and right == 0.0
+    assert stage.phase is Phase.BLOCKED
+
+
+def test_no_backward_leftover_of_a_retreat_once_it_steps_aside():
+    """The stage backs away (RETREATING, -0.5 m/s) and then steps aside with no forward
+    speed (EVADING_AHEAD, 0): the controller lets no smoothed leftover of the retreat
+    through. It backs only while the stage asks for it: easing back (-0.1) is let through,
+    to at most KEEP_BACK_M_S."""
+    from beesight.control.held_search import KEEP_BACK_M_S
+
+    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+    script = [(-0.5, 0.0, Guard.RETREATING)] * 10 + [(0.0, 0.7, Guard.EVADING_AHEAD)] * 5
+    script += [(-0.1, 0.25, Guard.REMEASURING)] * 10 + [(-0.5, 0.25, Guard.REMEASURING)] * 10
+    out = []
+    for i, cmd in enumerate(script):
+        c.frontal.shape = lambda *a, cmd=cmd, **k: cmd
+        d = c.step(seen(0.1 * i, wall(1.0), speed_m_s=0.0), 0.1 * i, 1.5)
+        out.append(d.setpoint.forward_m_s)
+    assert min(out[:10]) < -0.3, "the retreat itself goes through"
+    assert min(out[10:15]) >= 0.0, out[10:15]
+    assert min(out[15:25]) < 0.0 and min(out[15:]) >= -KEEP_BACK_M_S - 1e-9, out[15:]
