@@ -98,3 +98,14 @@ def test_a_bad_world_name_fails_before_any_flight(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="no built-in world 'doorway'.*maze"):
         run_batch(["maze", "doorway"], ["center_flying"], ["lucas_kanade"], 1, tmp_path)
     assert flown == []
+
+
+def test_a_mission_script_without_its_world_fails_naming_the_script(tmp_path):
+    import pytest
+
+    from beesight.config.errors import ConfigError
+
+    script = tmp_path / "m.py"
+    script.write_text("def run(m):\n    return m.fly_to((5.0, 0.0))\n")
+    with pytest.raises(ConfigError, match="m.py: key 'WORLD'"):
+        run_batch([], ["center_flying"], ["lucas_kanade"], 1, tmp_path, missions=[script])

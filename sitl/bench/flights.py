@@ -271,8 +271,14 @@ def run_batch(
     wall0 = time.monotonic()
     if missions:
         from beesight.companion.script import load_script
+        from beesight.config.errors import ConfigError
 
         flown = [(load_script(p).world, str(p)) for p in missions]
+        for world, script in flown:
+            if world is None:  # each script is flown in its own world
+                raise ConfigError(
+                    "a mission script flown here must name its world", key="WORLD", source=script
+                )
     else:
         flown = [(w, None) for w in worlds]
     from beesight.sitl.world.files import load_world
