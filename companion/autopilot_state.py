@@ -16,8 +16,6 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.types import BodyRates
 
@@ -45,6 +43,14 @@ PX4_MAIN_MODES = {
 PX4_AUTO_SUB = {"TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
 RATE_HISTORY = 400  # ATTITUDE samples kept: 8 s at 50 Hz
 BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 100 ppm)
+
+
+def _stamp(history: deque, boot_s: float, values) -> None:
+    """Append ``values`` at autopilot time ``boot_s``; time going back (the autopilot rebooted,
+    or a reordered message) starts the history afresh."""
+    if history and boot_s < history[-1][0]:
+        history.clear()
+    history.append((boot_s, *values))
 
 
 def mean_over_interval(samples, t0: float, t1: float) -> tuple[float, float, float]:
@@ -154,10 +160,7 @@ class AutopilotState:
             self.velocity_ned_m_s = velocity_ned_m_s
             self.last_position_s = now_s
             if boot_s is not None:
-                h = self.velocity_history
-                if h and boot_s < h[-1][0]:
-                    h.clear()  # the autopilot rebooted (or reordered): start afresh
-                h.append((boot_s, *velocity_ned_m_s))
+                _stamp(self.velocity_history, boot_s, velocity_ned_m_s)
 
     def on_global_position(self, lat_deg: float, lon_deg: float) -> None:
         """A GLOBAL_POSITION_INT fix, kept with the local position at that moment."""
@@ -170,9 +173,7 @@ class AutopilotState:
     def add_rates(self, boot_s: float, rates: BodyRates) -> None:
         """An ATTITUDE message's rates at autopilot time ``boot_s``."""
         self.rates = rates
-        if self.rate_history and boot_s < self.rate_history[-1][0]:
-            self.rate_history.clear()  # the autopilot rebooted (or reordered): start afresh
-        self.rate_history.append((boot_s, rates.roll_rad_s, rates.pitch_rad_s, rates.yaw_rad_s))
+        _stamp(self.rate_history, boot_s, (rates.roll_rad_s, rates.pitch_rad_s, rates.yaw_rad_s))
 
     def mean_rates(self, t0_boot_s: float, t1_boot_s: float) -> BodyRates | None:
         """The mean body rates over the autopilot-time interval [t0, t1]: the time integral of
@@ -200,7 +201,7 @@ class AutopilotState:
         ):
             v = mean_over_interval(self.velocity_history, t0_boot_s, t1_boot_s)
         r = rotation_world_from_body(self.roll_rad, self.pitch_rad, self.yaw_rad)
-        fwd, right, down = r.T @ np.asarray(v, dtype=float)
+        fwd, right, down = r.T @ v
         return float(fwd), float(right), float(down)
 
     @property

@@ -184,7 +184,7 @@ class AvoidanceController:
         backward = 0.0
         if cfg.frontal.enabled and guard is Guard.RETREATING:
             backward = cfg.frontal.retreat_speed_m_s
-        elif cfg.frontal.enabled and easing and guard in (Guard.EVADING_AHEAD, Guard.REMEASURING):
+        elif easing and guard in (Guard.EVADING_AHEAD, Guard.REMEASURING):
             backward = min(KEEP_BACK_M_S, cfg.frontal.retreat_speed_m_s)
         forward = min(sp.max_forward_m_s, max(-backward, forward))
         right = clamp(right, sp.max_lateral_m_s)

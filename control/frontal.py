@@ -275,7 +275,7 @@ class FrontalStage:
             if coming:
                 return self._escape(prefer)
             if cap <= 0.0 or self.phase in (Phase.REMEASURING, Phase.BLOCKED):
-                right = self._remeasure(rf, dt_s)
+                right = self._remeasure(prefer, dt_s)
                 blind = guard.blind_toward(right) and not coming
                 held_right = right and not blind
                 keep = self.search.keep_distance_m_s(self.ahead_m, dt_s) if held_right else 0.0
@@ -358,13 +358,13 @@ class FrontalStage:
             return 0.0
         return right_m_s
 
-    def _remeasure(self, rf: RegionFlow | None, dt_s: float) -> float:
-        """Held short: the search's sidestep (control.held_search); boxed in, it stays held
-        until the pilot or a mission takes over."""
+    def _remeasure(self, prefer: int, dt_s: float) -> float:
+        """Held short: the search's sidestep (control.held_search), toward ``prefer`` when it
+        starts; boxed in, it stays held until the pilot or a mission takes over."""
         if self.phase is Phase.BLOCKED:
             return 0.0
         right, self.phase = self.search.remeasure(
-            self._open_side(rf) if self.search.side == 0 else self.search.side,
+            prefer,
             self.beside,
             self.coming,
             self._moved_at,

@@ -25,13 +25,13 @@ class HeldSearch:
 
     def __init__(self, cfg: FrontalConfig) -> None:
         self.cfg = cfg
-        self.clear()
+        self.side = 0
         self.back_from: tuple[float, float] | None = None
+        self.clear()
 
     def clear(self) -> None:
         """A new search, with its back-off (``side`` and a back-off under way are kept)."""
         self.offset_m, self.tried, self.searched_m, self.eased_m = 0.0, set(), 0.0, 0.0
-        self.side = getattr(self, "side", 0)
         self.reapproached = False
 
     def forget(self) -> None:

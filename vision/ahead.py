@@ -85,9 +85,9 @@ def surface_points(
     field: FlowField, intrinsics: CameraIntrinsics, velocity: CameraVelocity
 ) -> AheadPoints:
     """The samples of ``field`` (derotated, not yet made forward-only) whose depth the
-    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``; with the
-    counts of samples moving as no static surface does and the looming time of the centre.
-    The sample geometry, inverse depths and residuals are computed once, for all three."""
+    camera's translation ``velocity`` measures, nearer than ``MAX_RANGE_M``; with the counts of
+    samples moving as no static surface does and the looming time of the centre. The sample
+    geometry, inverse depths and residuals are computed once, for all three."""
     k = intrinsics
     p = field.points_xy_px
     fx, fy = np.float32(k.fx_px), np.float32(k.fy_px)
@@ -108,7 +108,8 @@ def surface_points(
     # measurable (away from the focus of expansion), near enough, and what a static surface
     # shows: along a, the residual within the noise (a mis-track, noise in the sky, a moving
     # object's own motion point elsewhere)
-    ok = field.valid & (n2 > np.float32(MIN_TRANSLATION_PX_S**2))
+    measurable = n2 > np.float32(MIN_TRANSLATION_PX_S**2)
+    ok = field.valid & measurable
     ok &= rho > np.float32(1.0 / MAX_RANGE_M)
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
@@ -124,7 +125,7 @@ def surface_points(
         sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, dx, dy, r2, centre, k, ru, rv, n2),
+        looming_s=_looming_s(field, dx, dy, r2, centre, k, ru, rv, measurable),
     )
 
 
@@ -153,14 +154,16 @@ def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
     )
 
 
-def _looming_s(field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, n2) -> float:
+def _looming_s(
+    field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, measurable
+) -> float:
     """Time to contact of the fastest-expanding part of the central third: the second
     largest looming rate among its samples (one mis-track is not a threat), of the flow the
-    vehicle's own translation does not explain (``ru``, ``rv``) where it explains any."""
+    vehicle's own translation does not explain (``ru``, ``rv``) where it is ``measurable``."""
     ok = field.valid & centre & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
     if int(ok.sum()) < LOOMING_MIN_SAMPLES:
         return math.inf
-    own = (n2 > np.float32(MIN_TRANSLATION_PX_S**2))[ok]
+    own = measurable[ok]
     fu = np.where(own, ru[ok], field.flow_px_s[ok, 0])
     fv = np.where(own, rv[ok], field.flow_px_s[ok, 1])
     rate = (fu * dx[ok] + fv * dy[ok]) / r2[ok]
