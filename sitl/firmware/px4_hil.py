@@ -259,6 +259,9 @@ class Px4HilServer:
             try:
                 t_us = int(round(dyn.time_s * 1e6)) + 1
                 k = self.sensor_messages
+                # counted (and awaited) before the bytes leave: PX4 may answer before we return
+                self.sensor_messages += 1
+                self._awaiting = True
                 self._send(hil_sensor(self.mav, s, t_us, self.rng, with_mag_baro=k % 5 == 0))
                 if k % (SENSOR_HZ // GPS_HZ) == 0:
                     self._send(hil_gps(self.mav, s, t_us))
@@ -267,8 +270,6 @@ class Px4HilServer:
             except OSError:  # PX4 went away mid-send: its next connection is a restart
                 self._drop()
                 continue
-            self.sensor_messages += 1
-            self._awaiting = True
             # the simulator keeps real time (x speedup), as Gazebo and jMAVSim do; PX4 follows
             ahead = dyn.time_s / self.speedup - (time.monotonic() - self._wall0)
             if ahead > 0:
