@@ -26,9 +26,12 @@ SIDE_HELD_M = 0.65  # ... held (no forward motion), sidestepping slowly: only wh
 NOISE_K = 2.0  # a surface counts when its inverse depth is this many sigma from "far"
 PITCH_MARGIN = 0.09  # tan 5 deg: the horizon moves this much with the vehicle's tilt
 GROUND_FACTOR = 1.1
-CREDIBLE = 0.35  # a point counts ahead where its depth's sigma is at most this much of the
+CREDIBLE = 0.25  # a point counts ahead where its depth's sigma is at most this much of the
 # distance left to it: a far, noisy measurement carried close by the vehicle's motion is not
-# a near surface (the minimum over many such points is biased near); a near one measures again
+# a near surface (the minimum over many such points is biased near); a near one measures again.
+# At 0.35, a brick wall's upper courses (their half-brick period aliases the tracker to ~2x
+# the flow), measured to ~20% at 1.5-2 m and carried to 1 m, held a vehicle in a 1.6 m
+# corridor 4 times in 30 seeds; at 0.25 none, and every thin trunk is still seen in time
 
 
 class DepthProfile:

@@ -51,10 +51,10 @@ def fly_past_a_measurement(relative_sigma):
 
 
 def test_a_far_noisy_depth_carried_close_is_not_a_near_surface():
-    """A depth measured to 30 % at 3 m (+-0.9 m) says little about 1.8 m: carried there by
+    """A depth measured to 20 % at 3 m (+-0.6 m) says little about 1.8 m: carried there by
     the vehicle's motion, it no longer counts (the minimum over many such points made
     phantom walls in a narrow corridor); the same points measured to 2 % still do."""
-    first, later = fly_past_a_measurement(0.30)
+    first, later = fly_past_a_measurement(0.20)
     assert 2.5 < first < 3.1, first
     assert math.isinf(later), later
     first, later = fly_past_a_measurement(0.02)
@@ -215,7 +215,7 @@ def test_the_swept_band_is_symmetric():
 
 
 def test_a_far_noisy_depth_carried_close_does_not_close_a_side_either():
-    """Beside the path the same rule: a wall 0.6 m to the right measured to 30 % at 2.5 m and
+    """Beside the path the same rule: a wall 0.6 m to the right measured to 20 % at 2.5 m and
     carried to 0.6 m by the vehicle's motion does not close the right (it stopped a maze's
     search short of its way on); measured to 2 % it does."""
 
@@ -233,7 +233,7 @@ def test_a_far_noisy_depth_carried_close_does_not_close_a_side_either():
         assert stage.point_count > 0 and float(stage.memory.z.max()) < 1.0
         return stage.beside.side_closed(1, FRONTAL_ON.path_half_width_m)
 
-    assert not closed(0.30)
+    assert not closed(0.20)
     assert closed(0.02)
 
 
