@@ -254,7 +254,15 @@ class FrontalStage:
             way = SIDE_HELD_M if held else SIDE_SAFE_M
             if held and not coming:
                 closed = closed | frozenset(self.search.tried)  # searched that way already
-            shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
+            shift = None
+            going = self.search.side if self.phase is Phase.EVADING else 0
+            if going and going not in closed:
+                # evading one way, it keeps to it while a way is there (switching to whichever
+                # gap is a bin nearer, or to the other side whenever one frame's view of a
+                # side is poor, dithered in front of something coming head-on)
+                shift = self.profile.gap(cfg, going, self.beside, closed | {-going}, way)
+            if shift is None:
+                shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
             if shift is not None and abs(shift) >= BIN_M / 2:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))

@@ -284,3 +284,31 @@ def test_no_backward_leftover_of_a_retreat_once_it_steps_aside():
     assert min(out[:10]) < -0.3, "the retreat itself goes through"
     assert min(out[10:15]) >= 0.0, out[10:15]
     assert min(out[15:25]) < 0.0 and min(out[15:]) >= -KEEP_BACK_M_S - 1e-9, out[15:]
+
+
+def test_evading_one_way_it_keeps_to_it_while_a_way_is_there():
+    """Evading left of a post, it keeps left when what it measures next makes the right a bin
+    nearer (switching each time dithered in front of something coming head-on: `head_on`
+    seed 14 flew into its crate); it still goes right when the left closes."""
+
+    def post(lo, hi, z=2.5):
+        return [(x, z) for x in np.arange(lo, hi + 1e-6, 0.05)]
+
+    stage = FrontalStage(FRONTAL_ON)
+    t, rights = 0.0, []
+    for scene in [post(-0.2, 0.6)] * 3 + [post(-0.6, 0.2)] * 3:
+        t += 0.1
+        if len(rights) == 3:
+            stage.memory.clear()  # what it measures now (a moving thing, measured anew)
+        rf = seen(t, scene)
+        stage.observe(rf, t, 1.5, (1.0, 0.0))
+        _, right, _ = stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+        rights.append(right)
+    assert all(r < 0.0 for r in rights), rights
+    # the left closed (a wall there): then the right
+    t += 0.1
+    stage.memory.clear()
+    rf = seen(t, post(-0.6, 0.2) + [(-0.7 - 0.05 * i, 0.6) for i in range(30)])
+    stage.observe(rf, t, 1.5, (1.0, 0.0))
+    _, right, _ = stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+    assert right > 0.0, right
