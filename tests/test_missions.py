@@ -162,9 +162,10 @@ def test_blocked_it_looks_both_ways_turns_and_detours(tmp_path):
     script.write_text(
         "WORLD = 'corner'\n"
         "def run(m):\n"
-        "    return m.fly_to((30.0, 0.0), when_blocked='turn', max_turns=1, timeout_s=150.0)\n"
+        "    return m.fly_to((30.0, 0.0), when_blocked='turn', max_turns=1, timeout_s=240.0)\n"
     )
-    r = _fly(load_script(script), seed=0)
+    # each hold searches up to remeasure_max_m (10 m) each way before it is blocked: ~160 s
+    r = _fly(load_script(script), seed=0, duration_s=300.0)
     leg = r.mission.legs[0]
     kinds = [e.kind for e in r.mission.events]
     assert not r.metrics.collided, r.metrics.collision_with
