@@ -1,35 +1,34 @@
 """The companion's control loop: camera -> vision -> fuzzy control -> MAVLink setpoints.
 
-Setpoints stream at a fixed rate (``[companion] setpoint_rate_hz``) whether frames come or
-not; a new frame's command goes out as soon as it is computed (low latency), and the
-periodic stream resumes from there. Every tick the failsafe rules decide whether we command,
-hold, hand over or stay silent; every change of reason is logged by name. Commands go out
-only while the vehicle is armed and in GUIDED/OFFBOARD.
-"""
+A new frame's command goes out as soon as it is computed; the stream fills the periods
+between. Every tick the failsafe rules decide whether we command, hold, hand over or stay
+silent (each change logged by name); commands go out only while the guard says the vehicle
+is ours."""
 
 from __future__ import annotations
 
-import contextlib
-import enum
 import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 from beesight.companion.autopilot_state import Autopilot, AutopilotState
 from beesight.companion.camera import Camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig
-from beesight.companion.failsafe import Action, Assessment, Engagement, Inputs, Reason, assess
+from beesight.companion.failsafe import Action, Assessment, Inputs, Reason, assess
 from beesight.companion.flight_log import (
     TIMING_COLUMNS,
     FrameLog,
     VideoRecorder,
     frame_row,
 )
+from beesight.companion.frame_timing import FrameTiming, FrozenDetector
+from beesight.companion.guard import StopRequested, VehicleGuard, limits_from
 from beesight.companion.link import MavlinkLink
+from beesight.companion.loop_events import ExitReason, FrameEvent, FrameListener
 from beesight.companion.loop_stats import LoopStats, LoopSummary
 from beesight.companion.stream import SetpointStream
 from beesight.config.errors import BeesightError, FrameSizeChangedError
@@ -37,40 +36,9 @@ from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.control.types import ControlDecision, Course, VelocitySetpoint
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.translation import CameraVelocity
-from beesight.vision.types import Frame, RegionFlow
+from beesight.vision.types import Frame
 
-BURST_FRACTION = 0.5
-"""Frames closer together than this share of the camera's frame period come in a burst."""
 log = logging.getLogger("beesight.companion")
-
-
-class ExitReason(enum.Enum):
-    DURATION = "duration"
-    CONDITION = "condition"
-    SIGNAL = "signal"
-    CAMERA_LOST = "camera_lost"
-    LANDED = "landed"
-
-
-@dataclass(frozen=True)
-class FrameEvent:
-    """One processed frame as the loop saw it, for listeners (logs, the SITL's report).
-    ``setpoint`` is what went out for it (None: nothing was sent); ``sent_s`` and
-    ``capture_s`` are on the loop's clock."""
-
-    index: int
-    capture_s: float
-    sent_s: float
-    region_flow: RegionFlow | None
-    decision: ControlDecision
-    setpoint: VelocitySetpoint | None
-    reason: Reason
-    mode: str
-    latency_ms: float | None
-    process_ms: float
-
-
-FrameListener = Callable[[FrameEvent], None]
 
 
 class AvoidanceLoop:
@@ -92,6 +60,7 @@ class AvoidanceLoop:
         stream: SetpointStream | None = None,
         course: Callable[[AutopilotState], Course] | None = None,
         append_logs: bool = False,
+        guard: VehicleGuard | None = None,
     ) -> None:
         """``controller``: the control stage (default: the configured fuzzy controller);
         anything with ``step(region_flow, t_s, height_m) -> ControlDecision`` and
@@ -111,10 +80,19 @@ class AvoidanceLoop:
         self.controller = controller or AvoidanceController(
             cfg.control, build_evaluator(cfg.control)
         )
-        self.engagement = Engagement(cfg.companion.failsafe.reengage)
+        fs = cfg.companion.failsafe
+        self.guard = guard or VehicleGuard(link, fs, limits_from(cfg))
         self.on_first_setpoint: Callable[[], None] | None = None  # once, at the first command
         self._owns_stream = stream is None
-        self.stream = stream or SetpointStream(link, cfg.companion.setpoint_rate_hz, self.clock)
+        self.stream = stream or SetpointStream(
+            link, cfg.companion.setpoint_rate_hz, self.clock, self.guard
+        )
+        if self.guard.stream is None:
+            self.guard.stream = self.stream
+        self.timing = FrameTiming(cfg.camera.fps, fs.stale_frame_ms)
+        self.frozen = FrozenDetector(fs.frozen_camera_s)
+        self._was_ours = False
+        self._announced_takeover = False
         self._stream_sent0 = self.stream.sent
         self.listeners = list(listeners)
         self.course = course
@@ -156,7 +134,21 @@ class AvoidanceLoop:
             self.recorder.write(frame.image)
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
         st = self.link.state
-        burst = frame.timestamp_s - self.last_capture_s < BURST_FRACTION / self.cfg.camera.fps
+        kind = self.timing.classify(frame.timestamp_s)
+        speed = math.hypot(*st.velocity_ned_m_s[:2]) if self.link.position_ok() else None
+        was_frozen = self.frozen.frozen
+        if self.frozen.update(frame.image, frame.timestamp_s, speed):
+            # the image does not change while the vehicle moves: not a fresh frame (the
+            # stale-frame hold, then the camera-lost action, by the frames' age)
+            self.stats.frozen_frames += 1
+            if not was_frozen:
+                log.error("camera frozen: the image is unchanged while moving at %.2f m/s", speed)
+                self._try_statustext("camera frozen")
+            return
+        if kind == "skip":
+            self.stats.skipped_frames += 1
+            return
+        burst = kind == "burst"
         if burst:
             # frames in a burst (a stream's buffer draining): a stream stamps frames as they
             # arrive, so the one before was older than its time says and the flow between
@@ -207,27 +199,38 @@ class AvoidanceLoop:
             seen_frame=self.seen_frame,
         )
 
+    def _failsafe_cfg(self):
+        """``[companion.failsafe]`` with the stale limit the source's measured rate sets."""
+        fs = self.cfg.companion.failsafe
+        stale_ms = 1000.0 * self.timing.stale_limit_s
+        return fs if stale_ms <= fs.stale_frame_ms else replace(fs, stale_frame_ms=stale_ms)
+
     def _tick(self, new_frame) -> None:
         link = self.link
         link.poll()
         link.heartbeat()
         st = link.state
-        was_engaged = self.engagement.was_engaged
-        if self.engagement.update(st.armed, st.engaged_mode):
+        g = self.guard
+        if g.took_over and not self._announced_takeover:
+            self._announced_takeover = True
             log.warning("pilot took over: mode %s; commands stopped", st.mode)
-            link.statustext(f"stopped: pilot set {st.mode}")
-        if self.engagement.was_engaged and not was_engaged:
+            self._try_statustext(f"stopped: pilot set {st.mode}")
+        ours = g.ours()
+        if ours and not self._was_ours:
             # a new engagement starts from rest and forgets what was ahead (a frontal hold)
             self.controller.reset()
+        self._was_ours = ours
         now = self.clock.now()
         camera_action = self._camera_lost_action()
         a = assess(
             self._inputs(now),
-            self.cfg.companion.failsafe,
+            self._failsafe_cfg(),
             self.cfg.companion.link.heartbeat_timeout_s,
-            self.engagement.locked_out,
+            g.took_over,
             self.camera_action_done,
             hold_on_camera_lost=camera_action == "HOLD",
+            engaged=g.engaged,
+            handed_over=g.handed_over,
         )
         changed = a.reason is not self.assessment.reason
         if changed:
@@ -259,7 +262,7 @@ class AvoidanceLoop:
                 camera_action,
             )
             self.stream.set(VelocitySetpoint.stop(now), send_now=True)
-            self._hand_over(camera_action)
+            self.guard.hand_over_now(camera_action, "camera lost")
             self.camera_action_done = True
         latency_ms = None
         # the loop sends its own command each period and at each new frame, after polling the
@@ -278,26 +281,9 @@ class AvoidanceLoop:
         ):
             self._publish(new_frame, sp, latency_ms)
 
-    def _hand_over(self, mode: str) -> None:
-        """Ask for the camera-lost mode and make sure of it: COMMAND_ACK awaited and the
-        command resent on a lossy link (5 tries in 5 s, the stream going on meanwhile), the
-        outcome logged either way."""
-        try:
-            result = self.link.set_mode(mode, wait=True)
-        except BeesightError as exc:  # no ACK at all, or the mode is unknown here
-            log.error("camera lost: %s not confirmed: %s", mode, exc)
-            return
-        if result == 0:
-            log.warning("camera lost: %s accepted", mode)
-        else:
-            log.error("camera lost: %s refused (MAV_RESULT %s)", mode, result)
-
     def _camera_lost_action(self) -> str:
-        """The configured camera-lost action for the autopilot on the link."""
-        fs = self.cfg.companion.failsafe
-        if self.link.state.kind is Autopilot.PX4:
-            return fs.camera_lost_action_px4
-        return fs.camera_lost_action_ardupilot
+        fs, px4 = self.cfg.companion.failsafe, self.link.state.kind is Autopilot.PX4
+        return fs.camera_lost_action_px4 if px4 else fs.camera_lost_action_ardupilot
 
     @property
     def setpoints_sent(self) -> int:
@@ -305,8 +291,7 @@ class AvoidanceLoop:
         return self.stream.sent - self._stream_sent0
 
     def _try_statustext(self, text: str) -> None:
-        with contextlib.suppress(OSError):
-            self.link.statustext(text)
+        self.guard._try_statustext(text)
 
     def _publish(self, frame: Frame, sp: VelocitySetpoint | None, latency_ms) -> None:
         event = FrameEvent(
@@ -332,15 +317,28 @@ class AvoidanceLoop:
     def run(
         self, duration_s: float | None = None, until: Callable[[], bool] | None = None
     ) -> ExitReason:
-        period = 1.0 / self.cfg.companion.setpoint_rate_hz
+        """Frames -> setpoints until the duration, ``until()``, a stop request (a signal), the
+        pilot's takeover or the camera-lost hand-over; whatever ends it (an exception too),
+        the loop's logs are closed and the command left at zero velocity."""
         self.stats.cpu0_s = time.process_time()
         self._stream_sent0 = self.stream.sent
         self.stream.start()  # (already streaming when a mission owns it)
+        reason = ExitReason.EXCEPTION
+        try:
+            reason = self._run(duration_s, until)
+        except StopRequested:
+            reason = ExitReason.SIGNAL
+        finally:
+            self._stop(reason)
+        return reason
+
+    def _run(self, duration_s, until) -> ExitReason:
+        period = 1.0 / self.cfg.companion.setpoint_rate_hz
         start = self.clock.now()
         next_send = start
         next_status = start
-        reason = None
-        while reason is None:
+        while True:
+            self.guard.check()
             now = self.clock.now()
             self.camera.wait(max(0.0, min(next_send - now, 0.02)))
             frame = self.camera.latest()
@@ -354,31 +352,34 @@ class AvoidanceLoop:
                 next_status = now + self.cfg.companion.status_interval_s
                 self._status()
             if self.stop_requested:
-                reason = ExitReason.SIGNAL
-            elif duration_s is not None and now - start >= duration_s:
-                reason = ExitReason.DURATION
-            elif until is not None and until():
-                reason = ExitReason.CONDITION
-            elif self.camera_action_done:
-                reason = ExitReason.CAMERA_LOST
-        self._stop(reason)
-        return reason
+                return ExitReason.SIGNAL
+            if self.guard.took_over:
+                return ExitReason.PILOT_TOOK_OVER
+            if duration_s is not None and now - start >= duration_s:
+                return ExitReason.DURATION
+            if until is not None and until():
+                return ExitReason.CONDITION
+            if self.camera_action_done:
+                return ExitReason.CAMERA_LOST
 
     def _stop(self, reason: ExitReason) -> None:
-        st = self.link.state
-        if st.armed and st.engaged_mode and not self.engagement.locked_out:
-            for _ in range(3):
+        """The loop's end: zero velocity at once while the vehicle is ours (the stream goes
+        on sending it); a loop that owns its stream runs the stop path too."""
+        try:
+            if self.guard.ours():
                 self.stream.set(VelocitySetpoint.stop(self.clock.now()), send_now=True)
-        self.stream.set(None)  # PX4: zero velocity streams on; ArduPilot: silence
-        if self._owns_stream:
-            self.stream.stop()
-        log.info("avoidance ended: %s", reason.value)
-        self._write_summary(reason)
-        for frame_log in (self.frame_log, self.timing_log):
-            if frame_log is not None:
-                frame_log.close()
-        if self.recorder is not None:
-            self.recorder.close()
+            self.stream.set(None)
+            if self._owns_stream:
+                self.guard.stop(f"avoidance ended: {reason.value}", self.clock)
+                self.stream.stop()
+        finally:
+            log.info("avoidance ended: %s", reason.value)
+            self._write_summary(reason)
+            for frame_log in (self.frame_log, self.timing_log):
+                if frame_log is not None:
+                    frame_log.close()
+            if self.recorder is not None:
+                self.recorder.close()
 
     def summary(self, reason: ExitReason | None = None) -> LoopSummary:
         return self.stats.summary(
@@ -387,7 +388,8 @@ class AvoidanceLoop:
 
     def _write_summary(self, reason: ExitReason) -> None:
         if self.log_dir is not None:
-            self.summary(reason).write(self.log_dir / "summary.json")
+            summary = replace(self.summary(reason), stop=self.guard.stop_reason)
+            summary.write(self.log_dir / "summary.json")
 
     def _status(self) -> None:
         self.stats.sample_memory()

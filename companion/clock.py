@@ -93,4 +93,19 @@ class _ThreadTimer:
             self._thread.join(timeout=2.0)
 
 
-__all__ = ["Clock", "MonotonicClock", "Timer"]
+class ClockFormatter(logging.Formatter):
+    """Log lines stamped by the mission's clock (Unix time on a board; in the lockstep SITL
+    the simulated time, on the same epoch as its .tlog files)."""
+
+    def __init__(self, clock: Callable[[], Clock | None]) -> None:
+        super().__init__("%(asctime)s %(levelname)s %(name)s: %(message)s")
+        self._clock = clock
+
+    def formatTime(self, record, datefmt=None):  # noqa: N802 - logging's name
+        clock = self._clock()
+        t = clock.unix_s() if clock is not None else record.created
+        # logging's own layout (local time, comma before the milliseconds)
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(t)) + f",{int(t * 1e3) % 1000:03d}"
+
+
+__all__ = ["Clock", "ClockFormatter", "MonotonicClock", "Timer"]

@@ -23,6 +23,8 @@ class Reason(enum.Enum):
     NOT_ARMED = "not_armed"
     NOT_GUIDED = "not_guided"
     PILOT_TOOK_OVER = "pilot_took_over"
+    NOT_ENGAGED = "not_engaged"  # armed in GUIDED/OFFBOARD, but not engaged for us (yet)
+    HANDED_OVER = "handed_over"  # the stop path gave the vehicle to the autopilot
     NO_FRAME_YET = "no_frame_yet"
     STALE_FRAME = "stale_frame"
     CAMERA_LOST = "camera_lost"
@@ -58,6 +60,8 @@ def assess(
     locked_out: bool,
     camera_action_done: bool,
     hold_on_camera_lost: bool = False,
+    engaged: bool = True,
+    handed_over: bool = False,
 ) -> Assessment:
     """``hold_on_camera_lost``: the camera-lost action is to hold at zero velocity in the
     current mode (PX4's HOLD) rather than to hand over to another mode."""
@@ -69,6 +73,10 @@ def assess(
         return Assessment(Reason.NOT_GUIDED, Action.SILENT)
     if locked_out:
         return Assessment(Reason.PILOT_TOOK_OVER, Action.SILENT)
+    if handed_over:
+        return Assessment(Reason.HANDED_OVER, Action.SILENT)
+    if not engaged:
+        return Assessment(Reason.NOT_ENGAGED, Action.SILENT)
     if x.heartbeat_age_s > cfg.link_degraded_s:
         # heartbeats are late: make zero velocity the last thing the autopilot heard, so
         # that if the link now dies it holds instead of flying the last command on; then
@@ -89,21 +97,3 @@ def assess(
     if x.frame_age_s * 1000.0 > cfg.stale_frame_ms:
         return Assessment(Reason.STALE_FRAME, Action.SEND_STOP)
     return Assessment(Reason.ENGAGED, Action.SEND_SETPOINT)
-
-
-class Engagement:
-    """Tracks mode changes: leaving GUIDED/OFFBOARD while engaged is the pilot taking over;
-    with ``reengage`` off, we stay out until restarted."""
-
-    def __init__(self, reengage: bool) -> None:
-        self.reengage = reengage
-        self.was_engaged = False
-        self.locked_out = False
-
-    def update(self, armed: bool, engaged_mode: bool) -> bool:
-        """True at the moment the pilot takes over (to be announced once)."""
-        took_over = self.was_engaged and armed and not engaged_mode
-        if took_over and not self.reengage:
-            self.locked_out = True
-        self.was_engaged = armed and engaged_mode
-        return took_over

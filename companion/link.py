@@ -30,6 +30,7 @@ from beesight.companion.autopilot_state import (
     BootTime,
 )
 from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.link_streams import StreamUpkeep
 from beesight.companion.mavlink import mavlink, velocity_target
 from beesight.companion.settings import LinkConfig
 from beesight.companion.signing import LinkSigning
@@ -44,15 +45,22 @@ AUTOPILOTS = {
     mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: Autopilot.ARDUPILOT,
     mavlink.MAV_AUTOPILOT_PX4: Autopilot.PX4,
 }
-STREAM_STALE_S = 1.0  # no ATTITUDE this long while heartbeats come: ask again
-STREAM_RETRY_S = 1.0
+MODE_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_SET_MODE,
+        mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_NAV_TAKEOFF,
+        mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    }
+)  # commands that move the vehicle or change its mode: refused after a pilot takeover
 
 
 class LinkError(BeesightError):
     """The autopilot cannot be reached or refused a command."""
 
 
-class MavlinkLink:
+class MavlinkLink(StreamUpkeep):
     def __init__(
         self,
         transport: Transport,
@@ -72,7 +80,9 @@ class MavlinkLink:
         self.counters: Counter[str] = Counter()
         self.tlog = TlogWriter(tlog_path, epoch_us=0) if tlog_path else None
         self.signing = (
-            LinkSigning(self.mav, cfg.signing_key_file, cfg.source_component, cfg.require_signed)
+            LinkSigning(
+                self.mav, cfg.signing_key_file, cfg.source_component, not cfg.accept_unsigned
+            )
             if cfg.signing_key_file
             else None
         )
@@ -83,6 +93,13 @@ class MavlinkLink:
         self._last_stream_request_s = -math.inf
         self._reboots_handled = 0
         self._link_returned = False
+        self.params: dict[str, tuple[float, int]] = {}  # PARAM_VALUE: (raw value, type)
+        self.heartbeat_listeners: list = []  # called with the state after each HEARTBEAT
+        # the command gate (the vehicle guard's): moving setpoints only while the vehicle is
+        # ours, no mode / land / take-off / arm command once the pilot took over
+        self.may_move = lambda: True
+        self.may_change_mode = lambda: True
+        self.interrupt = lambda: None  # called in every wait: raises to abandon it (a signal)
 
     @classmethod
     def open(
@@ -132,7 +149,13 @@ class MavlinkLink:
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
         self._send(self.mav.statustext_encode(severity, f"beesight: {text}"[:50].encode()))
 
+    def _gate(self, command: int) -> None:
+        if command in MODE_COMMANDS and not self.may_change_mode():
+            self.counters["command_refused"] += 1
+            raise LinkError(f"command {command} not sent: the pilot took over")
+
     def command(self, command: int, *params: float) -> None:
+        self._gate(command)
         p = list(params) + [0.0] * (7 - len(params))
         self._acks.pop(command, None)
         self._send(
@@ -148,6 +171,7 @@ class MavlinkLink:
         confirmation count) when a lossy link ate it or its ACK; the MAV_RESULT. Every 0.5 s
         by default, MAVSDK's command timeout (``MavlinkCommandSender``): at 30% loss each way
         a try fails half the time, and ten fail together once in a thousand commands."""
+        self._gate(command)
         p = list(params) + [0.0] * (7 - len(params))
         for confirmation in range(attempts):
             self._acks.pop(command, None)
@@ -158,11 +182,20 @@ class MavlinkLink:
             )
             deadline = self.clock.now() + timeout_s / attempts
             while self.clock.now() < deadline:
+                self.interrupt()
                 self.poll(block_s=0.05)
                 if command in self._acks:
                     return self._acks.pop(command)
         raise LinkError(
             f"no COMMAND_ACK for command {command} after {attempts} tries in {timeout_s:g} s"
+        )
+
+    def request_param(self, name: str) -> None:
+        """PARAM_REQUEST_READ by name (param_index -1); the answer lands in ``params``."""
+        self._send(
+            self.mav.param_request_read_encode(
+                self.cfg.target_system, self.cfg.target_component, name.encode(), -1
+            )
         )
 
     def request_heartbeat(self) -> None:
@@ -173,63 +206,11 @@ class MavlinkLink:
         it, the 1 Hz heartbeat still confirms."""
         self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HEARTBEAT)
 
-    def _stream_requests(self):
-        return (
-            (mavlink.MAVLINK_MSG_ID_ATTITUDE, self.cfg.attitude_rate_hz),
-            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.cfg.position_rate_hz),
-        )
-
-    def request_streams(self, confirm: bool = False) -> dict[int, int | None]:
-        """Ask for ATTITUDE and LOCAL_POSITION_NED at our rates (MAV_CMD_SET_MESSAGE_INTERVAL).
-        ``confirm``: wait for each COMMAND_ACK, resending as :meth:`command_ack` does; the
-        MAV_RESULT per message id (None: no ACK), logged."""
-        self._last_stream_request_s = self.clock.now()
-        results: dict[int, int | None] = {}
-        for msg_id, rate in self._stream_requests():
-            if not confirm:
-                self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
-                continue
-            try:
-                results[msg_id] = self.command_ack(
-                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate, timeout_s=3.0
-                )
-            except LinkError:
-                results[msg_id] = None
-            level = logging.INFO if results[msg_id] == 0 else logging.WARNING
-            log.log(level, "stream %d at %g Hz: MAV_RESULT %s", msg_id, rate, results[msg_id])
-        return results
-
     def persist_signing(self) -> None:
         """Save the signing timestamp (ahead of use) every PERSIST_EVERY_S; called by the
         mission's upkeep timer."""
         if self.signing is not None:
             self.signing.upkeep(self.clock.now())
-
-    def maintain_streams(self) -> str | None:
-        """Ask for the streams again when the autopilot rebooted (its boot time went back),
-        the link came back after a heartbeat gap, or ATTITUDE stopped while heartbeats
-        come (an autopilot sends only HEARTBEAT until asked, after every boot); at most once
-        a second. Returns why it asked, or None."""
-        now = self.clock.now()
-        st = self.state
-        if now - st.last_heartbeat_s > self.cfg.heartbeat_timeout_s:
-            return None  # nobody to ask
-        if now - self._last_stream_request_s < STREAM_RETRY_S:
-            return None
-        why = None
-        if self.boot_time.reboots > self._reboots_handled:
-            self._reboots_handled = self.boot_time.reboots
-            why = "the autopilot rebooted"
-        elif self._link_returned:
-            why = "the link came back"
-        elif now - st.last_attitude_s > STREAM_STALE_S:
-            why = f"no ATTITUDE for {STREAM_STALE_S:g} s"
-        if why is None:
-            return None
-        self._link_returned = False
-        log.warning("requesting the telemetry streams again: %s", why)
-        self.request_streams()
-        return why
 
     def mode_command(self, name: str) -> tuple[int, ...]:
         """MAV_CMD_DO_SET_MODE parameters for a mode name on this autopilot."""
@@ -253,6 +234,10 @@ class MavlinkLink:
     def send_velocity(self, sp: VelocitySetpoint) -> None:
         """A body-frame velocity + yaw-rate setpoint in the frame this autopilot rotates by
         yaw only: ArduPilot MAV_FRAME_BODY_OFFSET_NED, PX4 MAV_FRAME_BODY_NED."""
+        moving = sp.forward_m_s or sp.right_m_s or sp.down_m_s or sp.yaw_rate_rad_s
+        if moving and not self.may_move():
+            self.counters["setpoint_refused"] += 1
+            return
         frame = (
             mavlink.MAV_FRAME_BODY_NED
             if self.state.kind is Autopilot.PX4
@@ -320,6 +305,8 @@ class MavlinkLink:
             st.on_heartbeat(
                 AUTOPILOTS.get(msg.autopilot, Autopilot.OTHER), msg.custom_mode, armed, now
             )
+            for listener in self.heartbeat_listeners:
+                listener(st)
         elif kind == "ATTITUDE":
             boot_s = msg.time_boot_ms / 1000.0
             rates = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
@@ -337,6 +324,8 @@ class MavlinkLink:
             self._acks[msg.command] = msg.result
         elif kind == "STATUSTEXT":
             st.on_statustext(msg.text)
+        elif kind == "PARAM_VALUE":
+            self.params[msg.param_id] = (float(msg.param_value), int(msg.param_type))
 
     # ------------------------------------------------------------ waits
     def wait_heartbeat(self, timeout_s: float | None = None) -> AutopilotState:
@@ -344,6 +333,7 @@ class MavlinkLink:
         deadline = self.clock.now() + timeout_s
         asked_s = -math.inf
         while self.clock.now() < deadline:
+            self.interrupt()
             self.heartbeat()
             if self.clock.now() - asked_s >= 0.5:  # rather than wait up to 1 s for it
                 asked_s = self.clock.now()
@@ -371,22 +361,6 @@ class MavlinkLink:
     def to_boot_s(self, local_s: float) -> float | None:
         """A time on our clock as the autopilot's boot time (None before any ATTITUDE)."""
         return self.boot_time.to_boot_s(local_s)
-
-    def figures(self) -> dict:
-        """Link figures for logs and reports: packets each way, lost (sequence gaps)."""
-        c = self.counters
-        received = c["rx"] + c["rx_lost"]
-        return {
-            "tx_packets": c["tx"],
-            "rx_packets": c["rx"],
-            "rx_lost": c["rx_lost"],
-            "rx_loss_percent": round(100.0 * c["rx_lost"] / received, 3) if received else 0.0,
-            "setpoints": c["setpoints"],
-            "foreign": c["foreign"],
-            "bad_data": c["bad_data"] + c["decode_error"],
-            "bad_signature": c["bad_signature"],
-            "autopilot_reboots": self.boot_time.reboots,
-        }
 
     def close(self) -> None:
         if self.signing is not None:

@@ -42,6 +42,9 @@ class LoopSummary:
     rss_mb_peak: float
     cpu_ms_per_frame: float | None
     link: dict[str, Any]  # the link's figures (MavlinkLink.figures)
+    skipped_frames: int = 0  # the source ran faster than [camera] fps: frames not processed
+    frozen_frames: int = 0  # frames refused while the camera read as frozen
+    stop: str | None = None  # why the stop path ran, and what it did (None: it did not)
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -54,7 +57,7 @@ class LoopSummary:
         """A ``summary.json`` as written (keys beyond the summary's, added by the lockstep
         flight, are left out)."""
         table = json.loads(path.read_text())
-        return cls(**{f.name: table[f.name] for f in dataclasses.fields(cls)})
+        return cls(**{f.name: table.get(f.name, f.default) for f in dataclasses.fields(cls)})
 
 
 @dataclass
@@ -66,6 +69,8 @@ class LoopStats:
     frames: int = 0
     bad_frames: int = 0
     burst_frames: int = 0
+    skipped_frames: int = 0
+    frozen_frames: int = 0
     peak_rss_mb: float = field(default_factory=rss_mb)
     cpu0_s: float | None = None  # process time when the loop started running
 
@@ -102,4 +107,6 @@ class LoopStats:
             rss_mb_peak=round(self.peak_rss_mb, 1),
             cpu_ms_per_frame=cpu,
             link=link,
+            skipped_frames=self.skipped_frames,
+            frozen_frames=self.frozen_frames,
         )

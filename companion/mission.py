@@ -10,19 +10,15 @@
         m.avoid(seconds=20)
         m.land()
 
-Every wait has a timeout and raises :class:`MissionError` saying what did not happen.
-
-``connect`` and ``camera`` are connection strings on a board; the lockstep SITL hands in
-its own link (over an in-memory transport) and camera instead, and every wait then passes
-simulated time through the link's clock: the same mission code flies in both.
+Every wait has a timeout (MissionError says what did not happen) and honours a stop request
+(a signal: StopRequested); every exit runs the guard's stop path (``close``). On a board
+``connect`` and ``camera`` are connection strings; the lockstep SITL hands in its own link
+and camera, and the same mission code flies in both.
 """
 
 from __future__ import annotations
 
 import logging
-import signal
-import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,40 +27,33 @@ from beesight.companion.avoidance import AvoidanceLoop, ExitReason, FrameListene
 from beesight.companion.camera import Camera, DeviceRequest, open_camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig, load_config
+from beesight.companion.guard import (
+    Phase,
+    PilotTookOver,
+    StopRequested,
+    VehicleGuard,
+    limits_from,
+)
 from beesight.companion.link import LinkError, MavlinkLink
 from beesight.companion.loop_stats import LoopSummary
 from beesight.companion.mavlink import mavlink
 from beesight.companion.navigation import Callback, Navigator
 from beesight.companion.outcomes import LegResult, MissionEvent
+from beesight.companion.preflight import check_failsafes
+from beesight.companion.run_dir import log_to, open_run_dir, remove_log
+from beesight.companion.signals import StopSignals
 from beesight.companion.stream import SetpointStream
+from beesight.companion.takeoff import take_off
 from beesight.config.errors import BeesightError
-from beesight.control.types import VelocitySetpoint
 
 log = logging.getLogger("beesight.mission")
 
 
 OFFBOARD_PRESTREAM_S = 1.5  # PX4 wants > 1 s of stream before OFFBOARD (20 Hz x 1.5 s works)
-PX4_CLIMB_MIN_M_S = 0.3
-PX4_CLIMB_MAX_M_S = 1.0
 
 
 class MissionError(BeesightError):
     """A mission step did not complete."""
-
-
-class _ClockFormatter(logging.Formatter):
-    """Log lines stamped by the mission's clock (Unix time on a board; in the lockstep SITL
-    the simulated time, on the same epoch as its .tlog files)."""
-
-    def __init__(self, clock: Callable[[], Clock | None]) -> None:
-        super().__init__("%(asctime)s %(levelname)s %(name)s: %(message)s")
-        self._clock = clock
-
-    def formatTime(self, record, datefmt=None):  # noqa: N802 - logging's name
-        clock = self._clock()
-        t = clock.unix_s() if clock is not None else record.created
-        # logging's own layout (local time, comma before the milliseconds)
-        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(t)) + f",{int(t * 1e3) % 1000:03d}"
 
 
 class Mission:
@@ -97,12 +86,14 @@ class Mission:
         )
         self.log_dir: Path | None = None
         self._log_handler: logging.Handler | None = None
+        self.run_dir = None
         if write_logs:
-            self.log_dir = log_dir or Path(self.cfg.companion.log_dir) / time.strftime(
-                "fly-%Y%m%d-%H%M%S"
-            )
-            self.log_dir.mkdir(parents=True, exist_ok=True)
-            self._setup_logging()
+            self.run_dir = open_run_dir(log_dir, Path(self.cfg.companion.log_dir))
+            self.log_dir = self.run_dir.path
+            self._log_handler = log_to(self.log_dir / "companion.log", lambda: self.clock)
+            self.run_dir.report_previous()
+        self.guard: VehicleGuard | None = None
+        self._signals = StopSignals(self._on_signal)
         try:
             if isinstance(connect, MavlinkLink):
                 self.link = connect
@@ -114,6 +105,10 @@ class Mission:
                     tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
                 )
             self.clock = self.link.clock or MonotonicClock()
+            unfinished = self.run_dir is not None and self.run_dir.previous_unfinished is not None
+            self.guard = VehicleGuard(
+                self.link, self.cfg.companion.failsafe, limits_from(self.cfg), unfinished
+            )
             t0 = self.clock.now()
             self.link.wait_heartbeat()
             self._step("autopilot heartbeat", t0)
@@ -124,11 +119,15 @@ class Mission:
             self._upkeep = self.clock.every(0.5, self._keep_link)
             # setpoints stream for as long as the mission lives (PX4: zero velocity whenever
             # nothing is commanded), whatever the mission is doing or waiting for
-            self.stream = SetpointStream(self.link, self.cfg.companion.setpoint_rate_hz, self.clock)
+            self.stream = SetpointStream(
+                self.link, self.cfg.companion.setpoint_rate_hz, self.clock, self.guard
+            )
+            self.guard.stream = self.stream
             self.stream.start()
         except BaseException:
             if self._upkeep is not None:
                 self._upkeep.cancel()
+            self._signals.restore()
             self._remove_log_handler()
             raise
         self.camera_source = camera if isinstance(camera, str) or camera is None else None
@@ -148,14 +147,6 @@ class Mission:
         self.link.maintain_streams()
         self.link.persist_signing()
 
-    def _setup_logging(self) -> None:
-        handler = logging.FileHandler(self.log_dir / "companion.log", mode="w")
-        handler.setFormatter(_ClockFormatter(lambda: self.clock))
-        root = logging.getLogger("beesight")
-        root.addHandler(handler)
-        root.setLevel(logging.INFO)
-        self._log_handler = handler
-
     @property
     def state(self):
         return self.link.state
@@ -168,9 +159,11 @@ class Mission:
         raise_on_timeout: bool = True,
         every: Callable[[], None] | None = None,
     ) -> None:
-        """Until ``cond()``, polling the link; ``every()`` runs on each pass."""
+        """Until ``cond()``, polling the link; ``every()`` runs on each pass. A stop request
+        (a signal) raises StopRequested from here, whatever the mission is waiting for."""
         deadline = self.clock.now() + timeout_s
         while self.clock.now() < deadline:
+            self.guard.check()
             self.link.heartbeat()
             self.link.poll(block_s=0.05)
             if every is not None:
@@ -179,6 +172,17 @@ class Mission:
                 return
         if raise_on_timeout:
             raise MissionError(f"{what}: not within {timeout_s:g} s")
+
+    def _on_signal(self, name: str) -> None:
+        """SIGINT / SIGTERM at any phase: the guard is asked to stop; every wait then raises
+        StopRequested and the stop path runs on the way out (``close``)."""
+        log.warning("signal %s: stopping", name)
+        self._stop = True
+        if self.guard is None:
+            raise StopRequested(f"signal {name}")  # nothing commanded yet: leave at once
+        self.guard.request_stop(f"signal {name}")
+        if self.loop is not None:
+            self.loop.stop_requested = True
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Until the autopilot reports a position estimate (LOCAL_POSITION_NED)."""
@@ -189,11 +193,28 @@ class Mission:
         return self.state.kind is Autopilot.PX4
 
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
+        """Switch the autopilot's mode. The engaged mode (GUIDED / OFFBOARD) engages the
+        companion; any other mode is the companion giving the vehicle away (it is not ours
+        afterwards). Refused once the pilot took over."""
+        self.guard.check()
+        if self.guard.took_over:
+            raise PilotTookOver(f"set mode {name}: the pilot took over (mode {self.state.mode})")
+        engaging = name in ("GUIDED", "OFFBOARD")
+        unfinished = self.run_dir is not None and self.run_dir.previous_unfinished
+        if engaging and unfinished and self.state.armed:
+            raise MissionError(
+                f"set mode {name}: the previous run did not finish and the vehicle is"
+                " armed: waiting for the pilot to engage"
+            )
         if name == "OFFBOARD" and self.is_px4:
             self._await_offboard_signal()
+        if not engaging:
+            self.guard.release(f"the mission set {name}")
         result = self.link.set_mode(name)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise MissionError(f"set mode {name}: refused (MAV_RESULT {result})")
+        if engaging:
+            self.guard.engage_by_command()
         self.link.request_heartbeat()
         self._wait(f"mode {name}", lambda: self.state.mode == name, timeout_s)
 
@@ -206,6 +227,7 @@ class Mission:
             self._wait("setpoint stream", lambda: False, remaining, raise_on_timeout=False)
 
     def arm(self, timeout_s: float = 10.0) -> None:
+        self.guard.check()
         deadline = self.clock.now() + timeout_s
         while True:
             result = self.link.command_ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -216,48 +238,24 @@ class Mission:
                     f"arm: refused (MAV_RESULT {result}); last messages: "
                     f"{self.state.statustexts[-3:]}"
                 )
-            self.clock.sleep(0.5)
+            self._wait("arm again", lambda: False, 0.5, raise_on_timeout=False)
         self.link.request_heartbeat()
         self._wait("armed", lambda: self.state.armed, 5.0)
         self.nav.home_ne_m = self.nav.ne_m()
 
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
-        """ArduPilot: MAV_CMD_NAV_TAKEOFF in GUIDED. PX4: NAV_TAKEOFF would switch to
-        AUTO.TAKEOFF and then AUTO.LOITER, out of OFFBOARD; instead the mission climbs with
-        OFFBOARD velocity setpoints from the arming point (up at 0.3-1 m/s, slowing into
-        the target height) and then holds there at zero velocity."""
-        if self.is_px4:
-            return self._px4_climb(height_m, timeout_s)
-        result = self.link.command_ack(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, height_m)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise MissionError(f"takeoff: refused (MAV_RESULT {result})")
-        self._wait(
-            f"takeoff to {height_m:g} m",
-            lambda: (self.state.height_m or 0.0) >= height_m - 0.15,
-            timeout_s,
-        )
+        """Climb to ``height_m``, watched all the way (:func:`companion.takeoff.take_off`)."""
+        take_off(self, height_m, timeout_s)
 
-    def _px4_climb(self, height_m: float, timeout_s: float) -> None:
-        if self.state.mode != "OFFBOARD" or not self.state.armed:
-            raise MissionError(
-                f"takeoff on PX4 climbs in OFFBOARD: arm and set OFFBOARD first "
-                f"(mode {self.state.mode}, {'armed' if self.state.armed else 'disarmed'})"
-            )
-
-        def climb() -> None:
-            error_m = height_m - (self.state.height_m or 0.0)
-            up = min(PX4_CLIMB_MAX_M_S, max(PX4_CLIMB_MIN_M_S, 0.8 * error_m))
-            self.stream.set(VelocitySetpoint(0.0, 0.0, -up, 0.0, self.clock.now()))
-
-        try:
-            self._wait(
-                f"takeoff to {height_m:g} m",
-                lambda: (self.state.height_m or 0.0) >= height_m - 0.15,
-                timeout_s,
-                every=climb,
-            )
-        finally:
-            self.stream.set(None)  # hold: zero velocity in OFFBOARD
+    def preflight(self, strict: bool = False) -> list:
+        """Read the autopilot's own setpoint-loss failsafes and log what they allow
+        (:mod:`companion.preflight`); ``strict``: MissionError when one allows longer
+        uncommanded flight than ``[companion.failsafe] max_uncommanded_s``."""
+        findings = check_failsafes(self)
+        bad = [f.text for f in findings if not f.ok]
+        if bad and strict:
+            raise MissionError("pre-flight (--strict): " + "; ".join(bad))
+        return findings
 
     def avoid(
         self,
@@ -270,7 +268,11 @@ class Mission:
     ) -> ExitReason:
         """Run the avoidance loop (camera -> flow -> fuzzy -> setpoints); ``listeners`` see
         every processed frame (and the mission's own ``listeners``); ``controller`` replaces
-        the configured control stage; ``course``: a leg's line (see :meth:`fly_to`)."""
+        the configured control stage; ``course``: a leg's line (see :meth:`fly_to`). Ends
+        ``pilot_took_over`` when the pilot changes the mode; refused once they have."""
+        self.guard.check()
+        if self.guard.took_over:
+            raise PilotTookOver(f"avoid: the pilot took over (mode {self.state.mode})")
         if self.camera is None:
             if self.camera_source is None:
                 raise MissionError("avoid: no camera source given")
@@ -297,6 +299,7 @@ class Mission:
             stream=self.stream,
             course=course,
             append_logs=self._loops > 0,
+            guard=self.guard,
         )
         self._loops += 1
         self._step("vision and control ready", t0)
@@ -306,24 +309,8 @@ class Mission:
             self._step("first setpoint", t0)
 
         self.loop.on_first_setpoint = first_setpoint
-        if threading.current_thread() is not threading.main_thread():
-            reason = self.loop.run(seconds, until)  # signals reach the main thread only
-            self.last_summary = self.loop.summary(reason)
-            return reason
-        previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-        def on_signal(signum, _frame):
-            log.warning("signal %d: stopping", signum)
-            self.loop.stop_requested = True
-            self._stop = True
-
-        for s in previous:
-            signal.signal(s, on_signal)
-        try:
+        with self.guard.phase_of(Phase.AVOID, unless=(Phase.ROUTE,)):
             reason = self.loop.run(seconds, until)
-        finally:
-            for s, h in previous.items():
-                signal.signal(s, h)
         self.last_summary = self.loop.summary(reason)
         return reason
 
@@ -354,40 +341,56 @@ class Mission:
         return self._stop
 
     def land(self, wait: bool = True, timeout_s: float = 60.0) -> None:
-        """ArduPilot: MAV_CMD_NAV_LAND. PX4: AUTO.LAND (DO_SET_MODE 4/6)."""
-        if self.is_px4:
-            self.stream.set(None)
-            self.set_mode("LAND")
+        """ArduPilot: MAV_CMD_NAV_LAND. PX4: AUTO.LAND (DO_SET_MODE 4/6). Only while the
+        vehicle is ours: after a takeover (ArduCopter takes NAV_LAND from any mode) it raises
+        PilotTookOver and sends nothing."""
+        self.guard.require("land")
+        with self.guard.phase_of(Phase.LAND):
+            if self.is_px4:
+                self.stream.set(None)
+                self.set_mode("LAND")
+            else:
+                self.guard.release("landing")
+                result = self.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
+                if result != mavlink.MAV_RESULT_ACCEPTED:
+                    raise MissionError(f"land: refused (MAV_RESULT {result})")
             if wait:
                 self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
-            return
-        result = self.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise MissionError(f"land: refused (MAV_RESULT {result})")
-        if wait:
-            self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
 
-    def close(self) -> None:
-        if self._upkeep is not None:
-            self._upkeep.cancel()
-        if getattr(self, "stream", None) is not None:
-            self.stream.stop()
-        if self.camera is not None:
-            self.camera.close()
-        self.link.close()
-        self._remove_log_handler()
+    def close(self, reason: str = "close") -> None:
+        """The end of every mission, however it ended: the stop path (zero velocity, then the
+        hand-over, while the vehicle is ours), then the link, camera and logs closed."""
+        try:
+            if self.guard is not None:
+                self.guard.stop(self.guard.stop_reason or reason, self.clock)
+        finally:
+            if self._upkeep is not None:
+                self._upkeep.cancel()
+            if getattr(self, "stream", None) is not None:
+                self.stream.stop()
+            if self.camera is not None:
+                self.camera.close()
+            self.link.close()
+            self._signals.restore()
+            if self.run_dir is not None:
+                self.run_dir.finish(self.guard.stop_reason or reason if self.guard else reason)
+            self._remove_log_handler()
 
     def _remove_log_handler(self) -> None:
-        if self._log_handler is not None:
-            logging.getLogger("beesight").removeHandler(self._log_handler)
-            self._log_handler.close()
-            self._log_handler = None
+        remove_log(self._log_handler)
+        self._log_handler = None
 
     def __enter__(self) -> Mission:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, _tb) -> None:
+        if exc_type is None:
+            self.close()
+        elif issubclass(exc_type, PilotTookOver):
+            self.close("pilot took over")
+        else:
+            self.close(f"{exc_type.__name__}: {exc}")
 
 
 __all__ = ["LegResult", "LinkError", "Mission", "MissionError", "MissionEvent"]
+__all__ += ["PilotTookOver", "StopRequested"]

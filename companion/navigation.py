@@ -25,6 +25,7 @@ from dataclasses import replace
 from beesight.companion.avoidance import ExitReason, FrameEvent
 from beesight.companion.course import GlobalTarget, Leg, Target, heading_error_rad
 from beesight.companion.failsafe import Reason
+from beesight.companion.guard import Phase
 from beesight.companion.outcomes import END_EVENTS, EventKind, LegEnd, LegResult, MissionEvent
 from beesight.control.types import ControlDecision, Course, Guard, VelocitySetpoint
 
@@ -41,6 +42,8 @@ LOOP_ENDS = {
     ExitReason.SIGNAL: LegEnd.STOPPED,
     ExitReason.LANDED: LegEnd.PILOT_TOOK_OVER,
     ExitReason.CONDITION: LegEnd.STOPPED,
+    ExitReason.PILOT_TOOK_OVER: LegEnd.PILOT_TOOK_OVER,
+    ExitReason.EXCEPTION: LegEnd.STOPPED,
 }
 
 
@@ -167,10 +170,11 @@ class Navigator:
         return Target(float(north), float(east), radius_m)
 
     def _not_engaged(self) -> LegEnd | None:
-        st, link = self.m.link.state, self.m.link
+        link, guard = self.m.link, self.m.guard
+        guard.check()  # a stop request (a signal) ends every verb at once
         if link.heartbeat_age_s() > self.m.cfg.companion.link.heartbeat_timeout_s:
             return LegEnd.LINK_LOST
-        if not (st.armed and st.engaged_mode):
+        if not guard.ours():
             return LegEnd.PILOT_TOOK_OVER
         if self.m.should_stop is not None and self.m.should_stop():
             return LegEnd.STOPPED
@@ -227,7 +231,10 @@ class Navigator:
         def facing() -> bool:
             return abs(error()) < YAW_TOLERANCE_RAD
 
-        stopped = self._hover(f"turn to {heading_deg:g} deg", rate, facing, timeout_s)
+        if not math.isfinite(heading_deg):
+            raise ValueError(f"turn_to: heading must be finite, got {heading_deg!r}")
+        with self.m.guard.phase_of(Phase.TURN):
+            stopped = self._hover(f"turn to {heading_deg:g} deg", rate, facing, timeout_s)
         if stopped is not None:
             return self._result(stopped, None, t0)
         self.m.stream.set(VelocitySetpoint.stop(self.m.clock.now()))  # hold that heading
@@ -243,7 +250,8 @@ class Navigator:
     def hold(self, seconds: float) -> LegResult:
         """Hover in place (zero velocity) for ``seconds``."""
         t0 = self.m.clock.now()
-        stopped = self._hover("hold", lambda: 0.0, lambda: False, seconds)
+        with self.m.guard.phase_of(Phase.HOLD):
+            stopped = self._hover("hold", lambda: 0.0, lambda: False, seconds)
         if stopped is not None:
             return self._result(stopped, None, t0)
         return LegResult(LegEnd.HELD, None, self.ne_m(), self.m.clock.now() - t0)
@@ -317,9 +325,10 @@ class Navigator:
             raise ValueError(f"when_blocked must be 'hold' or 'turn'; got {when_blocked!r}")
         tgt = self.target(target, radius_m)
         self.targets.append(tgt)
-        result = self._fly_to(
-            tgt, timeout_s, when_blocked, face_target, blocked_s, detour_m, max_turns
-        )
+        with self.m.guard.phase_of(Phase.ROUTE):
+            result = self._fly_to(
+                tgt, timeout_s, when_blocked, face_target, blocked_s, detour_m, max_turns
+            )
         self.legs.append(result)
         return result
 

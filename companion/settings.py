@@ -23,7 +23,9 @@ class LinkConfig(Section):
     attitude_rate_hz: float = setting(50.0, gt=0.0, le=400.0)
     position_rate_hz: float = setting(20.0, gt=0.0, le=400.0)
     signing_key_file: str = setting("", help="MAVLink 2 signing key (file); '' = no signing")
-    require_signed: bool = setting(False, help="with a key: also reject unsigned input")
+    accept_unsigned: bool = setting(
+        False, help="with a key: also accept unsigned input (refused by default)"
+    )
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,42 @@ class FailsafeConfig(Section):
         help="PX4: AUTO.LOITER, AUTO.LAND, or HOLD (stay in OFFBOARD at zero velocity; PX4"
         " has no BRAKE mode)",
     )
-    reengage: bool = setting(True, help="resume when the mode returns to GUIDED/OFFBOARD")
+    reengage: bool = setting(
+        False,
+        help="after a pilot takeover, resume once the pilot switches back to GUIDED/OFFBOARD"
+        " (a fresh switch observed afterwards; off: never again in this run)",
+    )
+    stop_hold_s: float = setting(
+        0.5, ge=0.0, le=5.0, help="the stop path: zero velocity this long, then the hand-over"
+    )
+    stop_mode_ardupilot: Literal["BRAKE", "LOITER", "NONE"] = setting(
+        "BRAKE", help="the stop path's hand-over: BRAKE (then LOITER once stopped), LOITER, NONE"
+    )
+    stop_mode_px4: Literal["LOITER", "NONE"] = setting(
+        "LOITER", help="the stop path's hand-over: AUTO.LOITER (PX4's Hold) or NONE"
+    )
+    stall_handover_s: float = setting(
+        2.0,
+        gt=0.0,
+        le=30.0,
+        help="the loop's command stale this long (zero velocity streaming meanwhile): hand over",
+    )
+    frozen_camera_s: float = setting(
+        0.5,
+        gt=0.0,
+        le=10.0,
+        help="frames unchanged (within noise) this long while the vehicle moves: camera stale",
+    )
+    takeoff_height_margin_m: float = setting(
+        0.5, gt=0.0, le=10.0, help="take-off: over the target height by this much aborts"
+    )
+    max_uncommanded_s: float = setting(
+        1.5,
+        gt=0.0,
+        le=30.0,
+        help="pre-flight: warn (refuse with --strict) when the autopilot's own setpoint"
+        " timeout (GUID_TIMEOUT, COM_OF_LOSS_T) lets it fly on longer than this",
+    )
     link_degraded_s: float = setting(
         1.5,
         gt=0.0,

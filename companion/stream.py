@@ -1,40 +1,46 @@
 """The setpoint stream: SET_POSITION_TARGET_LOCAL_NED at a fixed rate from a timer of the
-clock's, independent of frames, model compilation, waits and camera start-up.
+clock's, independent of frames, model compilation, waits and camera start-up (as MAVSDK's
+offboard plugin re-sends its last setpoint from a call-every at 20 Hz, so PX4's offboard
+proof of life never lapses while the application is busy).
 
-MAVSDK's offboard plugin does the same: once started it re-sends the last setpoint from its
-own timer (``OffboardImpl::send_velocity_body`` stores it, a call-every at 20 Hz sends it),
-so PX4's offboard "proof of life" never lapses while the application is busy. Here:
+``command`` is what the companion commands now; its owner (the loop, a climb, a turn)
+refreshes it. Each period the timer sends, by the vehicle guard (:mod:`companion.guard`):
 
-- ``command`` is what the companion commands now (None: it is not commanding). Its owner
-  (the avoidance loop, each period; a mission's climb) refreshes it; the timer sends it only
-  while fresh (refreshed within 1.5 periods) and while the vehicle is armed in the mode the
-  companion commands in (GUIDED or OFFBOARD, by the latest heartbeat), and otherwise sends
-  what "not commanding" sends. The loop sends its commands itself (state polled, failsafes
-  assessed, then sent), so the timer only fills the gaps when the loop is busy or absent.
-- PX4: when not commanding, zero velocity is streamed (PX4 ignores setpoints outside
-  OFFBOARD; they keep the stream alive, so a pilot or a script can switch to OFFBOARD at any
-  moment, and PX4 never sees a gap longer than one period while the companion runs).
-- ArduPilot: when not commanding, nothing is sent (GUIDED has no such rule, and silence
-  outside GUIDED is what the companion has always done there).
+- the vehicle ours, the command fresh (refreshed within 1.5 periods): the command;
+- the vehicle ours, the command stale or None: zero velocity, to ArduPilot too (ArduCopter
+  would fly the last target on for GUID_TIMEOUT); stale for ``stall_handover_s``: the stop
+  path's hand-over, so a hung loop never leaves the vehicle in GUIDED/OFFBOARD for long;
+- PX4 before the first engagement: zero velocity (OFFBOARD needs a stream to switch into);
+- otherwise (not ours: disarmed, taken over, handed over): nothing.
 
-A command sent at once (a new frame's) restarts the period: the stream resumes from it.
+Every setpoint is checked at the send point (finite, within ``[control]``'s limits); a bad
+one goes out as a stop and is logged.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 import threading
 
 from beesight.companion.autopilot_state import Autopilot
 from beesight.companion.clock import Clock, Timer
+from beesight.companion.guard import VehicleGuard
 from beesight.companion.link import MavlinkLink
 from beesight.control.types import VelocitySetpoint
 
 COMMAND_TTL_PERIODS = 1.5
+log = logging.getLogger("beesight.stream")
 
 
 class SetpointStream:
-    def __init__(self, link: MavlinkLink, rate_hz: float, clock: Clock) -> None:
+    def __init__(
+        self, link: MavlinkLink, rate_hz: float, clock: Clock, guard: VehicleGuard | None = None
+    ) -> None:
         self.link = link
+        self.guard = guard
+        self.stall_handover_s = guard.cfg.stall_handover_s if guard is not None else math.inf
+        self._stall_handed_over = False
         self.clock = clock
         self.period_s = 1.0 / rate_hz
         self._lock = threading.RLock()
@@ -77,17 +83,48 @@ class SetpointStream:
             now = self.clock.now()
             if now - self._last_sent_s < 0.999 * self.period_s:
                 return  # the owner sent lately
+            stale_s = now - self._refreshed_s
+            moving_stale = self._command is not None and stale_s > self.stall_handover_s
+            if moving_stale and self._ours() and not self._stall_handed_over:
+                self._stall_handed_over = True
+                self._stall_hand_over(stale_s)
+                return
+            fresh = stale_s <= COMMAND_TTL_PERIODS * self.period_s
+            self._send(self._command if fresh else None)
+
+    def _ours(self) -> bool:
+        if self.guard is None:
             st = self.link.state
-            fresh = now - self._refreshed_s <= COMMAND_TTL_PERIODS * self.period_s
-            ours = st.armed and st.engaged_mode
-            self._send(self._command if fresh and ours else None)
+            return st.armed and st.engaged_mode
+        return self.guard.ours()
+
+    def _prestream(self) -> bool:
+        if self.guard is None:
+            return self.link.state.kind is Autopilot.PX4
+        return self.guard.may_prestream
+
+    def _stall_hand_over(self, stale_s: float) -> None:
+        """The loop has not refreshed its command for ``stall_handover_s``: the mode change
+        goes out from the timer, unconfirmed (the loop that would await its ACK is hung)."""
+        log.error("the loop's command is %.1f s stale: handing over", stale_s)
+        self.guard.handed_over = True
+        for mode in self.guard.hand_over_modes()[:1]:
+            try:
+                self.link.set_mode(mode, wait=False)
+            except Exception:
+                log.exception("stall hand-over to %s failed", mode)
 
     def _send(self, command: VelocitySetpoint | None) -> None:
-        if command is None:
-            if self.link.state.kind is not Autopilot.PX4:
-                return
-            command = VelocitySetpoint.stop(self.clock.now())
-        self.link.send_velocity(command)
+        now = self.clock.now()
+        if self._ours():
+            sp = command if command is not None else VelocitySetpoint.stop(now)
+        elif self._prestream():
+            sp = VelocitySetpoint.stop(now)  # moves nothing; keeps OFFBOARD possible
+        else:
+            return  # not ours: nothing at all
+        if self.guard is not None:
+            sp = self.guard.validated(sp)
+        self.link.send_velocity(sp)
         self._last_sent_s = self.clock.now()
         self.sent += 1
 

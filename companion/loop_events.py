@@ -1,0 +1,43 @@
+"""What the avoidance loop tells the rest: why it ended (:class:`ExitReason`) and each
+processed frame (:class:`FrameEvent`, for logs, the mission's leg watch, the SITL's report)."""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from beesight.companion.failsafe import Reason
+from beesight.control.types import ControlDecision, VelocitySetpoint
+from beesight.vision.types import RegionFlow
+
+
+class ExitReason(enum.Enum):
+    DURATION = "duration"
+    CONDITION = "condition"
+    SIGNAL = "signal"
+    CAMERA_LOST = "camera_lost"
+    LANDED = "landed"
+    PILOT_TOOK_OVER = "pilot_took_over"
+    EXCEPTION = "exception"
+
+
+@dataclass(frozen=True)
+class FrameEvent:
+    """One processed frame as the loop saw it, for listeners (logs, the SITL's report).
+    ``setpoint`` is what went out for it (None: nothing was sent); ``sent_s`` and
+    ``capture_s`` are on the loop's clock."""
+
+    index: int
+    capture_s: float
+    sent_s: float
+    region_flow: RegionFlow | None
+    decision: ControlDecision
+    setpoint: VelocitySetpoint | None
+    reason: Reason
+    mode: str
+    latency_ms: float | None
+    process_ms: float
+
+
+FrameListener = Callable[[FrameEvent], None]
