@@ -19,18 +19,24 @@ STARTED_S = time.monotonic()  # when the command began (after the interpreter's 
 def _fly(args: argparse.Namespace) -> int:
     import logging
 
+    from beesight.companion.guard import PilotTookOver, StopRequested
     from beesight.companion.mission import Mission
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     mission = Mission(
         args.connect, args.camera, args.config, log_dir=Path(args.log_dir) if args.log_dir else None
     )
+    mission.guard.on_phase = lambda phase: print(f"beesight fly: phase {phase.value}", flush=True)
+    if args.fault_hooks:
+        _install_fault_hooks()
+    ended = "close"
     try:
         print(
             f"beesight fly: autopilot {mission.state.kind.value} in {mission.state.mode}; "
             f"logs in {mission.log_dir}",
             flush=True,
         )
+        mission.preflight(strict=args.strict)
         if args.takeoff is not None:
             mission.wait_ready(args.ready_timeout)
             mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
@@ -39,21 +45,47 @@ def _fly(args: argparse.Namespace) -> int:
         reason = mission.avoid(
             seconds=args.duration, record=Path(args.record) if args.record else None
         )
-        figures = mission.last_summary.as_dict() if mission.last_summary else {}
-        figures.pop("link", None)
-        line = ", ".join(
-            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()
-        )
-        print(f"beesight fly: ended ({reason.value}); {line}", flush=True)
-        steps = ", ".join(f"{name} {seconds:.3f} s" for name, seconds in mission.startup)
-        first = mission.first_setpoint_s
-        since = f"; first setpoint {first - STARTED_S:.3f} s after start" if first else ""
-        print(f"beesight fly: start-up: {steps}{since}", flush=True)
-        if args.land and not mission.stopped_by_signal and mission.state.armed:
+        _print_figures(mission, reason.value)
+        if args.land and mission.guard.ours() and mission.guard.stop_reason is None:
             mission.land()
+        ended = reason.value
+    except StopRequested as exc:
+        ended = str(exc)
+        print(f"beesight fly: stopped ({exc})", flush=True)
+    except PilotTookOver as exc:
+        ended = "pilot took over"
+        print(f"beesight fly: ended, pilot took over ({exc})", flush=True)
     finally:
-        mission.close()
+        mission.close(ended)
     return 0
+
+
+def _install_fault_hooks() -> None:
+    """``beesight bench safety``'s faults from outside, into the running loop: SIGUSR1 raises
+    an exception wherever the main thread is, SIGUSR2 stalls it for 1 s."""
+    import signal
+
+    def exception(_signum, _frame):
+        raise RuntimeError("injected fault (SIGUSR1)")
+
+    def stall(_signum, _frame):
+        time.sleep(1.0)
+
+    signal.signal(signal.SIGUSR1, exception)
+    signal.signal(signal.SIGUSR2, stall)
+
+
+def _print_figures(mission, reason: str) -> None:
+    figures = mission.last_summary.as_dict() if mission.last_summary else {}
+    figures.pop("link", None)
+    line = ", ".join(
+        f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()
+    )
+    print(f"beesight fly: ended ({reason}); {line}", flush=True)
+    steps = ", ".join(f"{name} {seconds:.3f} s" for name, seconds in mission.startup)
+    first = mission.first_setpoint_s
+    since = f"; first setpoint {first - STARTED_S:.3f} s after start" if first else ""
+    print(f"beesight fly: start-up: {steps}{since}", flush=True)
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -98,7 +130,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HEIGHT_M",
         help="first set GUIDED/OFFBOARD, arm and take off (SITL and tests)",
     )
-    fl.add_argument("--land", action="store_true", help="land at the end")
+    fl.add_argument(
+        "--land",
+        action="store_true",
+        help="land at the end (only if the vehicle is still ours: never after a takeover)",
+    )
+    fl.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse to fly when the autopilot's own setpoint timeout (GUID_TIMEOUT,"
+        " COM_OF_LOSS_T / COM_OBL_RC_ACT) allows longer uncommanded flight than"
+        " [companion.failsafe] max_uncommanded_s",
+    )
     fl.add_argument(
         "--ready-timeout",
         type=float,
@@ -108,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
         " 60; a real ArduCopter SITL needs about 45 s after boot)",
     )
     fl.add_argument("--log-dir", help="folder for this flight's logs")
+    fl.add_argument("--fault-hooks", action="store_true", help=argparse.SUPPRESS)
     fl.add_argument("--record", help="save the camera's frames as a video (.avi) for replay")
     fl.set_defaults(func=_fly)
 

@@ -64,9 +64,9 @@ class FrameTiming:
         previous, self._last_arrival_s = self._last_arrival_s, t_s
         if previous is not None:
             interval = t_s - previous
-            burst = interval < BURST_FRACTION * self.measured_period_s
-            if not burst:
-                self._intervals.append(interval)
+            measured = len(self._intervals) >= 3
+            burst = measured and interval < BURST_FRACTION * self.measured_period_s
+            self._intervals.append(interval)  # the median shrugs a burst's few off
             if burst:
                 self.bursts += 1
                 return "burst"

@@ -83,14 +83,15 @@ class SetpointLimits:
 
 def limits_from(cfg) -> SetpointLimits:
     """The send-point bounds for a :class:`BeesightConfig`: the fastest any stage may ask."""
-    c, f = cfg.control, cfg.control.frontal
+    c, f = cfg.control.setpoint, cfg.control.frontal
     horizontal = max(
         math.hypot(c.max_forward_m_s, c.max_lateral_m_s),
         f.evade_speed_m_s,
         f.return_speed_m_s,
         f.retreat_speed_m_s,
     )
-    return SetpointLimits(horizontal, max(c.max_vertical_m_s, 1.0), math.radians(30.0) + 1e-6)
+    vertical = max(cfg.control.altitude.max_vertical_m_s, 1.0)  # 1.0: PX4's climb
+    return SetpointLimits(horizontal, vertical, math.radians(30.0) + 1e-6)
 
 
 class VehicleGuard:
@@ -112,7 +113,7 @@ class VehicleGuard:
         self._own_mode_change = False
         # a start that found the previous run unfinished waits for a fresh engagement
         self._need_transition = require_transition
-        self._was_engaged_mode = False
+        self._was_engaged_mode: bool | None = None  # unknown before the first heartbeat
         self._engaging = False
         self._lock = threading.RLock()
         link.heartbeat_listeners.append(self.on_heartbeat)
@@ -159,7 +160,7 @@ class VehicleGuard:
         """Each autopilot HEARTBEAT: latch a takeover, or an engagement by the pilot."""
         with self._lock:
             now_engaged = st.armed and st.engaged_mode
-            entered = now_engaged and not self._was_engaged_mode
+            entered = now_engaged and self._was_engaged_mode is False  # a switch seen
             self._was_engaged_mode = st.engaged_mode
             if self._engaging:
                 self._engaging = not st.engaged_mode
@@ -247,7 +248,7 @@ class VehicleGuard:
             if self._stopping or self.handed_over:
                 return
             self._stopping = True
-        self.set_phase(Phase.STOPPING)
+        was = self.set_phase(Phase.STOPPING)
         try:
             if not self.ours():
                 st = self.state
@@ -261,9 +262,12 @@ class VehicleGuard:
                 if self.stream is not None:
                     self.stream.set(None)
                 return
-            log.warning("stopping (%s): zero velocity for %.2f s", reason, self.cfg.stop_hold_s)
+            hold_s = self.cfg.stop_hold_s
+            if was is Phase.TAKEOFF and self.state.kind is Autopilot.ARDUPILOT:
+                hold_s = 0.0  # an ArduCopter take-off is stopped by BRAKE, not by a velocity
+            log.warning("stopping (%s): zero velocity for %.2f s", reason, hold_s)
             self._try_statustext(f"stop: {reason}")
-            self._hold_zero(clock, self.cfg.stop_hold_s)
+            self._hold_zero(clock, hold_s)
             self._hand_over(reason, clock)
         finally:
             self.set_phase(Phase.DONE)

@@ -68,6 +68,7 @@ def example_missions() -> list[Path]:
 
 def fly_script(run: Callable, description: str = "") -> int:
     """A script's ``__main__`` on a board: the preamble, ``run(m)``, land."""
+    from beesight.companion.guard import PilotTookOver, StopRequested
     from beesight.companion.mission import Mission
 
     p = argparse.ArgumentParser(description=description)
@@ -76,20 +77,31 @@ def fly_script(run: Callable, description: str = "") -> int:
     p.add_argument("--height", type=float, default=1.5, help="take-off height, m")
     p.add_argument("--config", help="TOML overriding the defaults")
     p.add_argument("--log-dir")
+    p.add_argument("--strict", action="store_true", help="refuse unsafe autopilot failsafes")
     args = p.parse_args()
-    with Mission(
+    m = Mission(
         args.connect,
         camera=args.camera,
         config=args.config,
         log_dir=Path(args.log_dir) if args.log_dir else None,
-        on_event=lambda ev: print(f"{ev.time_s:10.2f} {ev.kind.value} {ev.detail}"),
-    ) as m:
+        on_event=lambda ev: print(f"{ev.time_s:10.2f} {ev.kind.value} {ev.detail}", flush=True),
+    )
+    m.guard.on_phase = lambda phase: print(f"mission: phase {phase.value}", flush=True)
+    ended = "close"
+    try:
+        m.preflight(strict=args.strict)
         m.wait_ready()
         m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
         m.arm()
         m.takeoff(args.height)
         result = run(m)
-        print(f"mission: {result}")
-        if not m.stopped_by_signal:
-            m.land()
+        print(f"mission: {result}", flush=True)
+        if m.guard.ours() and m.guard.stop_reason is None:
+            m.land()  # never after a takeover or a stop request
+        ended = "mission done"
+    except (StopRequested, PilotTookOver) as exc:
+        ended = str(exc)
+        print(f"mission: ended: {exc}", flush=True)
+    finally:
+        m.close(ended)
     return 0

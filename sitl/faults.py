@@ -46,9 +46,11 @@ class UdpFaultProxy:
         seed: int = 0,
         listen_port: int = 0,
         on_inbound: Callable[[bytes], None] | None = None,
+        drop_if: Callable[[bytes, bool], bool] | None = None,
     ) -> None:
         self.faults = faults
         self.on_inbound = on_inbound  # sees each of the companion's datagrams as it arrives
+        self.drop_if = drop_if  # (datagram, inbound) -> True: dropped (a stalled message)
         self.rng = np.random.default_rng(seed)
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.front.bind(("127.0.0.1", listen_port))
@@ -104,6 +106,11 @@ class UdpFaultProxy:
                     except (BlockingIOError, ConnectionRefusedError):
                         break
                     self.counts["received"] += 1
+                    if self.drop_if is not None and self.drop_if(data, inbound):
+                        self.counts["dropped"] += 1
+                        if inbound:
+                            self.client = addr
+                        continue
                     if inbound:
                         self.client = addr
                         if self.on_inbound is not None:
@@ -138,6 +145,7 @@ class CameraFaults:
     noise_s: float = 0.0
     noise_std: float = 40.0
     disconnect_at_s: float | None = None
+    rate_multiple: int = 1  # each frame republished this many times, evenly spread: a faster camera
 
 
 class CameraFaultProxy:
@@ -151,6 +159,8 @@ class CameraFaultProxy:
         self._stop = threading.Event()
         self.t0 = time.monotonic()
         self.disconnected = False
+        self.frozen = False  # set: the last frame is republished instead of new ones
+        self._last = None
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
@@ -183,8 +193,14 @@ class CameraFaultProxy:
             elif self._window(t, f.noise_start_s, f.noise_s):
                 noise = self.rng.normal(0, f.noise_std, img.shape)
                 img = np.clip(img + noise, 0, 255).astype(np.uint8)
-            self.server.publish(img, i)
-            i += 1
+            if self.frozen and self._last is not None:
+                img = self._last  # a frozen source: the same picture, still delivered
+            self._last = img
+            for k in range(f.rate_multiple):
+                if k:
+                    time.sleep(0.1 / f.rate_multiple)  # the SITL camera's 10 fps, multiplied
+                self.server.publish(img, i)
+                i += 1
         cap.release()
 
     def close(self) -> None:

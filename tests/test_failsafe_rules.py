@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from beesight.companion.failsafe import Action, Engagement, Inputs, Reason, assess
+from beesight.companion.failsafe import Action, Inputs, Reason, assess
 from beesight.companion.settings import FailsafeConfig
 
 CFG = FailsafeConfig()
@@ -51,15 +51,14 @@ def test_camera_lost_switches_mode_once():
     assert a.action is Action.SILENT
 
 
-def test_pilot_takeover_locks_out_unless_reengage():
-    e = Engagement(reengage=False)
-    assert not e.update(True, True)
-    assert e.update(True, False) and e.locked_out
-    a = assess(x(), CFG, 3.0, locked_out=e.locked_out, camera_action_done=False)
-    assert a.reason is Reason.PILOT_TOOK_OVER and a.action is Action.SILENT
-    again = Engagement(reengage=True)
-    again.update(True, True)
-    assert again.update(True, False) and not again.locked_out
+def test_a_takeover_and_a_handover_are_silent_and_an_unengaged_vehicle_too():
+    for kw, reason in (
+        ({"locked_out": True}, Reason.PILOT_TOOK_OVER),
+        ({"locked_out": False, "handed_over": True}, Reason.HANDED_OVER),
+        ({"locked_out": False, "engaged": False}, Reason.NOT_ENGAGED),
+    ):
+        a = assess(x(), CFG, 3.0, camera_action_done=False, **kw)
+        assert (a.reason, a.action) == (reason, Action.SILENT)
 
 
 def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():

@@ -1,11 +1,7 @@
-"""A simulated ArduCopter for the subset of MAVLink a companion computer uses.
-
-No sockets here (see :mod:`sitl.mavlink_server`): ``handle(msg)`` takes decoded pymavlink
-messages, ``tick()`` runs the flight logic at the simulation time, and both leave messages to
-send in ``outbox``. Behaviour follows ArduCopter: custom modes, arming checks, GUIDED takeoff,
-SET_POSITION_TARGET_LOCAL_NED frames and type masks, the 3 s GUID_TIMEOUT on velocity targets,
-auto-disarm 10 s after arming without a takeoff, COMMAND_ACK results.
-"""
+"""A simulated ArduCopter for the MAVLink a companion uses. No sockets: ``handle(msg)`` takes
+decoded messages, ``tick()`` runs the flight logic, both queue replies in ``outbox``. As
+ArduCopter: custom modes, arming checks, GUIDED takeoff, SET_POSITION_TARGET_LOCAL_NED frames
+and masks, the 3 s GUID_TIMEOUT, auto-disarm 10 s after arming, COMMAND_ACK, PARAM_VALUE."""
 
 from __future__ import annotations
 
@@ -14,6 +10,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from beesight.companion.mavlink import mavlink
+from beesight.sitl.autopilot import params
 from beesight.sitl.autopilot.guided_setpoints import decode_position_target
 from beesight.sitl.autopilot.telemetry import encode_message, heartbeat
 from beesight.sitl.vehicle.flight_controller import FlightTarget
@@ -224,6 +221,8 @@ class SimAutopilot:
             )
             for i in ids:
                 self._set_interval(i, 1.0 / rate if rate > 0 else None)
+        elif kind == "PARAM_REQUEST_READ":
+            self.outbox.extend(params.answer(self, msg))
         else:
             self.counters["ignored"] += 1
 

@@ -273,6 +273,7 @@ class MavlinkServer:
             self._sign(link.mav)
             self.links.append(link)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        self.on_message = None  # sees each good message before the autopilot (the journal)
 
     def _sign(self, mav) -> None:
         """Sign what goes out and check what comes in (when a key is configured)."""
@@ -305,6 +306,8 @@ class MavlinkServer:
                 n += 1
                 if self.tlog is not None:
                     self.tlog.write(ap.now_s, msg.get_msgbuf())
+                if self.on_message is not None:
+                    self.on_message(msg)
                 try:
                     ap.handle(msg)
                 except Exception:  # a message we mishandle must never stop the vehicle

@@ -110,6 +110,15 @@ def _bench_faults(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_safety(args: argparse.Namespace) -> int:
+    import time
+
+    from beesight.sitl.bench import safety
+
+    out = Path(args.out or f"runs/bench-safety-{time.strftime('%Y%m%d-%H%M%S')}")
+    return safety.run(args.autopilots, args.faults, out)
+
+
 def _bench_soak(args: argparse.Namespace) -> int:
     from beesight.sitl.bench import soak as bench_soak
 
@@ -203,6 +212,15 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     bfa.add_argument("--duration", type=float, default=18.0, help="avoidance seconds per cell")
     bfa.add_argument("--out", help="output folder (default runs/bench-faults-TIMESTAMP)")
     bfa.set_defaults(func=needs_sim(_bench_faults))
+    bsa = bench_sub.add_parser(
+        "safety", help="every way a flight ends badly, both autopilots, separate processes"
+    )
+    bsa.add_argument(
+        "--autopilots", nargs="+", default=["ardupilot", "px4"], choices=["ardupilot", "px4"]
+    )
+    bsa.add_argument("--faults", nargs="+", help="fault names or name@phase (default: all)")
+    bsa.add_argument("--out", help="output folder (default runs/bench-safety-TIMESTAMP)")
+    bsa.set_defaults(func=needs_sim(_bench_safety))
     bso = bench_sub.add_parser("soak", help="a long lockstep flight, memory and time sampled")
     bso.add_argument(
         "--world",

@@ -86,6 +86,9 @@ class SitlRunner(WorldMonitor):
         self.server = MavlinkServer(
             self.autopilot, urls, tlog_path, cfg.sitl.signing_key_file, cfg.sitl.require_signing
         )
+        if journal is not None:
+            self.server.on_message = self._journal_command
+        self._journalled_mode = None
         self.tick_s = 1.0 / cfg.sitl.autopilot_hz
         self._next_tick_s = self.tick_s
         WorldMonitor.__init__(
@@ -149,10 +152,30 @@ class SitlRunner(WorldMonitor):
         s = vehicle.advance(vehicle.time_s)  # the full truth state, once per period
         self._next_tick_s += self.tick_s
         self.autopilot.tick()
+        self._journal_mode()
         self.server.flush()
         w1 = time.perf_counter()
         stage.physics_autopilot_s += w1 - w0
         self.observe(s, vehicle.time_s)
+
+    def _journal_command(self, msg) -> None:
+        """Every command and setpoint that reaches the autopilot, with its sender, and each
+        mode change it makes: what was commanded after a pilot's takeover, from outside."""
+        kind = msg.get_type()
+        if kind not in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_LOCAL_NED"):
+            return
+        fields = {"msg": kind, "sys": msg.get_srcSystem(), "comp": msg.get_srcComponent()}
+        if kind.startswith("COMMAND"):
+            fields["command"] = int(msg.command)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            fields["moving"] = abs(msg.vx) + abs(msg.vy) + abs(msg.vz) + abs(msg.yaw_rate) > 1e-6
+        self.journal.event("rx", self.vehicle.time_s, **fields)
+
+    def _journal_mode(self) -> None:
+        ap = self.autopilot
+        if self.journal is not None and (ap.mode, ap.armed) != self._journalled_mode:
+            self._journalled_mode = (ap.mode, ap.armed)
+            self.journal.event("mode", self.vehicle.time_s, mode=ap.mode_label, armed=ap.armed)
 
     def take_over(self, mode: str, why: str) -> None:
         """Switch the autopilot's mode as a safety pilot would (the end of a test range)."""
