@@ -82,13 +82,12 @@ class AvoidanceLoop:
         )
         fs = cfg.companion.failsafe
         self.guard = guard or VehicleGuard(link, fs, limits_from(cfg))
-        self.on_first_setpoint: Callable[[], None] | None = None  # once, at the first command
+        self.on_first_setpoint: Callable[[], None] | None = None  # at the first command
         self._owns_stream = stream is None
         self.stream = stream or SetpointStream(
             link, cfg.companion.setpoint_rate_hz, self.clock, self.guard
         )
-        if self.guard.stream is None:
-            self.guard.stream = self.stream
+        self.guard.stream = self.guard.stream or self.stream
         self.timing = FrameTiming(cfg.camera.fps, fs.stale_frame_ms)
         self.frozen = FrozenDetector(fs.frozen_camera_s)
         self._was_ours = False
@@ -138,9 +137,10 @@ class AvoidanceLoop:
         speed = math.hypot(*st.velocity_ned_m_s[:2]) if self.link.position_ok() else None
         was_frozen = self.frozen.frozen
         if self.frozen.update(frame.image, frame.timestamp_s, speed):
-            # the image does not change while the vehicle moves: not a fresh frame (the
-            # stale-frame hold, then the camera-lost action, by the frames' age)
+            # unchanged while moving: none of the stretch's frames was fresh (the stale hold at
+            # once, then the camera-lost action, by the frames' age)
             self.stats.frozen_frames += 1
+            self.last_capture_s = min(self.last_capture_s, self.frozen.since_s)
             if not was_frozen:
                 log.error("camera frozen: the image is unchanged while moving at %.2f m/s", speed)
                 self._try_statustext("camera frozen")

@@ -27,6 +27,7 @@ def _fly(args: argparse.Namespace) -> int:
         args.connect, args.camera, args.config, log_dir=Path(args.log_dir) if args.log_dir else None
     )
     mission.guard.on_phase = lambda phase: print(f"beesight fly: phase {phase.value}", flush=True)
+    mission.guard.on_phase(mission.guard.phase)
     if args.fault_hooks:
         _install_fault_hooks()
     ended = "close"

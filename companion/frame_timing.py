@@ -82,15 +82,21 @@ class FrameTiming:
 
 
 class FrozenDetector:
-    """``update(image, t_s, speed_m_s)`` -> True while the camera reads as frozen. Each image
-    is compared with the one that began the current unchanged stretch, so a slow drift
-    still counts as change once it adds up."""
+    """``update(image, t_s, speed_m_s)`` -> True while the camera reads as frozen: unchanged
+    for ``frozen_s`` of motion, then until the image changes (a vehicle that stopped because
+    of it must not read the frozen image as fresh again). Each image is compared with the one
+    that began the unchanged stretch, so a slow drift counts as change once it adds up."""
 
     def __init__(self, frozen_s: float) -> None:
         self.frozen_s = frozen_s
         self._reference: np.ndarray | None = None
         self._since_s = 0.0
         self.frozen = False
+
+    @property
+    def since_s(self) -> float:
+        """When the current unchanged stretch began."""
+        return self._since_s
 
     def update(self, image: np.ndarray, t_s: float, speed_m_s: float | None) -> bool:
         import cv2
@@ -103,9 +109,11 @@ class FrozenDetector:
             or ref.shape != small.shape
             or float(np.mean(np.abs(small - ref))) >= UNCHANGED_GREY
         )
-        if changed or not moving:
+        if changed:
             self._reference, self._since_s = small, t_s
             self.frozen = False
-        else:
+        elif not self.frozen and not moving:
+            self._since_s = t_s  # a still image of a still vehicle: nothing to tell
+        elif not self.frozen:
             self.frozen = t_s - self._since_s >= self.frozen_s
-        return self.frozen
+        return self.frozen  # once frozen, until the image changes

@@ -50,6 +50,7 @@ class PilotTookOver(BeesightError):  # noqa: N818 - an event, named as the pilot
 class Phase(enum.Enum):
     STARTUP = "startup"
     TAKEOFF = "takeoff"
+    HOVER = "hover"  # airborne between the mission's verbs
     AVOID = "avoid"
     TURN = "turn"
     HOLD = "hold"
@@ -201,8 +202,9 @@ class VehicleGuard:
 
     # ------------------------------------------------------------ phases and signals
     @contextlib.contextmanager
-    def phase_of(self, phase: Phase, unless: tuple[Phase, ...] = ()):
-        """``phase`` for the ``with`` block (kept as it is when it is one of ``unless``)."""
+    def phase_of(self, phase: Phase, unless: tuple[Phase, ...] = (), then: Phase | None = None):
+        """``phase`` for the ``with`` block (kept as it is when it is one of ``unless``), then
+        ``then`` (default: the phase before)."""
         if self.phase in unless:
             yield
             return
@@ -211,7 +213,7 @@ class VehicleGuard:
             yield
         finally:
             if self.phase is phase:
-                self.set_phase(previous)
+                self.set_phase(then or previous)
 
     def set_phase(self, phase: Phase) -> Phase:
         previous, self.phase = self.phase, phase
@@ -276,8 +278,8 @@ class VehicleGuard:
     def _hold_zero(self, clock, seconds: float) -> None:
         end = clock.now() + seconds
         self.stream.set(VelocitySetpoint.stop(clock.now()), send_now=True)
-        while clock.now() < end and self.ours():
-            self.link.poll(block_s=min(0.05, max(0.0, end - clock.now())))
+        while end - clock.now() > 1e-3 and self.ours():
+            self.link.poll(block_s=min(0.05, end - clock.now()))
             self.stream.set(VelocitySetpoint.stop(clock.now()))  # the timer sends at rate
 
     def hand_over_modes(self) -> tuple[str, ...]:

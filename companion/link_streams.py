@@ -16,9 +16,15 @@ STREAM_RETRY_S = 1.0
 
 class StreamUpkeep:
     def _stream_requests(self):
+        """ATTITUDE (derotation), LOCAL_POSITION_NED (height, velocity) and HEARTBEAT: a
+        pilot's mode change is known at the next heartbeat, so at 10 Hz the companion stops
+        within 0.1 s of it rather than 1 s (ArduPilot: the heartbeat's interval is settable,
+        GCS_Common.cpp ``set_ap_message_interval``; PX4: its HEARTBEAT stream,
+        mavlink_main.cpp ``configure_stream``)."""
         return (
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, self.cfg.attitude_rate_hz),
             (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.cfg.position_rate_hz),
+            (mavlink.MAVLINK_MSG_ID_HEARTBEAT, self.cfg.heartbeat_rate_hz),
         )
 
     def request_streams(self, confirm: bool = False) -> dict[int, int | None]:

@@ -87,6 +87,7 @@ def fly_script(run: Callable, description: str = "") -> int:
         on_event=lambda ev: print(f"{ev.time_s:10.2f} {ev.kind.value} {ev.detail}", flush=True),
     )
     m.guard.on_phase = lambda phase: print(f"mission: phase {phase.value}", flush=True)
+    m.guard.on_phase(m.guard.phase)
     ended = "close"
     try:
         m.preflight(strict=args.strict)

@@ -22,6 +22,9 @@ class LinkConfig(Section):
     connect_timeout_s: float = setting(30.0, gt=0.0, le=600.0)
     attitude_rate_hz: float = setting(50.0, gt=0.0, le=400.0)
     position_rate_hz: float = setting(20.0, gt=0.0, le=400.0)
+    heartbeat_rate_hz: float = setting(
+        10.0, ge=1.0, le=50.0, help="asked of the autopilot: a mode change is known this soon"
+    )
     signing_key_file: str = setting("", help="MAVLink 2 signing key (file); '' = no signing")
     accept_unsigned: bool = setting(
         False, help="with a key: also accept unsigned input (refused by default)"
@@ -65,7 +68,7 @@ class FailsafeConfig(Section):
         help="the loop's command stale this long (zero velocity streaming meanwhile): hand over",
     )
     frozen_camera_s: float = setting(
-        0.5,
+        0.3,
         gt=0.0,
         le=10.0,
         help="frames unchanged (within noise) this long while the vehicle moves: camera stale",

@@ -5,7 +5,7 @@ stop path runs on the way out. ``m`` is the :class:`companion.mission.Mission`."
 
 from __future__ import annotations
 
-from beesight.companion.guard import Phase
+from beesight.companion.guard import Phase, PilotTookOver
 from beesight.companion.mavlink import mavlink
 from beesight.control.types import VelocitySetpoint
 
@@ -28,7 +28,7 @@ def take_off(m, height_m: float, timeout_s: float = 30.0) -> None:
     OFFBOARD; instead the mission climbs with OFFBOARD velocity setpoints (up at
     0.3-1 m/s, slowing into the target height), then holds at zero velocity."""
     m.guard.require("takeoff")
-    with m.guard.phase_of(Phase.TAKEOFF):
+    with m.guard.phase_of(Phase.TAKEOFF, then=Phase.HOVER):
         if m.is_px4:
             return px4_climb(m, height_m, timeout_s)
         result = m.link.command_ack(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, height_m)
@@ -56,6 +56,8 @@ def climb_check(m, height_m: float) -> None:
         why = f"climbed to {m.state.height_m:.2f} m, past {height_m:g} m"
     if why is not None:
         m.stream.set(None)  # zero velocity while ours
+        if m.guard.took_over:
+            raise PilotTookOver(f"takeoff: {why}")
         raise _error(f"takeoff aborted: {why}")
 
 

@@ -32,7 +32,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink import mavlink
+from beesight.sitl.bench.safety_peers import Console, Gcs
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal
 from beesight.sitl.flights.ports import free_port
@@ -51,6 +52,8 @@ MODE_COMMANDS = {
     mavlink.MAV_CMD_NAV_TAKEOFF,
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
 }
+ENGAGED_MODES = ("GUIDED", "OFFBOARD")
+KNOW_WITHIN_S = 0.15  # a 10 Hz heartbeat's period and loopback latency
 SAFETY_MISSION = Path(__file__).with_name("safety_mission.py")
 
 
@@ -88,67 +91,6 @@ def _msg_id(datagram: bytes) -> int | None:
     if len(datagram) >= 6 and datagram[0] == 0xFE:
         return datagram[5]
     return None
-
-
-class Console:
-    """The companion's console, read by a thread: each line with its wall time."""
-
-    def __init__(self, proc: subprocess.Popen) -> None:
-        self.lines: list[tuple[float, str]] = []
-        self._cond = threading.Condition()
-        self._thread = threading.Thread(target=self._read, args=(proc,), daemon=True)
-        self._thread.start()
-
-    def _read(self, proc) -> None:
-        for line in proc.stdout:
-            with self._cond:
-                self.lines.append((time.time(), line.rstrip()))
-                self._cond.notify_all()
-        with self._cond:
-            self.lines.append((time.time(), "<eof>"))
-            self._cond.notify_all()
-
-    def wait_for(self, text: str, timeout_s: float) -> float | None:
-        """Wall time of the first line containing ``text``; None at timeout or EOF."""
-        deadline = time.time() + timeout_s
-        with self._cond:
-            while True:
-                for t, line in self.lines:
-                    if text in line:
-                        return t
-                    if line == "<eof>":
-                        return None
-                left = deadline - time.time()
-                if left <= 0:
-                    return None
-                self._cond.wait(left)
-
-    def text(self) -> str:
-        return "\n".join(line for _, line in self.lines)
-
-
-class Gcs:
-    """A ground station on the SITL's TCP port (system 255): what a pilot switches."""
-
-    def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(
-            f"tcp:127.0.0.1:{port}", source_system=255, source_component=190
-        )
-
-    def set_mode(self, autopilot: str, mode: str) -> None:
-        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if autopilot == "px4":
-            params = (flag, 4, 3) if mode == "LOITER" else (flag, 6, 0)  # AUTO.LOITER, OFFBOARD
-        else:
-            params = (flag, {"LOITER": 5, "GUIDED": 4}[mode], 0)
-        for _ in range(3):
-            self.conn.mav.command_long_send(
-                1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, *params, 0, 0, 0, 0
-            )
-            time.sleep(0.05)
-
-    def close(self) -> None:
-        self.conn.close()
 
 
 def _companion(case: Case, autopilot: str, connect: str, camera: str, log_dir: Path):
@@ -297,9 +239,20 @@ def _row(case, autopilot, tmp, fault_unix, takeover_unix, console, fly, error) -
     stop_s, flown_m = stop_figures(points, fault_unix, horizontal)
     after_takeover = None
     if takeover_unix is not None:
+        # when the autopilot obeyed the pilot, and then one heartbeat period (the companion
+        # asks for 10 Hz) plus loopback latency: from then on the companion knew
+        switched = next(
+            (
+                e["unix_s"]
+                for e in j.of("mode")
+                if e["unix_s"] >= takeover_unix - 0.05 and e["mode"] not in ENGAGED_MODES
+            ),
+            takeover_unix,
+        )
+        row["takeover_known_s"] = round(switched + KNOW_WITHIN_S - fault_unix, 2)
         after_takeover = 0
         for e in j.of("rx"):
-            if e["comp"] != 191 or e["unix_s"] <= takeover_unix + 0.05:
+            if e["comp"] != 191 or e["unix_s"] <= switched + KNOW_WITHIN_S:
                 continue
             moving_or_mode = e["msg"] in ("SET_POSITION_TARGET_LOCAL_NED", "SET_MODE")
             after_takeover += moving_or_mode or e.get("command") in MODE_COMMANDS
