@@ -8,7 +8,8 @@
 
 A source that fails to open raises :class:`CameraError`, never falls back to anything. Live
 sources are read by a background thread that keeps only the newest frame, so the control
-loop never waits on the camera; ``latest()`` returns it with its capture time. A source that
+loop never waits on the camera; ``latest()`` returns it with its capture time (a V4L2
+device's buffer timestamp where it is plausible, else the arrival time). A source that
 stops mid-flight is reopened with backoff while the loop's stale-frame hold keeps the vehicle
 safe; the camera failsafe acts on how long no frame has come.
 """
@@ -25,6 +26,7 @@ from typing import Protocol
 import cv2
 
 from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.frame_timing import capture_time_s
 from beesight.config.errors import BeesightError
 from beesight.vision.types import Frame
 
@@ -173,6 +175,7 @@ class OpenCvCamera:
         self._fresh = False
         self._new = threading.Event()
         self._index = 0
+        self._capture_msec = 0.0
         self.alive = True
         self.reason = ""
         self.reconnects = 0
@@ -185,10 +188,17 @@ class OpenCvCamera:
             if self._cap is None:
                 return None
             ok, image = self._cap.read()
+            # a V4L2 device stamps each buffer when it was captured (CLOCK_MONOTONIC, ms)
+            pos_msec = self._cap.get(cv2.CAP_PROP_POS_MSEC) if self.kind == "device" else 0.0
+        self._capture_msec = pos_msec
         return image if ok and image is not None else None
 
     def _publish(self, image) -> None:
-        frame = Frame(image, self.clock.now(), self._index)
+        arrival_s = self.clock.now()
+        stamp_s = arrival_s
+        if self.kind == "device" and isinstance(self.clock, MonotonicClock):
+            stamp_s = capture_time_s(self._capture_msec, arrival_s)
+        frame = Frame(image, stamp_s, self._index)
         self._index += 1
         with self._lock:
             self._frame, self._fresh = frame, True

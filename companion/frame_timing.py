@@ -64,8 +64,8 @@ class FrameTiming:
         previous, self._last_arrival_s = self._last_arrival_s, t_s
         if previous is not None:
             interval = t_s - previous
-            measured = len(self._intervals) >= 3
-            burst = measured and interval < BURST_FRACTION * self.measured_period_s
+            # the configured period until the source's is measured (3 intervals)
+            burst = interval < BURST_FRACTION * self.measured_period_s
             self._intervals.append(interval)  # the median shrugs a burst's few off
             if burst:
                 self.bursts += 1

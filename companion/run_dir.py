@@ -45,7 +45,8 @@ def _unfinished(folder: Path) -> bool:
 
 
 def _free(path: Path) -> Path:
-    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
+    """``path``, or the first ``NAME-N`` beside it, if it already holds a run (its run.json)."""
+    if not (path / RUN_FILE).exists() and not path.is_symlink():
         return path
     n = 1
     while (candidate := path.with_name(f"{path.name}-{n}")).exists():
@@ -87,8 +88,9 @@ class RunDir:
 
 
 def open_run_dir(explicit: Path | None, base: Path) -> RunDir:
-    """``explicit`` (``--log-dir``): that folder, or the first free ``NAME-N`` beside it when
-    it already holds a run; a folder named ``current`` is taken as the base. Else
+    """``explicit`` (``--log-dir``): that folder (a harness may have put its own files there),
+    or the first free ``NAME-N`` beside it when it already holds a companion run; a folder
+    named ``current`` is taken as the base. Else
     ``base/fly-TIMESTAMP``, with ``base/current`` pointed at it."""
     if explicit is not None and explicit.name != "current":
         previous = explicit if _unfinished(explicit) else None

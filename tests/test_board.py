@@ -269,7 +269,7 @@ def _two_frames_then_a_burst(burst_fraction=None):
     period apart). The loop's flow for the second frame."""
     import dataclasses
 
-    from beesight.companion import avoidance
+    from beesight.companion import frame_timing
     from beesight.companion.avoidance import AvoidanceLoop
     from beesight.sitl.flights.sim import configure
     from tests.sitl_helpers import hovering
@@ -283,9 +283,9 @@ def _two_frames_then_a_burst(burst_fraction=None):
         f = rig.camera.latest()
         if f is not None:
             frames.append(f)
-    saved = avoidance.BURST_FRACTION
-    if burst_fraction is not None:
-        avoidance.BURST_FRACTION = burst_fraction
+    saved = frame_timing.BURST_FRACTION, frame_timing.SKIP_FRACTION
+    if burst_fraction is not None:  # neither read as a burst nor skipped as too soon
+        frame_timing.BURST_FRACTION = frame_timing.SKIP_FRACTION = burst_fraction
     try:
         loop._process(frames[0])
         loop._process(frames[1])  # a normal interval: flow
@@ -293,7 +293,7 @@ def _two_frames_then_a_burst(burst_fraction=None):
         loop._process(dataclasses.replace(frames[2], timestamp_s=frames[1].timestamp_s + 0.013))
         burst = loop.last_flow
     finally:
-        avoidance.BURST_FRACTION = saved
+        frame_timing.BURST_FRACTION, frame_timing.SKIP_FRACTION = saved
         mission.close()
         rig.runner.close()
     return loop, normal, burst

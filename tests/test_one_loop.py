@@ -55,7 +55,9 @@ def test_the_lockstep_flight_runs_the_companions_loop_over_mavlink_bytes():
     assert link["rx_packets"] > 300 and link["rx_lost"] == 0 and link["setpoints"] >= 55
     assert r.companion["failsafe_frames"] == {"engaged": len(r.frames)}
     ap = flight.runner.autopilot.counters
-    assert ap["rx_SET_POSITION_TARGET_LOCAL_NED"] == link["setpoints"], "every one arrived"
+    # every one arrived, the stop path's zero velocity at the close too
+    assert ap["rx_SET_POSITION_TARGET_LOCAL_NED"] == loop.link.counters["setpoints"]
+    assert loop.link.counters["setpoints"] >= link["setpoints"] + 4, "the stop path's hold"
     assert link["setpoints"] == loop.setpoints_sent, "all from the stream, the 3 final stops too"
     assert ap["setpoint_accepted"] > 0.9 * link["setpoints"]
     # the vehicle state the companion used is what telemetry said, not the truth
