@@ -149,6 +149,12 @@ class VehicleGuard:
             and not self._stopping
         )
 
+    @property
+    def zero_allowed(self) -> bool:
+        """Whether a zero-velocity setpoint may fill the stream: not during an ArduCopter
+        take-off, where a velocity target would take over from NAV_TAKEOFF's climb."""
+        return not (self.phase is Phase.TAKEOFF and self.state.kind is Autopilot.ARDUPILOT)
+
     def engage_by_command(self) -> None:
         """The companion's own switch to GUIDED/OFFBOARD was accepted."""
         with self._lock:

@@ -117,6 +117,8 @@ class SetpointStream:
     def _send(self, command: VelocitySetpoint | None) -> None:
         now = self.clock.now()
         if self._ours():
+            if command is None and self.guard is not None and not self.guard.zero_allowed:
+                return  # an ArduCopter take-off: the autopilot climbs, a target would end it
             sp = command if command is not None else VelocitySetpoint.stop(now)
         elif self._prestream():
             sp = VelocitySetpoint.stop(now)  # moves nothing; keeps OFFBOARD possible

@@ -58,8 +58,9 @@ def test_the_lockstep_flight_runs_the_companions_loop_over_mavlink_bytes():
     # every one arrived, the stop path's zero velocity at the close too
     assert ap["rx_SET_POSITION_TARGET_LOCAL_NED"] == loop.link.counters["setpoints"]
     assert loop.link.counters["setpoints"] >= link["setpoints"] + 4, "the stop path's hold"
-    assert link["setpoints"] == loop.setpoints_sent, "all from the stream, the 3 final stops too"
-    assert ap["setpoint_accepted"] > 0.9 * link["setpoints"]
+    # all from the mission's stream: the loop's, and zero velocity while hovering before it
+    assert 0 <= link["setpoints"] - r.companion["setpoints_sent"] <= 20
+    assert ap["setpoint_accepted"] > 0.9 * loop.setpoints_sent
     # the vehicle state the companion used is what telemetry said, not the truth
     assert loop.link.state.height_m == pytest.approx(1.5, abs=0.15)
     assert all(f.latency_ms == pytest.approx(2.5) for f in r.frames[1:])
@@ -155,7 +156,10 @@ def _fly_yaw_step(window_shift_s: float = 0.0):
     cfg = _cfg("straight_corridor")
     rig, mission = hovering(cfg)
     t_step = rig.clock.now() + 2.0
-    loop = AvoidanceLoop(cfg, rig.link, rig.camera, print_status=False)
+    # the mission's stream and guard: one stream per vehicle
+    loop = AvoidanceLoop(
+        cfg, rig.link, rig.camera, print_status=False, stream=mission.stream, guard=mission.guard
+    )
     loop.controller = YawStep(loop.controller, t_step, YAW_RATE_RAD_S)
     if window_shift_s:  # the fault the issue found: rates of another interval
         real = loop._frame_interval
@@ -220,7 +224,8 @@ def test_the_sitl_can_take_over_at_the_goal_and_the_companion_stops():
     handle = runner.autopilot.handle
     runner.autopilot.handle = lambda m: (received.append((runner.time_s, m.get_type())), handle(m))
     reason = mission.avoid(seconds=8.0)
-    assert reason.value == "duration"
+    assert reason.value == "pilot_took_over", "the loop ends when the pilot takes over"
+    assert mission.guard.took_over and not mission.guard.ours()
     assert runner.goal_reached_s is not None
     assert runner.autopilot.mode == COPTER_MODES["LOITER"]
     assert mission.loop.assessment.reason.value == "not_guided", "silent: not ours to command"
@@ -230,6 +235,7 @@ def test_the_sitl_can_take_over_at_the_goal_and_the_companion_stops():
         if kind == "SET_POSITION_TARGET_LOCAL_NED" and t > runner.goal_reached_s + 1.0 + 0.15
     ]
     assert not late, "no setpoint later than the next heartbeat and one period"
+    rig.clock.sleep(0.1)  # what the loop sent as it ended reaches the autopilot
     texts = [m for _, m in received if m == "STATUSTEXT"]
     assert texts, "the companion announced it stopped"
     mission.close()

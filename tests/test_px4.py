@@ -153,7 +153,9 @@ def test_px4_lockstep_flight_reaches_the_goal_in_offboard():
     flight = LockstepFlight(cfg, load_world("straight_corridor"), 40.0)
     r = flight.run()
     assert r.metrics.goal_reached and not r.metrics.collided, r.metrics
-    assert flight.runner.autopilot.mode == OFFBOARD
+    # flown in OFFBOARD to the end, then the stop path handed over to Hold (AUTO.LOITER)
+    assert r.companion["failsafe_frames"].get("engaged", 0) == len(r.frames)
+    assert flight.runner.autopilot.mode_label == "LOITER"
     assert flight.runner.autopilot.counters["offboard_loss"] == 0
 
 
