@@ -24,7 +24,8 @@ PERIODS_KEPT = 15
 STALE_PERIODS = 2.5
 MOVING_M_S = 0.3  # the vehicle moves faster than this: its image must change
 UNCHANGED_GREY = 0.6  # mean |difference| of the small copies (grey levels) below this
-SMALL_SIZE = (40, 25)  # (width, height) of the compared copy
+SMALL_SIZE = (40, 25)
+FEATURELESS_GREY = 3.0  # the small copy's spread below this: nothing to compare  # (width, height) of the compared copy
 
 
 def capture_time_s(pos_msec: float, arrival_s: float, max_age_s: float = 1.0) -> float:
@@ -102,6 +103,11 @@ class FrozenDetector:
         import cv2
 
         small = cv2.resize(image, SMALL_SIZE, interpolation=cv2.INTER_AREA).astype(np.int16)
+        if float(small.std()) < FEATURELESS_GREY:
+            # a picture with nothing in it (black, covered, blown out) cannot tell frozen from
+            # featureless: the control stage's low-confidence hold deals with it
+            self._reference, self._since_s, self.frozen = None, t_s, False
+            return False
         ref = self._reference
         moving = speed_m_s is not None and speed_m_s > MOVING_M_S
         changed = (

@@ -30,6 +30,7 @@ import threading
 from dataclasses import dataclass
 
 from beesight.companion.autopilot_state import Autopilot, AutopilotState
+from beesight.companion.failsafe import DEGRADED_STOPS_S
 from beesight.config.errors import BeesightError
 from beesight.control.types import VelocitySetpoint
 
@@ -136,7 +137,15 @@ class VehicleGuard:
             and not self.handed_over
             and st.armed
             and st.engaged_mode
+            and self.heard_lately()
         )
+
+    def heard_lately(self) -> bool:
+        """The autopilot's state is recent enough to command on: heartbeats late by more
+        than ``link_degraded_s`` plus the degraded stops mean silence (an autopilot that
+        rebooted meanwhile must get nothing before it is heard again)."""
+        age_s = self.link.clock.now() - self.state.last_heartbeat_s
+        return age_s <= self.cfg.link_degraded_s + DEGRADED_STOPS_S
 
     @property
     def may_prestream(self) -> bool:
@@ -330,8 +339,10 @@ class VehicleGuard:
         self.handed_over = True
         try:
             result = self.link.set_mode(mode, wait=True)
-            level = logging.WARNING if result == 0 else logging.ERROR
-            log.log(level, "%s: %s (MAV_RESULT %s)", reason, mode, result)
+            if result == 0:
+                log.warning("%s: %s accepted", reason, mode)
+            else:
+                log.error("%s: %s refused (MAV_RESULT %s)", reason, mode, result)
         except BeesightError as exc:
             log.error("%s: %s not confirmed: %s", reason, mode, exc)
         finally:

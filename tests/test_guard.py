@@ -222,6 +222,8 @@ def test_frozen_only_while_moving_and_unchanged():
     assert not states[0] and states[-1]
     moving = np.roll(scene, 20, axis=1)
     assert not d.update(moving, 2.0, 1.0)
+    black = np.zeros_like(scene)  # featureless: the low-confidence hold's, not frozen
+    assert not any(d.update(black, 2.1 + 0.1 * i, 1.0) for i in range(10))
 
 
 def test_capture_times_are_used_only_when_plausible():

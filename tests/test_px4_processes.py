@@ -155,7 +155,7 @@ def test_px4_pilot_switches_to_offboard_after_the_companion_started_then_to_posc
     assert moving, "it flew in OFFBOARD"
     assert max(moving) < switched + 1.0 + 0.2, "no command after the pilot took over"
     after = [m for t, m in sent if t > switched + 1.2]
-    assert after and all(m.vx == 0 and m.vy == 0 for m in after), "zero velocity streams on"
+    assert after == [], "nothing at all once the pilot took over (not even zero velocity)"
     assert all(m.coordinate_frame == mavlink.MAV_FRAME_BODY_NED for _, m in sent)
     assert "pilot took over" in (log_dir / "companion.log").read_text()
     assert summary["collisions"] == []
@@ -218,10 +218,14 @@ def test_px4_takeoff_survives_a_slow_compile_and_camera_then_avoids_and_the_end_
     assert summary["final_position_ned_m"][0] > 8.0, "avoided along the corridor"
     log = (log_dir / "companion.log").read_text()
     assert "engaged" in log
-    # the stream ended with the companion: OFFBOARD lost after COM_OF_LOSS_T (1 s), seen at
-    # the next 1 Hz heartbeat
+    # the end is the stop path: zero velocity for stop_hold_s, then Hold (AUTO.LOITER) asked
+    # for and acknowledged, never PX4's own offboard-loss failsafe
     last_setpoint = max(t for t, _ in _sent(log_dir))
     assert last_setpoint <= ended
-    exit_t = min(t for t, mode in beats if t > offboard[-1] and mode != "OFFBOARD")
-    assert 1.0 <= exit_t - last_setpoint <= 2.3, exit_t - last_setpoint
-    assert "Failsafe activated" in texts
+    exit_t, exit_mode = min(
+        (t, mode) for t, mode in beats if t > offboard[-1] and mode != "OFFBOARD"
+    )
+    assert exit_mode == "LOITER", beats[-5:]
+    assert exit_t - last_setpoint <= 1.5, exit_t - last_setpoint
+    assert "Failsafe activated" not in texts
+    assert "handed over to LOITER" in log
