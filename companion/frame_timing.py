@@ -25,7 +25,7 @@ STALE_PERIODS = 2.5
 MOVING_M_S = 0.3  # the vehicle moves faster than this: its image must change
 UNCHANGED_GREY = 0.6  # mean |difference| of the small copies (grey levels) below this
 SMALL_SIZE = (40, 25)
-FEATURELESS_GREY = 3.0  # the small copy's spread below this: nothing to compare  # (width, height) of the compared copy
+FEATURELESS_GREY = 3.0  # the small copy's spread below this: nothing to compare
 
 
 def capture_time_s(pos_msec: float, arrival_s: float, max_age_s: float = 1.0) -> float:

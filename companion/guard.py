@@ -110,6 +110,7 @@ class VehicleGuard:
         self.handed_over = False  # the stop path gave the vehicle to the autopilot
         self.stop_reason: str | None = None  # a signal's (or the harness's) request
         self.phase = Phase.STARTUP
+        self.failed_in: Phase | None = None  # the phase an exception (a stop) left
         self.on_phase = None  # called with each new Phase (the CLI prints it)
         self._stopping = False
         self._own_mode_change = False
@@ -226,6 +227,9 @@ class VehicleGuard:
         previous = self.set_phase(phase)
         try:
             yield
+        except BaseException:
+            self.failed_in = self.failed_in or self.phase  # the stop path follows from here
+            raise
         finally:
             if self.phase is phase:
                 self.set_phase(then or previous)
@@ -265,7 +269,8 @@ class VehicleGuard:
             if self._stopping or self.handed_over:
                 return
             self._stopping = True
-        was = self.set_phase(Phase.STOPPING)
+        was = self.failed_in or self.set_phase(Phase.STOPPING)
+        self.set_phase(Phase.STOPPING)
         try:
             if not self.ours():
                 st = self.state

@@ -1,4 +1,4 @@
-"""Take-off, watched all the way, for both autopilots: height data older than 0.5 s, a
+"""Take-off, watched all the way, for both autopilots: height data older than 0.4 s, a
 lost link, a mode change (the vehicle no longer ours) or a climb past the target by
 ``[companion.failsafe] takeoff_height_margin_m`` abort with MissionError, and the mission's
 stop path runs on the way out. ``m`` is the :class:`companion.mission.Mission`."""
@@ -11,7 +11,7 @@ from beesight.control.types import VelocitySetpoint
 
 PX4_CLIMB_MIN_M_S = 0.3
 PX4_CLIMB_MAX_M_S = 1.0
-TAKEOFF_HEIGHT_MAX_AGE_S = 0.5  # take-off: height data older than this aborts the climb
+TAKEOFF_HEIGHT_MAX_AGE_S = 0.4  # take-off: height data older than this (8 of 20 Hz) aborts
 
 
 def _error(text: str):
@@ -21,7 +21,7 @@ def _error(text: str):
 
 
 def take_off(m, height_m: float, timeout_s: float = 30.0) -> None:
-    """Climb to ``height_m``, watched all the way: height data older than 0.5 s, a lost
+    """Climb to ``height_m``, watched all the way: height data older than 0.4 s, a lost
     link, a mode change or a climb past the target by ``takeoff_height_margin_m`` abort
     (MissionError; the stop path runs on the way out). ArduPilot: MAV_CMD_NAV_TAKEOFF in
     GUIDED. PX4: NAV_TAKEOFF would switch to AUTO.TAKEOFF and then AUTO.LOITER, out of
