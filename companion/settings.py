@@ -68,7 +68,7 @@ class FailsafeConfig(Section):
         help="the loop's command stale this long (zero velocity streaming meanwhile): hand over",
     )
     frozen_camera_s: float = setting(
-        0.3,
+        0.2,
         gt=0.0,
         le=10.0,
         help="frames unchanged (within noise) this long while the vehicle moves: camera stale",

@@ -41,6 +41,7 @@ class SetpointStream:
         self.guard = guard
         self.stall_handover_s = guard.cfg.stall_handover_s if guard is not None else math.inf
         self._stall_handed_over = False
+        self._sent_zero = False
         self.clock = clock
         self.period_s = 1.0 / rate_hz
         self._lock = threading.RLock()
@@ -54,7 +55,8 @@ class SetpointStream:
     def start(self) -> None:
         if self._timer is None:
             self.started_s = self.clock.now()
-            self._timer = self.clock.every(self.period_s, self._on_timer)
+            # ticks at twice the rate: a stale command turns to zero within half a period
+            self._timer = self.clock.every(self.period_s / 2.0, self._on_timer)
 
     def stop(self) -> None:
         if self._timer is not None:
@@ -81,15 +83,16 @@ class SetpointStream:
     def _on_timer(self) -> None:
         with self._lock:
             now = self.clock.now()
-            if now - self._last_sent_s < 0.999 * self.period_s:
-                return  # the owner sent lately
             stale_s = now - self._refreshed_s
+            fresh = stale_s <= COMMAND_TTL_PERIODS * self.period_s
+            gone_stale = not fresh and self._command is not None and not self._sent_zero
+            if now - self._last_sent_s < 0.999 * self.period_s and not gone_stale:
+                return  # the owner sent lately
             moving_stale = self._command is not None and stale_s > self.stall_handover_s
             if moving_stale and self._ours() and not self._stall_handed_over:
                 self._stall_handed_over = True
                 self._stall_hand_over(stale_s)
                 return
-            fresh = stale_s <= COMMAND_TTL_PERIODS * self.period_s
             self._send(self._command if fresh else None)
 
     def _ours(self) -> bool:
@@ -127,6 +130,7 @@ class SetpointStream:
         if self.guard is not None:
             sp = self.guard.validated(sp)
         self.link.send_velocity(sp)
+        self._sent_zero = not (sp.forward_m_s or sp.right_m_s or sp.down_m_s or sp.yaw_rate_rad_s)
         self._last_sent_s = self.clock.now()
         self.sent += 1
 

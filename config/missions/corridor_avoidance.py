@@ -29,12 +29,12 @@ def main() -> int:
         log_dir=args.log_dir and __import__("pathlib").Path(args.log_dir),
     ) as m:
         m.wait_ready()
-        m.set_mode("GUIDED")
+        m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
         m.arm()
         m.takeoff(args.height)
         reason = m.avoid(seconds=args.seconds)
         print(f"avoidance ended: {reason.value}")
-        if not m.stopped_by_signal:
+        if m.guard.ours():  # never after a takeover or a signal (the stop path ran instead)
             m.land()
             print("landed")
     return 0

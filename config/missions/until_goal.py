@@ -23,7 +23,7 @@ def main() -> int:
         args.connect, camera=args.camera, log_dir=Path(args.log_dir) if args.log_dir else None
     ) as m:
         m.wait_ready()
-        m.set_mode("GUIDED")
+        m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
         m.arm()
         m.takeoff(1.5)
         start_north = m.link.state.position_ned_m[0]
@@ -32,7 +32,8 @@ def main() -> int:
             until=lambda: m.link.state.position_ned_m[0] - start_north >= args.distance,
         )
         print(f"avoidance ended: {reason.value}")
-        m.land()
+        if m.guard.ours():  # never after a takeover or a signal (the stop path ran instead)
+            m.land()
     return 0
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from beesight.companion.mavlink import mavlink
 from beesight.sitl.autopilot import params
-from beesight.sitl.autopilot.guided_setpoints import decode_position_target
+from beesight.sitl.autopilot.guided_setpoints import decode_position_target, stopping_point
 from beesight.sitl.autopilot.telemetry import encode_message, heartbeat
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.sitl.vehicle.simulated import IDLE, SimVehicle
@@ -128,7 +128,7 @@ class SimAutopilot:
 
     def _hold_here(self) -> None:
         s = self.vehicle.state
-        self.hold_ned_m = s.position_ned_m
+        self.hold_ned_m = stopping_point(s.position_ned_m, s.velocity_ned_m_s)
         self.hold_yaw_rad = s.yaw_rad
         self.guided = None
 

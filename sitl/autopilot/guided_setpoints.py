@@ -89,3 +89,15 @@ def decode_position_target(
     else:
         vn, ve = body_to_world_yaw_only(msg.vx, msg.vy, yaw) if body else (msg.vx, msg.vy)
         return FlightTarget("velocity", velocity_ned_m_s=(vn, ve, msg.vz), **yaw_kw), "accepted"
+
+
+STOP_ACCEL_M_S2 = 2.5  # ArduCopter's WPNAV_ACCEL and PILOT_ACCEL_Z defaults (250 cm/s2)
+
+
+def stopping_point(pos_ned_m, vel_ned_m_s, accel_m_s2: float = STOP_ACCEL_M_S2):
+    """Where a hold begun now comes to rest: ArduCopter's position controller starts a hold
+    from the current velocity (AC_PosControl ``get_stopping_point_xy_cm`` / ``_z_cm``: the
+    position plus v|v| / 2a), rather than springing back to where the switch came."""
+    return tuple(
+        p + v * abs(v) / (2.0 * accel_m_s2) for p, v in zip(pos_ned_m, vel_ned_m_s, strict=True)
+    )
