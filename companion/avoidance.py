@@ -62,15 +62,11 @@ class AvoidanceLoop:
         append_logs: bool = False,
         guard: VehicleGuard | None = None,
     ) -> None:
-        """``controller``: the control stage (default: the configured fuzzy controller);
-        anything with ``step(region_flow, t_s, height_m) -> ControlDecision`` and
-        ``reset()``, e.g. a mission's own wrapper around it. ``stream``: the setpoint stream
-        (a mission's, which runs for as long as the companion does; default: the loop's own,
-        for the time it runs). ``course``: a mission leg's line, read from the autopilot's
-        state each frame and handed to the controller (``step(..., course=)``), which pulls
-        the vehicle back to it when the way is clear and slows into the target.
-        ``append_logs``: add to the run folder's frames.csv and timing.csv (a mission's
-        later legs) instead of starting them."""
+        """``controller``: the control stage (default: the configured fuzzy controller), with
+        ``step(region_flow, t_s, height_m[, course=])`` and ``reset()``. ``stream`` and
+        ``guard``: a mission's (default: the loop's own). ``course``: a leg's line, read from
+        the autopilot's state each frame. ``append_logs``: a mission's later legs add to the
+        run folder's frames.csv and timing.csv."""
         self.cfg = cfg
         self.link = link
         self.camera = camera
@@ -134,25 +130,13 @@ class AvoidanceLoop:
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
         st = self.link.state
         kind = self.timing.classify(frame.timestamp_s)
-        speed = math.hypot(*st.velocity_ned_m_s[:2]) if self.link.position_ok() else None
-        was_frozen = self.frozen.frozen
-        if self.frozen.update(frame.image, frame.timestamp_s, speed):
-            # unchanged while moving: none of the stretch's frames was fresh (the stale hold at
-            # once, then the camera-lost action, by the frames' age)
-            self.stats.frozen_frames += 1
-            self.last_capture_s = min(self.last_capture_s, self.frozen.since_s)
-            if not was_frozen:
-                log.error("camera frozen: the image is unchanged while moving at %.2f m/s", speed)
-                self._try_statustext("camera frozen")
-            return
         if kind == "skip":
             self.stats.skipped_frames += 1
             return
         burst = kind == "burst"
         if burst:
-            # frames in a burst (a stream's buffer draining): a stream stamps frames as they
-            # arrive, so the one before was older than its time says and the flow between
-            # them would read many times too fast (near): start the flow again from this one
+            # a stream's buffer draining: stamped as they arrive, the flow between them would
+            # read many times too fast (near): start the flow again from this one
             self.stats.burst_frames += 1
             self.pipeline.reset()
             self._prev_frame_boot_s = None
@@ -171,6 +155,8 @@ class AvoidanceLoop:
                 self._prev_frame_boot_s = None
             return
         self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
+        if self._frozen(frame, st):
+            return
         self.last_capture_s = frame.timestamp_s
         if burst and rf is None and self.decision is not None:
             self.last_flow = None  # logged as no flow; the last decision stands until the next
@@ -186,6 +172,20 @@ class AvoidanceLoop:
         compute_s = time.perf_counter() - wall0
         self.stats.process_ms.append(1e3 * compute_s)
         self.clock.spent(compute_s)  # a simulated clock charges it (or a set latency)
+
+    def _frozen(self, frame: Frame, st) -> bool:
+        """Unchanged while moving: none of the stretch's frames was fresh (stale at once)."""
+        speed = math.hypot(*st.velocity_ned_m_s[:2]) if self.link.position_ok() else None
+        was = self.frozen.frozen
+        gray = self.pipeline.last_preprocessed.gray
+        if not self.frozen.update(gray, frame.timestamp_s, speed):
+            return False
+        self.stats.frozen_frames += 1
+        self.last_capture_s = min(self.last_capture_s, self.frozen.since_s)
+        if not was:
+            log.error("camera frozen: the image is unchanged while moving at %.2f m/s", speed)
+            self._try_statustext("camera frozen")
+        return True
 
     # -------------------------------------------------------------- per tick
     def _inputs(self, now: float) -> Inputs:

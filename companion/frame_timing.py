@@ -55,7 +55,8 @@ class FrameTiming:
         """The source's delivered frame period (the configured one until measured)."""
         if len(self._intervals) < 3:
             return self.period_s
-        return float(np.median(self._intervals))
+        ordered = sorted(self._intervals)  # 15 values: cheaper than numpy's median
+        return ordered[len(ordered) // 2]
 
     @property
     def stale_limit_s(self) -> float:
@@ -100,10 +101,11 @@ class FrozenDetector:
         return self._since_s
 
     def update(self, image: np.ndarray, t_s: float, speed_m_s: float | None) -> bool:
+        """``image``: (H, W) or (H, W, 3) uint8 (the loop hands in its grey working image)."""
         import cv2
 
-        small = cv2.resize(image, SMALL_SIZE, interpolation=cv2.INTER_AREA).astype(np.int16)
-        if float(small.std()) < FEATURELESS_GREY:
+        small = cv2.resize(image, SMALL_SIZE, interpolation=cv2.INTER_AREA)
+        if float(cv2.meanStdDev(small)[1].mean()) < FEATURELESS_GREY:
             # a picture with nothing in it (black, covered, blown out) cannot tell frozen from
             # featureless: the control stage's low-confidence hold deals with it
             self._reference, self._since_s, self.frozen = None, t_s, False
@@ -113,7 +115,7 @@ class FrozenDetector:
         changed = (
             ref is None
             or ref.shape != small.shape
-            or float(np.mean(np.abs(small - ref))) >= UNCHANGED_GREY
+            or cv2.norm(small, ref, cv2.NORM_L1) / small.size >= UNCHANGED_GREY
         )
         if changed:
             self._reference, self._since_s = small, t_s

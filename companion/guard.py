@@ -36,6 +36,7 @@ from beesight.control.types import VelocitySetpoint
 
 log = logging.getLogger("beesight.guard")
 
+ROUTINE_ENDS = ("close", "mission done", "duration", "condition")  # ends, not alarms
 BRAKE_SETTLE_S = 2.0  # ArduCopter BRAKE: at most this long before LOITER takes over
 STOPPED_M_S = 0.1
 
@@ -287,7 +288,8 @@ class VehicleGuard:
             hold_s = self.cfg.stop_hold_s
             if was is Phase.TAKEOFF and self.state.kind is Autopilot.ARDUPILOT:
                 hold_s = 0.0  # an ArduCopter take-off is stopped by BRAKE, not by a velocity
-            log.warning("stopping (%s): zero velocity for %.2f s", reason, hold_s)
+            level = logging.INFO if reason in ROUTINE_ENDS else logging.WARNING
+            log.log(level, "stopping (%s): zero velocity for %.2f s", reason, hold_s)
             self._try_statustext(f"stop: {reason}")
             self._hold_zero(clock, hold_s)
             self._hand_over(reason, clock)
@@ -332,7 +334,8 @@ class VehicleGuard:
                     log.error("stop (%s): %s not confirmed: %s", reason, mode, exc)
                     return
                 if result == 0:
-                    log.warning("stop (%s): handed over to %s", reason, mode)
+                    level = logging.INFO if reason in ROUTINE_ENDS else logging.WARNING
+                    log.log(level, "stop (%s): handed over to %s", reason, mode)
                 else:
                     log.error("stop (%s): %s refused (MAV_RESULT %s)", reason, mode, result)
         finally:

@@ -105,9 +105,9 @@ def _companion(case: Case, autopilot: str, connect: str, camera: str, log_dir: P
             "--log-dir",
             str(log_dir),
         ]
+    # --land as a user flies it: a land after a takeover or a signal would be a command
     duration = 4.0 if case.phase == "land" else 20.0
-    cmd = fly_command(connect, camera, log_dir, duration) + ["--fault-hooks"]
-    return cmd + (["--land"] if case.phase == "land" else [])
+    return fly_command(connect, camera, log_dir, duration) + ["--fault-hooks", "--land"]
 
 
 def run_case(case: Case, autopilot: str, tmp: Path) -> dict:
