@@ -108,3 +108,28 @@ def test_the_signing_timestamp_is_saved_while_running_ahead_of_use(tmp_path):
     clock = SigningClock(key)
     clock_now = clock.initial()
     assert clock_now >= saved, "a restart starts past it (the max of saved and now)"
+
+
+def _autopilot_heartbeat(mav):
+    return mav.heartbeat_encode(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 4
+    ).pack(mav)
+
+
+@pytest.mark.parametrize("accept_unsigned", [False, True])
+def test_with_a_key_the_companion_refuses_unsigned_input_unless_told(tmp_path, accept_unsigned):
+    """An unsigned HEARTBEAT (an impostor's, or an autopilot without the key) is refused and
+    counted once a key is configured; ``accept_unsigned`` lets it through."""
+    key = tmp_path / "k.key"
+    key.write_text("passphrase")
+    cfg = LinkConfig(signing_key_file=str(key), accept_unsigned=accept_unsigned)
+    a, b = memory_pipe(lambda t, ready: None)
+    link = MavlinkLink(a, cfg)
+    sender = mavlink.MAVLink(None, 1, 1)
+    for _ in range(3):
+        b.write(_autopilot_heartbeat(sender))
+        link.poll()
+    heard = link.state.last_heartbeat_s > float("-inf")
+    assert heard is accept_unsigned
+    assert (link.counters["bad_signature"] >= 3) is not accept_unsigned
+    link.close()
