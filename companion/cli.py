@@ -56,6 +56,9 @@ def _fly(args: argparse.Namespace) -> int:
     except PilotTookOver as exc:
         ended = "pilot took over"
         print(f"beesight fly: ended, pilot took over ({exc})", flush=True)
+    except BaseException as exc:  # an exception: the stop path, with its name
+        ended = f"{type(exc).__name__}: {exc}"
+        raise
     finally:
         mission.close(ended)
     return 0

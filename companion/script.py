@@ -103,6 +103,9 @@ def fly_script(run: Callable, description: str = "") -> int:
     except (StopRequested, PilotTookOver) as exc:
         ended = str(exc)
         print(f"mission: ended: {exc}", flush=True)
+    except BaseException as exc:  # an exception: the stop path, with its name
+        ended = f"{type(exc).__name__}: {exc}"
+        raise
     finally:
         m.close(ended)
     return 0
