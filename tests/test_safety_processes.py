@@ -34,7 +34,11 @@ def _passes(row):
     ids=lambda v: v.label if isinstance(v, Case) else v,
 )
 def test_every_exit_stops_the_vehicle_within_a_second(tmp_path, case, autopilot):
-    _passes(_row(tmp_path, case, autopilot))
+    row = _row(tmp_path, case, autopilot)
+    _passes(row)
+    # then the stop path handed the vehicle over: ArduCopter BRAKE then LOITER, PX4 Hold
+    handover = ["BRAKE", "LOITER"] if autopilot == "ardupilot" else ["LOITER"]
+    assert row["modes_after"][: len(handover)] == handover, row
 
 
 @pytest.mark.parametrize(

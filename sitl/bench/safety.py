@@ -257,6 +257,10 @@ def _row(case, autopilot, tmp, fault_unix, takeover_unix, console, fly, error) -
             moving_or_mode = e["msg"] in ("SET_POSITION_TARGET_LOCAL_NED", "SET_MODE")
             after_takeover += moving_or_mode or e.get("command") in MODE_COMMANDS
     killed = case.kind == "kill9"
+    # the autopilot's modes after the fault: the stop path's hand-over (or the pilot's mode)
+    row["modes_after"] = [
+        e["mode"] for e in j.of("mode") if e["unix_s"] >= fault_unix - 0.05 and e["armed"]
+    ]
     summary = tmp / "fly" / "summary.json"
     figures = json.loads(summary.read_text()) if summary.exists() else {}
     row |= {
