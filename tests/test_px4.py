@@ -136,6 +136,8 @@ def test_forward_is_the_vehicles_heading_not_north(autopilot):
     mission.takeoff(1.5)
     n0, e0, _ = rig.runner.vehicle.state.position_ned_m
     for _ in range(30):  # 1 m/s forward for 3 s, refreshed as the avoidance loop does
+        mission.link.poll()  # and reading the autopilot as it does (a vehicle not heard from
+        # for 1.85 s is not commanded)
         mission.stream.set(VelocitySetpoint(1.0, 0.0, 0.0, 0.0, 0.0), send_now=True)
         rig.clock.sleep(0.1)
     n1, e1, _ = rig.runner.vehicle.state.position_ned_m

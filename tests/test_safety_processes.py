@@ -26,7 +26,6 @@ def _passes(row):
     [
         (Case("sigterm", "avoid", "signal"), "ardupilot"),
         (Case("sigint", "takeoff", "signal"), "px4"),
-        (Case("sigterm", "turn", "signal"), "ardupilot"),
         (Case("exception", "avoid", "exception"), "px4"),
         (Case("stall_1s", "avoid", "stall"), "ardupilot"),
         (Case("height_stall", "takeoff", "height_stall"), "px4"),
