@@ -128,7 +128,8 @@ class SimAutopilot:
 
     def _hold_here(self) -> None:
         s = self.vehicle.state
-        self.hold_ned_m = stopping_point(s.position_ned_m, s.velocity_ned_m_s)
+        braking = self.mode == COPTER_MODES["BRAKE"] and self.kind == "ardupilot"
+        self.hold_ned_m = stopping_point(s.position_ned_m, s.velocity_ned_m_s, braking)
         self.hold_yaw_rad = s.yaw_rad
         self.guided = None
 

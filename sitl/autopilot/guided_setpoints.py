@@ -92,12 +92,15 @@ def decode_position_target(
 
 
 STOP_ACCEL_M_S2 = 2.5  # ArduCopter's WPNAV_ACCEL and PILOT_ACCEL_Z defaults (250 cm/s2)
+BRAKE_ACCEL_M_S2 = 7.5  # mode_brake.cpp BRAKE_MODE_DECEL_RATE (750 cm/s2), both axes
 
 
-def stopping_point(pos_ned_m, vel_ned_m_s, accel_m_s2: float = STOP_ACCEL_M_S2):
+def stopping_point(pos_ned_m, vel_ned_m_s, braking: bool = False):
     """Where a hold begun now comes to rest: ArduCopter's position controller starts a hold
     from the current velocity (AC_PosControl ``get_stopping_point_xy_cm`` / ``_z_cm``: the
-    position plus v|v| / 2a), rather than springing back to where the switch came."""
+    position plus v|v| / 2a), rather than springing back to where the switch came; BRAKE
+    decelerates harder than LOITER."""
+    accel_m_s2 = BRAKE_ACCEL_M_S2 if braking else STOP_ACCEL_M_S2
     return tuple(
         p + v * abs(v) / (2.0 * accel_m_s2) for p, v in zip(pos_ned_m, vel_ned_m_s, strict=True)
     )
