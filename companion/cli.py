@@ -19,8 +19,8 @@ STARTED_S = time.monotonic()  # when the command began (after the interpreter's 
 def _fly(args: argparse.Namespace) -> int:
     import logging
 
-    from beesight.companion.guard import PilotTookOver, StopRequested
     from beesight.companion.mission import Mission
+    from beesight.companion.script import flight
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     mission = Mission(
@@ -30,8 +30,7 @@ def _fly(args: argparse.Namespace) -> int:
     mission.guard.on_phase(mission.guard.phase)
     if args.fault_hooks:
         _install_fault_hooks()
-    ended = "close"
-    try:
+    with flight(mission, lambda text: print(f"beesight fly: {text}", flush=True)) as end:
         print(
             f"beesight fly: autopilot {mission.state.kind.value} in {mission.state.mode}; "
             f"logs in {mission.log_dir}",
@@ -49,18 +48,7 @@ def _fly(args: argparse.Namespace) -> int:
         _print_figures(mission, reason.value)
         if args.land and mission.guard.ours() and mission.guard.stop_reason is None:
             mission.land()
-        ended = reason.value
-    except StopRequested as exc:
-        ended = str(exc)
-        print(f"beesight fly: stopped ({exc})", flush=True)
-    except PilotTookOver as exc:
-        ended = "pilot took over"
-        print(f"beesight fly: ended, pilot took over ({exc})", flush=True)
-    except BaseException as exc:  # an exception: the stop path, with its name
-        ended = f"{type(exc).__name__}: {exc}"
-        raise
-    finally:
-        mission.close(ended)
+        end.why = reason.value
     return 0
 
 

@@ -19,6 +19,7 @@ the same preamble.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -66,9 +67,33 @@ def example_missions() -> list[Path]:
     return sorted(p for p in MISSIONS_DIR.glob("*.py") if "\nWORLD = " in p.read_text())
 
 
+class _End:
+    why = "close"
+
+
+@contextlib.contextmanager
+def flight(m, say: Callable[[str], None]):
+    """A flight on the mission ``m`` (``beesight fly``, a script's ``__main__``): however it
+    ends, ``m.close(why)`` runs the stop path. A stop request (a signal) or the pilot's
+    takeover ends it cleanly, said through ``say``; any other exception goes on, its name in
+    the stop path's reason. The ``with`` block sets ``why`` of the yielded object."""
+    from beesight.companion.guard import PilotTookOver, StopRequested
+
+    end = _End()
+    try:
+        yield end
+    except (StopRequested, PilotTookOver) as exc:
+        end.why = str(exc)
+        say(f"ended: {exc}")
+    except BaseException as exc:
+        end.why = f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        m.close(end.why)
+
+
 def fly_script(run: Callable, description: str = "") -> int:
     """A script's ``__main__`` on a board: the preamble, ``run(m)``, land."""
-    from beesight.companion.guard import PilotTookOver, StopRequested
     from beesight.companion.mission import Mission
 
     p = argparse.ArgumentParser(description=description)
@@ -88,8 +113,7 @@ def fly_script(run: Callable, description: str = "") -> int:
     )
     m.guard.on_phase = lambda phase: print(f"mission: phase {phase.value}", flush=True)
     m.guard.on_phase(m.guard.phase)
-    ended = "close"
-    try:
+    with flight(m, lambda text: print(f"mission: {text}", flush=True)) as end:
         m.preflight(strict=args.strict)
         m.wait_ready()
         m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
@@ -99,13 +123,5 @@ def fly_script(run: Callable, description: str = "") -> int:
         print(f"mission: {result}", flush=True)
         if m.guard.ours() and m.guard.stop_reason is None:
             m.land()  # never after a takeover or a stop request
-        ended = "mission done"
-    except (StopRequested, PilotTookOver) as exc:
-        ended = str(exc)
-        print(f"mission: ended: {exc}", flush=True)
-    except BaseException as exc:  # an exception: the stop path, with its name
-        ended = f"{type(exc).__name__}: {exc}"
-        raise
-    finally:
-        m.close(ended)
+        end.why = "mission done"
     return 0
