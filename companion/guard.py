@@ -114,7 +114,6 @@ class VehicleGuard:
         self.failed_in: Phase | None = None  # the phase an exception (a stop) left
         self.on_phase = None  # called with each new Phase (the CLI prints it)
         self._stopping = False
-        self._own_mode_change = False
         # a start that found the previous run unfinished waits for a fresh engagement
         self._need_transition = require_transition
         self._was_engaged_mode: bool | None = None  # unknown before the first heartbeat
@@ -184,7 +183,7 @@ class VehicleGuard:
                 self._engaging = not st.engaged_mode
                 return
             if self.engaged and not self.took_over and not self.handed_over:
-                if not st.engaged_mode and st.armed and not self._own_mode_change:
+                if not st.engaged_mode and st.armed:
                     self.took_over = True
                     log.warning("pilot took over: mode %s; the companion commands no more", st.mode)
                 return
@@ -318,33 +317,28 @@ class VehicleGuard:
         if not modes:
             log.warning("stop (%s): holding at zero velocity in %s", reason, self.state.mode)
             return  # the stream keeps sending zero while the vehicle is ours
-        self._own_mode_change = True
-        try:
-            for i, mode in enumerate(modes):
-                if not self.state.armed or (i == 0 and not self.ours()):
-                    return
-                if mode == "LOITER" and i > 0:
-                    self._await_stopped(clock, BRAKE_SETTLE_S)
-                if i == 0:
-                    self.handed_over = True
-                    self.stream.set(None)
-                try:
-                    result = self.link.set_mode(mode, wait=True)
-                except BeesightError as exc:
-                    log.error("stop (%s): %s not confirmed: %s", reason, mode, exc)
-                    return
-                if result == 0:
-                    level = logging.INFO if reason in ROUTINE_ENDS else logging.WARNING
-                    log.log(level, "stop (%s): handed over to %s", reason, mode)
-                else:
-                    log.error("stop (%s): %s refused (MAV_RESULT %s)", reason, mode, result)
-        finally:
-            self._own_mode_change = False
+        for i, mode in enumerate(modes):
+            if not self.state.armed or (i == 0 and not self.ours()):
+                return
+            if mode == "LOITER" and i > 0:
+                self._await_stopped(clock, BRAKE_SETTLE_S)
+            if i == 0:
+                self.handed_over = True
+                self.stream.set(None)
+            try:
+                result = self.link.set_mode(mode, wait=True)
+            except BeesightError as exc:
+                log.error("stop (%s): %s not confirmed: %s", reason, mode, exc)
+                return
+            if result == 0:
+                level = logging.INFO if reason in ROUTINE_ENDS else logging.WARNING
+                log.log(level, "stop (%s): handed over to %s", reason, mode)
+            else:
+                log.error("stop (%s): %s refused (MAV_RESULT %s)", reason, mode, result)
 
     def hand_over_now(self, mode: str, reason: str) -> None:
         """A single hand-over from the loop (the camera-lost action), confirmed by ACK."""
-        self._own_mode_change = True
-        self.handed_over = True
+        self.handed_over = True  # before the switch: its heartbeat is no takeover
         try:
             result = self.link.set_mode(mode, wait=True)
             if result == 0:
@@ -353,8 +347,6 @@ class VehicleGuard:
                 log.error("%s: %s refused (MAV_RESULT %s)", reason, mode, result)
         except BeesightError as exc:
             log.error("%s: %s not confirmed: %s", reason, mode, exc)
-        finally:
-            self._own_mode_change = False
 
     def _await_stopped(self, clock, timeout_s: float) -> None:
         end = clock.now() + timeout_s

@@ -40,7 +40,6 @@ class SetpointStream:
         self.link = link
         self.guard = guard
         self.stall_handover_s = guard.cfg.stall_handover_s if guard is not None else math.inf
-        self._stall_handed_over = False
         self._sent_zero = False
         self.clock = clock
         self.period_s = 1.0 / rate_hz
@@ -89,8 +88,7 @@ class SetpointStream:
             if now - self._last_sent_s < 0.999 * self.period_s and not gone_stale:
                 return  # the owner sent lately
             moving_stale = self._command is not None and stale_s > self.stall_handover_s
-            if moving_stale and self._ours() and not self._stall_handed_over:
-                self._stall_handed_over = True
+            if moving_stale and self._ours():  # once: the hand-over ends ours()
                 self._stall_hand_over(stale_s)
                 return
             self._send(self._command if fresh else None)
