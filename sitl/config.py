@@ -60,6 +60,13 @@ class RandomizeConfig(Section):
                 raise ConfigError(f"must be [low, high] with low <= high; got {[lo, hi]}", key=key)
 
 
+BOARD_LATENCY_MS = 30.0
+"""The default charged frame-to-setpoint latency: a Raspberry Pi 4's p99. Measured here
+(``beesight bench companion``, 2-core x86) the p99 is 7.6 ms; a Pi 4 core is commonly 3-4x
+slower than this one, and 4 x 7.6 ms rounds to 30 ms (12 physics steps at 400 Hz). Fixed, so a
+seed flies the same flight on any machine under any load."""
+
+
 @dataclass(frozen=True)
 class SitlConfig(Section):
     world: str = setting("straight_corridor", help="config/worlds/NAME.toml or a path")
@@ -82,13 +89,17 @@ class SitlConfig(Section):
     mavlink_tcp: str = setting("tcpin:127.0.0.1:5760", help="'' to disable")
     signing_key_file: str = setting("", help="MAVLink 2 signing key file; '' = none")
     require_signing: bool = setting(False, help="reject unsigned and wrong-key messages")
-    compute_latency: Literal["measured", "fixed", "off"] = setting(
-        "measured",
-        help="lockstep: charge the companion's per-frame compute to simulated time (measured"
-        " on this machine before the flight), a fixed latency, or nothing",
+    compute_latency: Literal["fixed", "measured", "off"] = setting(
+        "fixed",
+        help="lockstep: charge a fixed frame-to-setpoint latency (the target board's) to"
+        " simulated time, the per-frame compute measured on this machine (once per flight"
+        " or sweep), or nothing",
     )
     compute_latency_ms: float = setting(
-        50.0, ge=0.0, le=2000.0, help="frame-to-setpoint latency for compute_latency = fixed"
+        BOARD_LATENCY_MS,
+        ge=0.0,
+        le=2000.0,
+        help="frame-to-setpoint latency for compute_latency = fixed",
     )
     camera: SimCameraConfig = setting(SimCameraConfig())
     wind: WindConfig = setting(WindConfig())

@@ -3,7 +3,9 @@ conditions (:mod:`sitl.randomize`; the same for every model and flow method).
 
 Flights are independent and deterministic, so they run in parallel over the local cores (a
 process pool) or on a Ray cluster (``--ray ADDRESS``, or ``--ray local``), with results
-identical for the same seeds (with a fixed compute latency: a measured one is the machine's).
+identical for the same seeds. With ``[sitl] compute_latency = "measured"`` the sweep times the
+per-frame path once, before it flies, and charges that figure to every flight, so its flights
+are flown under one condition (:func:`calibrate_latency_ms`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import os
 import statistics
 import sys
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -34,7 +36,6 @@ SUMMARY_COLUMNS = (
     "success_95ci",
     "mean_speed_m_s",
     "centring_error_m",
-    "real_time_factor",
 )
 OUTCOMES = ("success", "held_blocked", "timeout", "collision")
 """Each flight ends in exactly one: a collision (whatever else), the goal reached, held or
@@ -85,6 +86,7 @@ class FlightJob:
     autopilot: str = "ardupilot"
     nominal: bool = False
     mission: str | None = None  # a mission script's path: flown instead of plain avoidance
+    latency_ms: float | None = None  # the sweep's calibrated compute latency, charged fixed
 
 
 def fly_job(job: FlightJob) -> dict:
@@ -101,6 +103,9 @@ def fly_job(job: FlightJob) -> dict:
     cfg = configure(
         job.config, job.world, job.model, job.flow, job.seed, job.autopilot, job.nominal
     )
+    if job.latency_ms is not None:
+        sitl = replace(cfg.sitl, compute_latency="fixed", compute_latency_ms=job.latency_ms)
+        cfg = replace(cfg, sitl=sitl)
     script = load_script(job.mission) if job.mission else None
     world = load_world(job.world)
     duration_s = flight_duration_s(world, job.duration_s)
@@ -179,7 +184,6 @@ def summarise(results: list[dict]) -> list[dict]:
                 "success_95ci": f"{lo:.2f}-{hi:.2f}",
                 "mean_speed_m_s": round(statistics.mean(r["mean_speed_m_s"] for r in rs), 3),
                 "centring_error_m": round(statistics.mean(centring), 3) if centring else None,
-                "real_time_factor": round(statistics.mean(r["real_time_factor"] for r in rs), 1),
             }
         )
     return rows
@@ -249,6 +253,27 @@ def _plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def calibrate_latency_ms(config: str | None, world: str) -> float | None:
+    """The per-frame compute timed once on this machine, for a sweep whose config asks for
+    ``measured``; None for ``fixed`` or ``off`` (each flight charges its config's)."""
+    from beesight.sitl.flights.lockstep import measure_compute_s
+    from beesight.sitl.flights.sim import configure
+    from beesight.sitl.render.camera import VirtualCamera
+    from beesight.sitl.world.files import load_world
+
+    cfg = configure(config, world, None, None, 0, nominal=True)
+    if cfg.sitl.compute_latency != "measured":
+        return None
+    import numpy as np
+
+    w = load_world(world)
+    camera = VirtualCamera(w, cfg.camera, cfg.sitl.camera, np.random.default_rng(0))
+    try:
+        return round(1e3 * measure_compute_s(cfg, w, camera), 3)
+    finally:
+        camera.release()
+
+
 def run_batch(
     worlds,
     models,
@@ -285,8 +310,11 @@ def run_batch(
 
     for world in dict.fromkeys(w for w, _ in flown):
         load_world(world)  # a bad name or file fails now, not after the flights before it
+    latency_ms = calibrate_latency_ms(config, flown[0][0])
+    if latency_ms is not None:
+        print(f"compute latency measured once for the sweep: {latency_ms:.2f} ms a frame")
     jobs = [
-        FlightJob(w, m, f, s, duration_s, config, a, nominal, mission)
+        FlightJob(w, m, f, s, duration_s, config, a, nominal, mission, latency_ms)
         for a, (w, mission), m, f, s in itertools.product(
             autopilots, flown, models, flows, range(seeds)
         )
@@ -310,9 +338,11 @@ def run_batch(
     _plot(rows, out / "comparison.png")
     print(table)
     n_coll = sum(r["collision"] for r in rows)
+    rtf = statistics.mean(r["real_time_factor"] for r in results)
     print(
         f"\n{len(results)} flights ({'nominal' if nominal else 'randomized'} conditions), "
-        f"{n_coll} collisions, in {time.monotonic() - wall0:.0f} s wall"
+        f"{n_coll} collisions, in {time.monotonic() - wall0:.0f} s wall "
+        f"(mean {rtf:.1f}x real time: the machine's, so not in the table)"
     )
     print(
         f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "

@@ -7,11 +7,12 @@ transport of :mod:`companion.transport`): the transport, the camera source and t
 
 Simulated time passes only while the companion waits (for a frame, a message, a timeout)
 or when it reports compute time (``Clock.spent``), which is charged by
-``[sitl] compute_latency``: ``measured`` (the wall time of the companion's per-frame path,
-timed on this machine before the flight: see :func:`measure_compute_s`), ``fixed``
-(``compute_latency_ms``) or ``off``. The charge is rounded up to the physics step (2.5 ms at
-400 Hz), the simulation's step and the rate at which the simulated autopilot reads MAVLink,
-so runs repeat exactly for a seed.
+``[sitl] compute_latency``: ``fixed`` (``compute_latency_ms``, by default a Pi 4's p99:
+:data:`sitl.config.BOARD_LATENCY_MS`), ``measured`` (the wall time of the companion's
+per-frame path, timed on this machine before the flight: see :func:`measure_compute_s`; it
+depends on the machine and its load) or ``off``. The charge is rounded up to the physics step
+(2.5 ms at 400 Hz), the simulation's step and the rate at which the simulated autopilot reads
+MAVLink, so with ``fixed`` or ``off`` a seed repeats exactly on any machine.
 """
 
 from __future__ import annotations
