@@ -97,17 +97,19 @@ class LucasKanadeConfig(Section):
 
 @dataclass(frozen=True)
 class HornSchunckConfig(Section):
-    """Horn-Schunck with coarse-to-fine warping (intensities scaled to 0-1)."""
+    """Horn-Schunck with coarse-to-fine warping (intensities scaled to 0-1). The defaults are
+    tuned on the Middlebury 2014 motorcycle pair (``beesight bench vision``), not on the
+    synthetic shifts."""
 
-    alpha: float = setting(0.3, gt=0.0, le=10.0, help="smoothness weight")
-    iterations: int = setting(12, ge=1, le=1000, help="Jacobi iterations per warp, finest level")
+    alpha: float = setting(0.05, gt=0.0, le=10.0, help="smoothness weight")
+    iterations: int = setting(8, ge=1, le=1000, help="Jacobi iterations per warp, finest level")
     coarse_iteration_factor: float = setting(
         2.0, ge=1.0, le=4.0, help="iterations multiply by this per coarser level"
     )
-    pyramid_levels: int = setting(3, ge=1, le=6)
+    pyramid_levels: int = setting(6, ge=1, le=8, help="at most; the coarsest is >= 10 px")
     warps: int = setting(2, ge=1, le=10, help="re-linearisations per pyramid level")
-    compute_scale: float = setting(
-        0.5, gt=0.0, le=1.0, help="resolution factor of the finest level"
+    compute_width_px: int = setting(
+        160, ge=16, le=4096, help="the finest level is at most this wide"
     )
 
 

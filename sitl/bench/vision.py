@@ -2,6 +2,8 @@
 
 Frames are BGR 320x200 made from scikit-image's brick texture moved by a known (2.5, 1.0) px
 per frame, fed alternately forwards and backwards so every frame has flow. One OpenCV thread.
+Then each method's accuracy on a real pair with ground truth, beside OpenCV's DIS "medium" as
+the peer (:mod:`sitl.bench.flow_accuracy`).
 """
 
 from __future__ import annotations
@@ -145,4 +147,25 @@ def run(
             f"{r.method:<14}{r.preprocess_ms:>11.3f}{r.flow_ms:>9.3f}{r.regions_ms:>11.3f}"
             f"{r.whole_ms:>10.3f}{r.kernels_ms:>11.3f}{r.glue_percent:>8.1f}{r.epe_px:>8.3f}"
         )
+    real_pair_accuracy(vision, methods)
     return rows
+
+
+def real_pair_accuracy(vision: VisionConfig, methods: tuple[str, ...]) -> dict[str, list[float]]:
+    """Median EPE (px) per method and width on the Middlebury motorcycle pair, printed."""
+    from beesight.sitl.bench import flow_accuracy as fa
+
+    pairs = [fa.motorcycle(w) for w in fa.WIDTHS_PX]
+    print(
+        "\nmedian end-point error (px) on the Middlebury 2014 motorcycle pair (real images, "
+        "true flow = -disparity), grey, downscaled to each width:"
+    )
+    print(f"{'method':<22}" + "".join(f"{f'{w} px':>9}" for w in fa.WIDTHS_PX))
+    table = {"opencv dis medium": [fa.dis_medium_epe_px(p) for p in pairs]}
+    for m in methods:
+        method = make_flow_method(replace(vision.flow, method=m))
+        table[m] = [fa.method_epe_px(method, p) for p in pairs]
+    for name, row in table.items():
+        label = f"{name} (peer)" if name.startswith("opencv") else name
+        print(f"{label:<22}" + "".join(f"{e:>9.3f}" for e in row))
+    return table

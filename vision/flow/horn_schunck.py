@@ -1,14 +1,15 @@
-"""Horn-Schunck optical flow with coarse-to-fine warping, vectorised with OpenCV and numpy.
+"""Horn-Schunck optical flow, coarse to fine with warping (Horn & Schunck 1981; the practice
+of Sun, Roth & Black, "Secrets of optical flow estimation", CVPR 2010).
 
-Plain Horn-Schunck linearises brightness constancy around zero motion and fails above about
-1 px/frame. Here the flow is estimated on an image pyramid from coarse to fine; at each level
-the second image is warped by the current estimate (cv2.remap) and the classic Jacobi
-iterations solve for the full flow with the data term linearised around that estimate:
+At each pyramid level, coarsest first, the second image is warped by the current flow
+(bicubic, ``cv2.remap``) and Jacobi iterations solve the data term linearised around it:
 
-    u <- u_avg - Ix * (Ix (u_avg - u0) + Iy (v_avg - v0) + It) / (alpha^2 + Ix^2 + Iy^2)
+    u <- u_avg - Ix (Ix u_avg + Iy v_avg + c) / (alpha^2 + Ix^2 + Iy^2),  c = It - Ix u0 - Iy v0
 
-with u_avg the Horn-Schunck neighbourhood average (1/6 edges, 1/12 corners).
-Intensities are scaled to 0-1, so ``alpha`` is in those units.
+with u_avg the Horn-Schunck neighbourhood average (1/6 edges, 1/12 corners) and Ix, Iy the
+mean of both images' gradients. After each warp the flow is median filtered (5x5), which
+removes the outliers the quadratic penalties leave (Sun et al. section 3.2). Intensities are
+0-1, so ``alpha`` is in those units. The finest level is at most ``compute_width_px`` wide.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ _AVERAGE_KERNEL = np.array(
     [[1 / 12, 1 / 6, 1 / 12], [1 / 6, 0.0, 1 / 6], [1 / 12, 1 / 6, 1 / 12]], dtype=np.float32
 )
 _BORDER = cv2.BORDER_REPLICATE
+_MIN_LEVEL_PX = 10  # the coarsest level's shorter side is at least this
 
 
 def _gradients(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -34,49 +36,58 @@ def _gradients(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
     pyr = [image]
-    for _ in range(levels - 1):
-        if min(pyr[-1].shape) < 16:
-            break
+    while len(pyr) < levels and min(pyr[-1].shape) >= 2 * _MIN_LEVEL_PX:
         pyr.append(cv2.pyrDown(pyr[-1], borderType=_BORDER))
     return pyr
 
 
-def _refine(
-    a0: np.ndarray,
-    a1: np.ndarray,
-    u0: np.ndarray,
-    v0: np.ndarray,
-    grid: tuple[np.ndarray, np.ndarray],
-    alpha: float,
-    iterations: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One warp: Jacobi iterations for the flow from a0 to a1 linearised around (u0, v0)."""
-    warped = cv2.remap(a1, grid[0] + u0, grid[1] + v0, cv2.INTER_LINEAR, borderMode=_BORDER)
-    gx0, gy0 = _gradients(a0)
-    gx1, gy1 = _gradients(warped)
-    ix = 0.5 * (gx0 + gx1)
-    iy = 0.5 * (gy0 + gy1)
-    inv_denom = 1.0 / (alpha * alpha + ix * ix + iy * iy)
-    c = (warped - a0) - ix * u0 - iy * v0
-    ix_n = ix * inv_denom
-    iy_n = iy * inv_denom
-    u, v = u0.copy(), v0.copy()
-    ub = np.empty_like(u)
-    vb = np.empty_like(v)
-    t = np.empty_like(u)
-    tmp = np.empty_like(u)
-    for _ in range(iterations):
-        cv2.filter2D(u, -1, _AVERAGE_KERNEL, dst=ub, borderType=_BORDER)
-        cv2.filter2D(v, -1, _AVERAGE_KERNEL, dst=vb, borderType=_BORDER)
-        np.multiply(ix, ub, out=t)
-        np.multiply(iy, vb, out=tmp)
-        t += tmp
-        t += c
-        np.multiply(ix_n, t, out=tmp)
-        np.subtract(ub, tmp, out=u)
-        np.multiply(iy_n, t, out=tmp)
-        np.subtract(vb, tmp, out=v)
-    return u, v
+class _Level:
+    """One pyramid level's fixed parts (the pixel grid and the work arrays the iterations
+    write into, so an iteration allocates nothing), kept for the next frame of this size."""
+
+    def __init__(self, shape_hw: tuple[int, int]) -> None:
+        h, w = shape_hw
+        self.grid_x, self.grid_y = np.meshgrid(
+            np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)
+        )
+        self.work = [np.empty((h, w), np.float32) for _ in range(6)]
+
+    def refine(
+        self,
+        a0: np.ndarray,
+        g0: tuple[np.ndarray, np.ndarray],
+        a1: np.ndarray,
+        u: np.ndarray,
+        v: np.ndarray,
+        alpha: float,
+        iterations: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One warp of ``a1`` toward ``a0`` (gradients ``g0``): ``iterations`` Jacobi steps
+        from (u, v), then the median filter."""
+        mx, my, ub, vb, t, tmp = self.work
+        np.add(self.grid_x, u, out=mx)
+        np.add(self.grid_y, v, out=my)
+        warped = cv2.remap(a1, mx, my, cv2.INTER_CUBIC, borderMode=_BORDER)
+        gx1, gy1 = _gradients(warped)
+        ix = cv2.addWeighted(g0[0], 0.5, gx1, 0.5, 0.0)
+        iy = cv2.addWeighted(g0[1], 0.5, gy1, 0.5, 0.0)
+        c = warped - a0  # c = It - Ix u0 - Iy v0
+        c -= ix * u
+        c -= iy * v
+        inv = 1.0 / (np.float32(alpha * alpha) + ix * ix + iy * iy)
+        ix_n, iy_n = ix * inv, iy * inv
+        for _ in range(iterations):
+            cv2.filter2D(u, -1, _AVERAGE_KERNEL, dst=ub, borderType=_BORDER)
+            cv2.filter2D(v, -1, _AVERAGE_KERNEL, dst=vb, borderType=_BORDER)
+            np.multiply(ix, ub, out=t)
+            np.multiply(iy, vb, out=tmp)
+            t += tmp
+            t += c
+            np.multiply(ix_n, t, out=tmp)
+            np.subtract(ub, tmp, out=u)
+            np.multiply(iy_n, t, out=tmp)
+            np.subtract(vb, tmp, out=v)
+        return cv2.medianBlur(u, 5), cv2.medianBlur(v, 5)
 
 
 class HornSchunck:
@@ -85,15 +96,13 @@ class HornSchunck:
     def __init__(self, config: HornSchunckConfig, stride_px: int) -> None:
         self.config = config
         self._sampler = DenseSampler(stride_px)
-        self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._levels: dict[tuple[int, int], _Level] = {}
 
-    def _grid(self, shape_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        grid = self._grids.get(shape_hw)
-        if grid is None:
-            h, w = shape_hw
-            gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-            grid = self._grids[shape_hw] = (gx, gy)
-        return grid
+    def _level(self, shape_hw: tuple[int, int]) -> _Level:
+        level = self._levels.get(shape_hw)
+        if level is None:
+            level = self._levels[shape_hw] = _Level(shape_hw)
+        return level
 
     def _iterations(self, level: int) -> int:
         """Coarse levels are cheap (a quarter of the pixels per level), and Jacobi converges
@@ -102,10 +111,10 @@ class HornSchunck:
 
     def _to_float(self, image: np.ndarray) -> np.ndarray:
         f = image.astype(np.float32) * np.float32(1.0 / 255.0)
-        s = self.config.compute_scale
-        if s < 1.0:
-            h, w = image.shape[:2]
-            size = (max(8, round(w * s)), max(8, round(h * s)))
+        h, w = image.shape[:2]
+        if w > self.config.compute_width_px:
+            s = self.config.compute_width_px / w
+            size = (self.config.compute_width_px, max(8, round(h * s)))
             f = cv2.resize(f, size, interpolation=cv2.INTER_AREA)
         return f
 
@@ -113,10 +122,10 @@ class HornSchunck:
         """(h, w, 2) float32 displacement at the compute resolution, in its pixels."""
         cfg = self.config
         pyr0 = _pyramid(self._to_float(prev), cfg.pyramid_levels)
-        pyr1 = _pyramid(self._to_float(curr), cfg.pyramid_levels)
+        pyr1 = _pyramid(self._to_float(curr), len(pyr0))
         u = v = None
         for level in range(len(pyr0) - 1, -1, -1):
-            a0, a1 = pyr0[level], pyr1[level]
+            a0 = pyr0[level]
             h, w = a0.shape
             if u is None:
                 u = np.zeros((h, w), np.float32)
@@ -125,9 +134,9 @@ class HornSchunck:
                 sx, sy = w / u.shape[1], h / u.shape[0]
                 u = cv2.resize(u, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(sx)
                 v = cv2.resize(v, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(sy)
-            grid = self._grid((h, w))
+            lv, g0 = self._level((h, w)), _gradients(a0)
             for _ in range(cfg.warps):
-                u, v = _refine(a0, a1, u, v, grid, cfg.alpha, self._iterations(level))
+                u, v = lv.refine(a0, g0, pyr1[level], u, v, cfg.alpha, self._iterations(level))
         return np.dstack([u, v])
 
     def displacement(self, prev: np.ndarray, curr: np.ndarray) -> Displacement:
