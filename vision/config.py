@@ -101,10 +101,10 @@ class HornSchunckConfig(Section):
     tuned on the Middlebury 2014 motorcycle pair (``beesight bench vision``), not on the
     synthetic shifts."""
 
-    alpha: float = setting(0.05, gt=0.0, le=10.0, help="smoothness weight")
-    iterations: int = setting(8, ge=1, le=1000, help="Jacobi iterations per warp, finest level")
+    alpha: float = setting(0.04, gt=0.0, le=10.0, help="smoothness weight")
+    iterations: int = setting(10, ge=1, le=1000, help="Jacobi iterations per warp and level")
     coarse_iteration_factor: float = setting(
-        2.0, ge=1.0, le=4.0, help="iterations multiply by this per coarser level"
+        1.0, ge=1.0, le=4.0, help="iterations multiply by this per coarser level"
     )
     pyramid_levels: int = setting(6, ge=1, le=8, help="at most; the coarsest is >= 10 px")
     warps: int = setting(2, ge=1, le=10, help="re-linearisations per pyramid level")

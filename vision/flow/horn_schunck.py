@@ -7,8 +7,9 @@ At each pyramid level, coarsest first, the second image is warped by the current
     u <- u_avg - Ix (Ix u_avg + Iy v_avg + c) / (alpha^2 + Ix^2 + Iy^2),  c = It - Ix u0 - Iy v0
 
 with u_avg the Horn-Schunck neighbourhood average (1/6 edges, 1/12 corners) and Ix, Iy the
-mean of both images' gradients. After each warp the flow is median filtered (5x5), which
-removes the outliers the quadratic penalties leave (Sun et al. section 3.2). Intensities are
+mean of both images' gradients. A pixel the flow warps from outside the image has no data
+term (only smoothness fills it in), and after each warp the flow is median filtered (5x5),
+which removes the outliers the quadratic penalties leave (Sun et al. section 3.2). Intensities are
 0-1, so ``alpha`` is in those units. The finest level is at most ``compute_width_px`` wide.
 """
 
@@ -74,6 +75,9 @@ class _Level:
         c = warped - a0  # c = It - Ix u0 - Iy v0
         c -= ix * u
         c -= iy * v
+        h, w = a0.shape
+        outside = (mx < 0.0) | (mx > w - 1) | (my < 0.0) | (my > h - 1)
+        ix[outside] = iy[outside] = c[outside] = 0.0  # warped from outside: smoothness only
         inv = 1.0 / (np.float32(alpha * alpha) + ix * ix + iy * iy)
         ix_n, iy_n = ix * inv, iy * inv
         for _ in range(iterations):
