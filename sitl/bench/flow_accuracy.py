@@ -76,4 +76,11 @@ def dis_medium_epe_px(pair: TruthPair) -> float:
     return dense_epe_px(dis.calc(pair.first, pair.second, None), pair)
 
 
-__all__ = ["WIDTHS_PX", "TruthPair", "dense_epe_px", "dis_medium_epe_px", "method_epe_px", "motorcycle"]
+__all__ = [
+    "WIDTHS_PX",
+    "TruthPair",
+    "dense_epe_px",
+    "dis_medium_epe_px",
+    "method_epe_px",
+    "motorcycle",
+]
