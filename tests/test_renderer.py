@@ -158,6 +158,25 @@ def test_sensor_noise_is_seeded_and_exposure_scales():
     assert dark.mean() == pytest.approx(0.5 * clean.mean(), rel=0.02)
 
 
+def test_sensor_noise_is_new_each_frame_zero_mean_and_independent_per_channel():
+    """Drawn in the shader from each frame's seed: two frames of one pose share no noise
+    (else the flow could track it), and the channels and pixels are uncorrelated."""
+    world = load_world("straight_corridor")
+    cam = VirtualCamera(
+        world, CameraConfig(), SimCameraConfig(noise_std_grey=4.0), np.random.default_rng(3)
+    )
+    exact = VirtualCamera(world, CameraConfig(), SimCameraConfig(), np.random.default_rng(3))
+    clean = exact.render((0, 0, -1.5), 0, 0, 0, 0.0).bgr.astype(np.float32)
+    n1, n2 = (cam.render((0, 0, -1.5), 0, 0, 0, 0.0).bgr.astype(np.float32) - clean for _ in "ab")
+    cam.release()
+    exact.release()
+    inner = (clean > 16) & (clean < 240)  # away from the clamp at 0 and 255
+    assert abs(n1[inner].mean()) < 0.1
+    assert np.std((n1 - n2)[inner]) == pytest.approx(4.0 * np.sqrt(2.0), rel=0.1)
+    assert abs(np.corrcoef(n1[..., 0].ravel(), n1[..., 2].ravel())[0, 1]) < 0.03
+    assert abs(np.corrcoef(n1[:, :-1, 1].ravel(), n1[:, 1:, 1].ravel())[0, 1]) < 0.03
+
+
 def test_missing_opengl_says_what_to_install(monkeypatch):
     import moderngl
 

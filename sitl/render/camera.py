@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from beesight.sitl.config import SimCameraConfig
-from beesight.sitl.render.renderer import Rendered, Renderer
+from beesight.sitl.render.renderer import Rendered, Renderer, Sensor
 from beesight.sitl.world.model import World
 from beesight.vision.config import CameraConfig
 from beesight.vision.frames import rotation_world_from_body
@@ -13,8 +13,9 @@ from beesight.vision.types import Frame
 
 
 class VirtualCamera:
-    """A forward camera on the vehicle. Realism (gain, noise) is drawn from ``rng``, so a run
-    repeats exactly from its seed."""
+    """A forward camera on the vehicle. Its sensor (exposure gain, Gaussian noise) is applied
+    in the fragment shader; each frame's noise seed is drawn from ``rng``, so a run repeats
+    exactly from its seed."""
 
     def __init__(
         self, world: World, camera: CameraConfig, sim: SimCameraConfig, rng: np.random.Generator
@@ -37,18 +38,10 @@ class VirtualCamera:
         depth: bool = False,
     ) -> Rendered:
         r = rotation_world_from_body(roll_rad, pitch_rad, yaw_rad)
-        out = self.renderer.render(position_ned_m, r, t_s, depth=depth)
-        if self.sim.exposure_gain != 1.0 or self.sim.noise_std_grey > 0.0:
-            img = out.bgr.astype(np.float32)
-            if self.sim.exposure_gain != 1.0:
-                img *= self.sim.exposure_gain
-            if self.sim.noise_std_grey > 0.0:
-                img += self.rng.standard_normal(img.shape, dtype=np.float32) * np.float32(
-                    self.sim.noise_std_grey
-                )
-            np.clip(img, 0.0, 255.0, out=img)
-            out = Rendered(img.astype(np.uint8), out.depth_m)
-        return out
+        noise = self.sim.noise_std_grey
+        seed = int(self.rng.integers(2**32)) if noise > 0.0 else 0
+        sensor = Sensor(self.sim.exposure_gain, noise, seed)
+        return self.renderer.render(position_ned_m, r, t_s, depth=depth, sensor=sensor)
 
     def capture(
         self, position_ned_m, roll_rad: float, pitch_rad: float, yaw_rad: float, t_s: float

@@ -1,7 +1,8 @@
 """Headless OpenGL rendering of a world (moderngl, EGL; Mesa's llvmpipe without a GPU).
 
-One shared standalone context per process. Per frame: a sky pass, then each material's static
-batch and each moving obstacle at its offset for time t; colour (RGB8) and, on request,
+One shared standalone context per process. Per frame: each material's static batch and each
+moving obstacle at its offset for time t, then the sky where nothing was drawn (skipped when
+the clear colour is the sky exactly); colour (RGB8) and, on request,
 metric depth along the optical axis (R32F) are read back. The same world, pose and time give
 the same pixels.
 """
@@ -53,9 +54,41 @@ void main() {
 }
 """
 
+# The sensor: exposure gain, then Gaussian noise (u_noise_std, 0-1 units) per pixel and
+# channel, drawn from a PCG hash (Jarzynski & Olano, "Hash Functions for GPU Rendering",
+# JCGT 2020) of the pixel and the frame's seed, with Box-Muller: a seed gives the same frame.
+_SENSOR = """
+uniform float u_gain;
+uniform float u_noise_std;
+uniform uint u_seed;
+uint pcg(uint v) {
+    uint state = v * 747796405u + 2891336453u;
+    uint word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+vec3 sensor(vec3 bgr) {
+    vec3 c = bgr * u_gain;
+    if (u_noise_std > 0.0) {
+        uint h = pcg(uint(gl_FragCoord.x) + 65536u * uint(gl_FragCoord.y) + pcg(u_seed));
+        uint h2 = pcg(h);
+        uint h3 = pcg(h2);
+        uint h4 = pcg(h3);
+        const float to_unit = 1.0 / 4294967296.0;
+        float r1 = sqrt(-2.0 * log((float(h) + 0.5) * to_unit));
+        float r2 = sqrt(-2.0 * log((float(h3) + 0.5) * to_unit));
+        float a1 = 6.283185307 * float(h2) * to_unit;
+        float a2 = 6.283185307 * float(h4) * to_unit;
+        c += u_noise_std * vec3(r1 * cos(a1), r1 * sin(a1), r2 * cos(a2));
+    }
+    return clamp(c, 0.0, 1.0);
+}
+"""
+
 # one fragment shader, compiled twice: colour only (most frames need no depth, and a second
 # render target costs llvmpipe ~15%) and colour + metric depth
-_FRAGMENT = """
+_FRAGMENT = (
+    _SENSOR
+    + """
 uniform sampler2D u_tex;
 in vec2 v_uv;
 in float v_shade;
@@ -65,12 +98,14 @@ in float v_depth;
 layout(location = 1) out float f_depth;
 #endif
 void main() {
-    f_color = vec4(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0)), 1.0);  // BGR for OpenCV
+    // BGR for OpenCV; the texel lit and saturated first, as a sensor's exposure sees it
+    f_color = vec4(sensor(min(texture(u_tex, v_uv).bgr * v_shade, vec3(1.0))), 1.0);
 #ifdef WITH_DEPTH
     f_depth = v_depth;
 #endif
 }
 """
+)
 
 _SKY_VERTEX = """
 #version 330
@@ -78,13 +113,16 @@ in vec2 in_xy;
 void main() { gl_Position = vec4(in_xy, 1.0, 1.0); }
 """
 
-_SKY_FRAGMENT = """
-#version 330
+_SKY_FRAGMENT = (
+    "#version 330\n"
+    + _SENSOR
+    + """
 uniform vec3 u_sky;
 layout(location = 0) out vec4 f_color;
 layout(location = 1) out float f_depth;
-void main() { f_color = vec4(u_sky.bgr, 1.0); f_depth = 0.0; }
+void main() { f_color = vec4(sensor(u_sky.bgr), 1.0); f_depth = 0.0; }
 """
+)
 
 
 class RendererError(BeesightError):
@@ -124,6 +162,18 @@ class Rendered:
 
     bgr: np.ndarray
     depth_m: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A frame's exposure gain, noise (grey levels) and noise seed (uint32)."""
+
+    gain: float = 1.0
+    noise_std_grey: float = 0.0
+    seed: int = 0
+
+
+EXACT = Sensor()
 
 
 class Renderer:
@@ -182,7 +232,9 @@ class Renderer:
             img = make_texture(
                 mat.texture, mat.color_rgb, mat.seed, Path(mat.file) if mat.file else None
             )
-            tex = ctx.texture((img.shape[1], img.shape[0]), 3, np.ascontiguousarray(img).tobytes())
+            # RGBA: llvmpipe fetches 4-byte texels ~25% faster than 3-byte ones (same colours)
+            rgba = np.dstack([img, np.full(img.shape[:2] + (1,), 255, np.uint8)])
+            tex = ctx.texture((img.shape[1], img.shape[0]), 4, np.ascontiguousarray(rgba).tobytes())
             tex.build_mipmaps()
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             tex.anisotropy = anisotropy  # 8x costs ~3 ms per frame on llvmpipe
@@ -215,22 +267,30 @@ class Renderer:
         )
 
     def render(
-        self, position_ned_m, r_world_from_body: np.ndarray, t_s: float = 0.0, depth: bool = False
+        self,
+        position_ned_m,
+        r_world_from_body: np.ndarray,
+        t_s: float = 0.0,
+        depth: bool = False,
+        sensor: Sensor | None = None,
     ) -> Rendered:
-        """The camera's view from the body pose at time ``t_s``."""
+        """The camera's view from the body pose at time ``t_s``, through ``sensor``'s gain
+        and noise (None: the scene's exact colours)."""
         import moderngl
 
         ctx = self.ctx
         prog = self._progs[depth]
         fbo = self._fbos[depth]
         fbo.use()
-        if depth:  # the sky pass also writes depth 0 (= nothing seen) to the depth target
-            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-            fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-            self._sky_vao.render(moderngl.TRIANGLES)
-        else:  # the sky is the clear colour: no full-screen pass
-            fbo.clear(*self._sky_bgr, 1.0, depth=1.0)
+        sensor = sensor or EXACT
+        for p in (prog, self._sky_prog):
+            if "u_gain" in p:
+                p["u_gain"].value = sensor.gain
+                p["u_noise_std"].value = sensor.noise_std_grey / 255.0
+                p["u_seed"].value = sensor.seed
+        fbo.clear(*self._sky_bgr, 1.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
         # back faces are culled (the mesh winds every triangle to its normal); the projection's
         # y flip turns counter-clockwise into clockwise on screen
         ctx.front_face = "cw"
@@ -250,6 +310,12 @@ class Renderer:
             )
             self._textures[name].use(0)
             vao.render(moderngl.TRIANGLES)
+        if depth or sensor != EXACT:
+            # the sky last, at the far plane, so only what nothing covers is shaded: the
+            # sensor's noise over the sky too, and depth 0 (= nothing seen) in the depth target
+            ctx.disable(moderngl.CULL_FACE)
+            ctx.depth_func = "<="
+            self._sky_vao.render(moderngl.TRIANGLES)
         fbo.read_into(self._bgr, components=3, attachment=0)
         depth_m = None
         if depth:
