@@ -128,6 +128,9 @@ class AvoidanceLoop:
         if self.recorder is not None:
             self.recorder.write(frame.image)
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
+        stages = self.stats.stages
+        wall1 = time.perf_counter()
+        stages.link_s += wall1 - wall0
         st = self.link.state
         kind = self.timing.classify(frame.timestamp_s)
         if kind == "skip":
@@ -155,7 +158,10 @@ class AvoidanceLoop:
                 self._prev_frame_boot_s = None
             return
         self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
-        if self._frozen(frame, st):
+        frozen = self._frozen(frame, st)
+        wall2 = time.perf_counter()
+        stages.vision_s += wall2 - wall1
+        if frozen:
             return
         self.last_capture_s = frame.timestamp_s
         if burst and rf is None and self.decision is not None:
@@ -169,7 +175,9 @@ class AvoidanceLoop:
             self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m, course=course)
         self.seen_frame = True
         self.stats.frames += 1
-        compute_s = time.perf_counter() - wall0
+        wall3 = time.perf_counter()
+        stages.control_s += wall3 - wall2
+        compute_s = wall3 - wall0
         self.stats.process_ms.append(1e3 * compute_s)
         self.clock.spent(compute_s)  # a simulated clock charges it (or a set latency)
 

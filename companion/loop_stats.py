@@ -61,6 +61,15 @@ class LoopSummary:
 
 
 @dataclass
+class FrameStages:
+    """Wall seconds the loop's frames spent per stage, summed (``beesight bench sitl``)."""
+
+    link_s: float = 0.0  # reading and decoding the telemetry of the frame's interval
+    vision_s: float = 0.0  # the vision pipeline, the frozen-camera check
+    control_s: float = 0.0  # the frontal stage and the fuzzy controller
+
+
+@dataclass
 class LoopStats:
     """Counts and bounded per-frame times, kept while the loop runs."""
 
@@ -71,6 +80,7 @@ class LoopStats:
     burst_frames: int = 0
     skipped_frames: int = 0
     frozen_frames: int = 0
+    stages: FrameStages = field(default_factory=FrameStages)
     peak_rss_mb: float = field(default_factory=rss_mb)
     cpu0_s: float | None = None  # process time when the loop started running
 

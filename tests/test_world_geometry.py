@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from beesight.config.errors import ConfigError
@@ -184,3 +185,39 @@ def test_extent_covers_obstacles_and_their_paths():
     (n0, n1), (e0, e1) = w.extent_ne_m
     assert n0 < -2 and n1 > 34 and e0 < -2 and e1 > 2
     assert isinstance(w.boxes[0], Box) and not any(isinstance(b, Cylinder) for b in w.boxes)
+
+
+def _sphere_trace(g, origin, direction, t_s, max_m=5.0):
+    """The reference: march along the ray by the signed distance (exact, slow)."""
+    (n0, e0, d0), (dn, de), s = origin, direction, 0.0
+    for _ in range(20000):
+        d = g.distance_m((n0 + s * dn, e0 + s * de, d0), t_s)
+        if d < 1e-6:
+            return s
+        s += d
+        if s >= max_m:
+            return math.inf
+    raise AssertionError("did not converge")
+
+
+@pytest.mark.parametrize("world", ["maze", "trunks", "dynamic", "furniture_hallway"])
+def test_ray_cast_matches_sphere_tracing_on_the_distance_field(world):
+    """Rotated boxes, cylinders, moving obstacles, rays from inside and beside them."""
+    w = load_world(world)
+    g = WorldGeometry(w)
+    rng = np.random.default_rng(1)
+    n0, e0, _ = w.start.position_ned_m
+    hits = 0
+    for _ in range(80):
+        origin = (n0 + rng.uniform(-2, 20), e0 + rng.uniform(-3, 3), -rng.uniform(0.3, 2.5))
+        a, t = rng.uniform(0, 2 * math.pi), rng.uniform(0, 20)
+        direction = (math.cos(a), math.sin(a))
+        ref = _sphere_trace(g, origin, direction, t)
+        got = g.ray_m(origin, direction, t)
+        got = got if got < 5.0 else math.inf
+        if math.isinf(ref):
+            assert math.isinf(got), (origin, a, t)
+        else:
+            hits += 1
+            assert got == pytest.approx(ref, abs=1e-4), (origin, a, t)
+    assert hits >= 5  # the rays do hit things (trunks is sparse)

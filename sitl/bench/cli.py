@@ -41,7 +41,9 @@ def _bench_sitl(args: argparse.Namespace) -> int:
     from beesight.sitl.bench import sitl as bench_sitl
     from beesight.sitl.config import load_sim_config
 
-    bench_sitl.run(load_sim_config(args.config), seconds=args.seconds)
+    bench_sitl.run(
+        load_sim_config(args.config), seconds=args.seconds, against=args.against, rounds=args.rounds
+    )
     return 0
 
 
@@ -148,6 +150,13 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     bs = bench_sub.add_parser("sitl", help="simulated seconds per wall second")
     bs.add_argument("--config", help="TOML file overriding config/default.toml")
     bs.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per case")
+    bs.add_argument(
+        "--against",
+        metavar="REV",
+        help="also fly another checkout's lockstep flight, side by side: a git revision "
+        "(checked out into a temporary worktree) or a source folder",
+    )
+    bs.add_argument("--rounds", type=int, default=3, help="alternating rounds with --against")
     bs.set_defaults(func=needs_sim(_bench_sitl))
     bcp = bench_sub.add_parser("companion", help="frame-to-setpoint latency, multi-process")
     bcp.add_argument("--world", default="straight_corridor")

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -72,7 +72,9 @@ def _measure(world, cfg, seconds: float, sidestep: bool, camera: bool) -> float:
     return (vehicle.time_s - sim0) / wall
 
 
-def run(cfg: SimulationConfig, seconds: float = 30.0) -> None:
+def run(
+    cfg: SimulationConfig, seconds: float = 30.0, against: str | None = None, rounds: int = 3
+) -> None:
     world = load_world(cfg.sitl.world)
     print(
         f"beesight bench sitl: {seconds:g} simulated s each in {world.name}; physics "
@@ -88,22 +90,45 @@ def run(cfg: SimulationConfig, seconds: float = 30.0) -> None:
         ("velocity tracking + camera", True, True),
     ):
         print(f"{label:<30}{_measure(world, cfg, seconds, sidestep, camera):>11.1f}x")
-    flight = _flight(world, cfg, seconds)
-    print(f"{'lockstep flight, one core':<30}{flight.real_time_factor:>11.1f}x")
-    print(
-        f"  ms per simulated s: render {flight.render_ms:.1f}, vision + control "
-        f"{flight.vision_control_ms:.1f}, physics + autopilot (with its MAVLink) "
-        f"{flight.physics_ms:.1f}, companion link + loop, checks, logging {flight.other_ms:.1f}"
-    )
+    if against is None:
+        flight = _flight(world, cfg, seconds)
+        print(f"{'lockstep flight, one core':<30}{flight.real_time_factor:>11.1f}x")
+        print_stages(flight)
+        return
+    from beesight.sitl.bench.sitl_against import compare
+
+    compare(against, seconds, rounds)
 
 
 @dataclass(frozen=True)
 class FlightTiming:
+    """A lockstep flight's real-time factor and its wall ms per simulated second by stage."""
+
     real_time_factor: float
     render_ms: float
     vision_control_ms: float
     physics_ms: float
     other_ms: float
+    stages_ms: dict[str, float] = field(default_factory=dict)  # finer, where known
+
+
+STAGE_LABELS = {
+    "render": "render (the virtual camera: OpenGL, read-back)",
+    "link": "companion: MAVLink in (read, decode)",
+    "vision": "companion: vision pipeline",
+    "control": "companion: frontal stage + fuzzy control",
+    "physics": "vehicle: JSBSim + flight controller",
+    "autopilot": "simulated autopilot + its MAVLink",
+    "checks": "monitor: truth checks, samples",
+    "other": "the rest: loop ticks, stream, logging, metrics",
+}
+
+
+def print_stages(flight: FlightTiming, label: str = "") -> None:
+    print(f"  wall ms per simulated s{label}:")
+    for key, ms in flight.stages_ms.items():
+        print(f"    {STAGE_LABELS.get(key, key):<52}{ms:>7.1f}")
+    print(f"    {'total':<52}{1e3 / flight.real_time_factor:>7.1f}")
 
 
 def one_core() -> None:
@@ -125,13 +150,24 @@ def _flight(world, cfg, seconds: float) -> FlightTiming:
     result = flight.run()
     flown_s = result.metrics.flight_time_s
     stage = flight.stage_wall_s
-    render, physics = 1e3 * stage.render_s / flown_s, 1e3 * stage.physics_autopilot_s / flown_s
-    vision_control = sum(f.process_ms for f in result.frames) / flown_s
+    frames = flight.frame_stages
+    per_s = {
+        "render": stage.render_s,
+        "link": frames.link_s,
+        "vision": frames.vision_s,
+        "control": frames.control_s,
+        "physics": stage.physics_s,
+        "autopilot": stage.autopilot_s,
+        "checks": stage.checks_s,
+    }
+    ms = {k: 1e3 * v / flown_s for k, v in per_s.items()}
     total_ms = 1e3 / result.metrics.real_time_factor
+    ms["other"] = total_ms - sum(ms.values())
     return FlightTiming(
         result.metrics.real_time_factor,
-        render,
-        vision_control,
-        physics,
-        total_ms - render - vision_control - physics,
+        ms["render"],
+        ms["link"] + ms["vision"] + ms["control"],
+        ms["physics"] + ms["autopilot"],
+        ms["other"] + ms["checks"],
+        ms,
     )

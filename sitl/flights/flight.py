@@ -96,6 +96,12 @@ class LockstepFlight:
         loop = self.mission.loop if self.mission is not None else None
         return list(loop.process_ms) if loop is not None else []
 
+    @property
+    def frame_stages(self):
+        """The companion's per-stage wall seconds over its frames (:class:`FrameStages`)."""
+        loop = self.mission.loop if self.mission is not None else None
+        return loop.stats.stages if loop is not None else None
+
     # ------------------------------------------------------------------ harness side
     def _on_render(self, camera: SimCamera):
         def sink(image, t_s: float, state) -> None:

@@ -15,18 +15,9 @@ PROBE_RANGE_M = 5.0
 def free_distance_m(
     geometry: WorldGeometry, origin_ned, direction_ne, t_s: float, max_m: float = PROBE_RANGE_M
 ) -> float:
-    """Distance along a horizontal ray to the first obstacle (sphere tracing on the SDF)."""
-    n0, e0, d0 = origin_ned
-    dn, de = direction_ne
-    s = 0.0
-    for _ in range(64):
-        d = geometry.distance_m((n0 + s * dn, e0 + s * de, d0), t_s)
-        if d < 0.02:
-            return s
-        s += d
-        if s >= max_m:
-            return math.inf
-    return math.inf
+    """Distance along a horizontal ray to the first obstacle, inf beyond ``max_m``."""
+    s = geometry.ray_m(origin_ned, direction_ne, t_s)
+    return s if s < max_m else math.inf
 
 
 @dataclass(frozen=True)

@@ -72,14 +72,16 @@ class StageTimes:
     them per simulated second)."""
 
     render_s: float = 0.0
-    physics_autopilot_s: float = 0.0
-    checks_s: float = 0.0
+    physics_s: float = 0.0  # the vehicle: JSBSim and the flight controller
+    autopilot_s: float = 0.0  # its logic, reading MAVLink and encoding the telemetry
+    checks_s: float = 0.0  # the monitor's truth checks and samples
 
     def since(self, start: StageTimes) -> StageTimes:
         """The time spent after ``start`` (a copy taken earlier)."""
         return StageTimes(
             self.render_s - start.render_s,
-            self.physics_autopilot_s - start.physics_autopilot_s,
+            self.physics_s - start.physics_s,
+            self.autopilot_s - start.autopilot_s,
             self.checks_s - start.checks_s,
         )
 

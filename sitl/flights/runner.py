@@ -131,22 +131,27 @@ class SitlRunner(WorldMonitor):
         vehicle = self.vehicle
         dynamics = vehicle.dynamics
         end = t_s - 0.5 * vehicle.dt_s
-        w0 = time.perf_counter()
+        clock = time.perf_counter
+        w0 = clock()
         if self.server.poll():
             self.autopilot.update_target()
+        w1 = clock()
+        stage.autopilot_s += w1 - w0
         while dynamics.time_s < end:
             vehicle.step()
             if dynamics.time_s + 1e-9 >= self._next_tick_s:
-                stage.physics_autopilot_s += time.perf_counter() - w0
+                w2 = clock()
+                stage.physics_s += w2 - w1
                 self._period()
-                w0 = time.perf_counter()
+                w3 = clock()
                 if self.server.poll():
                     self.autopilot.update_target()
-        stage.physics_autopilot_s += time.perf_counter() - w0
+                w1 = clock()
+                stage.autopilot_s += w1 - w3
+        stage.physics_s += clock() - w1
 
     def _period(self) -> None:
         """The autopilot period: logic, telemetry out, then checks, samples, camera."""
-        stage = self.stage_wall_s
         w0 = time.perf_counter()
         vehicle = self.vehicle
         s = vehicle.advance(vehicle.time_s)  # the full truth state, once per period
@@ -154,8 +159,7 @@ class SitlRunner(WorldMonitor):
         self.autopilot.tick()
         self._journal_mode()
         self.server.flush()
-        w1 = time.perf_counter()
-        stage.physics_autopilot_s += w1 - w0
+        self.stage_wall_s.autopilot_s += time.perf_counter() - w0
         self.observe(s, vehicle.time_s)
 
     def _journal_command(self, msg) -> None:

@@ -97,6 +97,43 @@ class WorldGeometry:
             best = Nearest(up, "ground")
         return best
 
+    def ray_m(self, origin_ned_m, direction_ne, t_s: float) -> float:
+        """Distance along a horizontal ray (unit ``direction_ne``) from ``origin_ned_m`` to
+        the first box or cylinder at ``t_s`` whose height spans the ray's (0 from inside;
+        inf if none): slabs in each box's frame, a quadratic per cylinder, all at once."""
+        n, e, d = (float(v) for v in origin_ned_m)
+        dn, de = (float(v) for v in direction_ne)
+        up = -d
+        box_c, cyl_c = self._centres(t_s)
+        best = math.inf
+        if len(box_c):
+            on, oe = n - box_c[:, 0], e - box_c[:, 1]
+            cos, sin = self._box_cos, self._box_sin
+            o = np.stack([cos * on + sin * oe, -sin * on + cos * oe])  # (2, N) box frame
+            v = np.stack([cos * dn + sin * de, -sin * dn + cos * de])
+            half = self._box_half[:, :2].T
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (-half - o) / v, (half - o) / v
+            flat = np.abs(v) < 1e-12  # parallel to a slab: inside it or never
+            t_lo = np.where(flat, np.where(np.abs(o) <= half, -np.inf, np.inf), np.minimum(t1, t2))
+            t_hi = np.where(flat, np.where(np.abs(o) <= half, np.inf, -np.inf), np.maximum(t1, t2))
+            enter, leave = t_lo.max(axis=0), t_hi.min(axis=0)
+            level = np.abs(up - self._box_zc) <= self._box_half[:, 2]
+            hit = level & (leave >= np.maximum(enter, 0.0))
+            if hit.any():
+                best = float(np.maximum(enter[hit], 0.0).min())
+        if len(cyl_c):
+            on, oe = n - cyl_c[:, 0], e - cyl_c[:, 1]
+            b = dn * on + de * oe
+            c = on * on + oe * oe - self._cyl_r**2
+            disc = b * b - c
+            level = np.abs(up - self._cyl_zc) <= self._cyl_half_h
+            hit = level & (disc >= 0.0) & ((c <= 0.0) | (b < 0.0))
+            if hit.any():
+                s = np.where(c[hit] <= 0.0, 0.0, -b[hit] - np.sqrt(disc[hit]))
+                best = min(best, float(s.min()))
+        return best
+
     def distance_m(self, point_ned_m, t_s: float, include_ground: bool = False) -> float:
         return self.nearest(point_ned_m, t_s, include_ground).distance_m
 
