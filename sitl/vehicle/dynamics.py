@@ -169,7 +169,11 @@ class QuadDynamics:
                 "accelerations/a-pilot-z-ft_sec2",
             )
         ]
-        if any(n is None for n in (*self._rotor_nodes, self._torque_node, *self._state_nodes)):
+        self._wind_nodes = [
+            pm.get_node(f"atmosphere/wind-{axis}-fps", False) for axis in ("north", "east", "down")
+        ]
+        nodes = (*self._rotor_nodes, self._torque_node, *self._state_nodes, *self._wind_nodes)
+        if any(n is None for n in nodes):
             raise RuntimeError("the beesight_quad JSBSim model lacks an expected property")
         self._motor_alpha = self.dt_s / (params.motor_time_constant_s + self.dt_s)
         self._yaw_per_thrust = [m[2] * params.yaw_torque_per_thrust_m for m in MOTOR_LAYOUT]
@@ -197,9 +201,8 @@ class QuadDynamics:
     def set_wind(self, wind_ned_m_s: tuple[float, float, float]) -> None:
         """Wind (where the air moves to), NED m/s."""
         self.wind_ned_m_s = wind_ned_m_s
-        self.fdm["atmosphere/wind-north-fps"] = wind_ned_m_s[0] / FT
-        self.fdm["atmosphere/wind-east-fps"] = wind_ned_m_s[1] / FT
-        self.fdm["atmosphere/wind-down-fps"] = wind_ned_m_s[2] / FT
+        for node, v in zip(self._wind_nodes, wind_ned_m_s, strict=True):
+            node.set_double_value(v / FT)
 
     def step(self, thrust_cmd: tuple[float, float, float, float]) -> None:
         alpha = self._motor_alpha

@@ -15,7 +15,11 @@ IDLE = FlightTarget("idle")
 
 
 class Wind:
-    """Mean wind plus gusts: first-order filtered Gaussian noise per axis, seeded."""
+    """Mean wind plus gusts: first-order filtered Gaussian noise per axis, seeded. The
+    normal deviates are drawn from ``rng`` in blocks: the same sequence as one draw per
+    update (numpy's Generator fills a block in order), without a call per update."""
+
+    BLOCK = 1024  # updates per draw
 
     def __init__(
         self,
@@ -28,16 +32,32 @@ class Wind:
         self.std = gust_std_m_s
         self.tau = time_constant_s
         self.rng = rng or np.random.default_rng(0)
-        self._gust = [0.0, 0.0, 0.0]
+        self._gust = (0.0, 0.0, 0.0)
+        self._noise: list[float] = []
+        self._next = 0
+        self._dt_s = math.nan
+        self._a = self._b = 0.0
 
     def update(self, dt_s: float) -> tuple[float, float, float]:
         if self.std > 0.0:
-            a = math.exp(-dt_s / self.tau)
-            b = self.std * math.sqrt(1.0 - a * a)
-            noise = self.rng.standard_normal(3)
-            self._gust = [a * g + b * n for g, n in zip(self._gust, noise, strict=True)]
-            self._gust[2] *= 0.3  # vertical gusts are weaker
-        return tuple(m + g for m, g in zip(self.mean, self._gust, strict=True))
+            if dt_s != self._dt_s:
+                self._dt_s = dt_s
+                self._a = math.exp(-dt_s / self.tau)
+                self._b = self.std * math.sqrt(1.0 - self._a * self._a)
+            if self._next >= len(self._noise):
+                self._noise = self.rng.standard_normal(3 * self.BLOCK).tolist()
+                self._next = 0
+            i, a, b, noise = self._next, self._a, self._b, self._noise
+            self._next = i + 3
+            g = self._gust
+            # vertical gusts are weaker
+            self._gust = (
+                a * g[0] + b * noise[i],
+                a * g[1] + b * noise[i + 1],
+                0.3 * (a * g[2] + b * noise[i + 2]),
+            )
+        m, g = self.mean, self._gust
+        return (m[0] + g[0], m[1] + g[1], m[2] + g[2])
 
 
 class SimVehicle:
