@@ -109,3 +109,31 @@ def test_a_mission_script_without_its_world_fails_naming_the_script(tmp_path):
     script.write_text("def run(m):\n    return m.fly_to((5.0, 0.0))\n")
     with pytest.raises(ConfigError, match="m.py: key 'WORLD'"):
         run_batch([], ["center_flying"], ["lucas_kanade"], 1, tmp_path, missions=[script])
+
+
+def test_a_measured_latency_is_calibrated_once_per_sweep(tmp_path, monkeypatch):
+    """``compute_latency = "measured"``: timed once before the sweep, and every flight is
+    charged that same figure (the flights of a sweep are flown under one condition)."""
+    import beesight.sitl.flights.lockstep as lockstep
+
+    calls = []
+    real = lockstep.measure_compute_s
+    monkeypatch.setattr(
+        lockstep, "measure_compute_s", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
+    cfg = tmp_path / "measured.toml"
+    cfg.write_text('[sitl]\ncompute_latency = "measured"\n')
+    rows = run_batch(
+        ["straight_corridor"],
+        ["center_flying", "center_flying_speed"],
+        ["lucas_kanade"],
+        2,
+        tmp_path / "out",
+        duration_s=2.0,
+        workers=2,
+        config=str(cfg),
+        progress=False,
+    )
+    assert len(calls) == 1, "measured once, in the sweep's own process"
+    charged = {r["latency_ms"] for r in rows}
+    assert len(rows) == 4 and len(charged) == 1 and charged.pop() > 0.0

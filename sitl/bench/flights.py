@@ -125,6 +125,7 @@ def fly_job(job: FlightJob) -> dict:
         "model": job.model,
         "flow": job.flow,
         "seed": job.seed,
+        "latency_ms": result.companion["compute_latency"]["charged_ms"],
         **result.metrics.as_dict(),
         **extra,
     }
