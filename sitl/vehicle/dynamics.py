@@ -169,6 +169,7 @@ class QuadDynamics:
                 "accelerations/a-pilot-z-ft_sec2",
             )
         ]
+        self._state_getters = [n.get_double_value for n in self._state_nodes]
         self._wind_nodes = [
             pm.get_node(f"atmosphere/wind-{axis}-fps", False) for axis in ("north", "east", "down")
         ]
@@ -225,9 +226,9 @@ class QuadDynamics:
         return tuple(self._thrust_n)
 
     def state(self) -> RigidBodyState:
-        lat, lon, h_ft, vn, ve, vd, phi, theta, psi, p, q, r, ax, ay, az = (
-            n.get_double_value() for n in self._state_nodes
-        )
+        lat, lon, h_ft, vn, ve, vd, phi, theta, psi, p, q, r, ax, ay, az = [
+            get() for get in self._state_getters
+        ]
         h = h_ft * FT
         return RigidBodyState(
             time_s=self._time_s,

@@ -32,6 +32,7 @@ class WorldGeometry:
             [(b.size_m[0] / 2, b.size_m[1] / 2, b.size_m[2] / 2) for b in boxes], float
         ).reshape(-1, 3)
         self._box_zc = np.array([b.base_m + b.size_m[2] / 2 for b in boxes], float)
+        self._box_half_axes = [np.ascontiguousarray(a) for a in self._box_half.T]
         yaw = np.radians([b.yaw_deg for b in boxes])
         self._box_cos, self._box_sin = np.cos(yaw), np.sin(yaw)
         self._box_moving = [i for i, b in enumerate(boxes) if b.motion is not None]
@@ -61,20 +62,20 @@ class WorldGeometry:
         up = -d
         box_c, cyl_c = self._centres(t_s)
         dn, de = n - box_c[:, 0], e - box_c[:, 1]
-        local = np.stack(
-            [
-                self._box_cos * dn + self._box_sin * de,
-                -self._box_sin * dn + self._box_cos * de,
-                up - self._box_zc,
-            ],
-            axis=1,
+        # per axis, not stacked: a handful of small arrays, where numpy's calls cost more
+        # than its arithmetic (the same operations in the same order as norm and max)
+        half = self._box_half_axes
+        qx = np.abs(self._box_cos * dn + self._box_sin * de) - half[0]
+        qy = np.abs(-self._box_sin * dn + self._box_cos * de) - half[1]
+        qz = np.abs(up - self._box_zc) - half[2]
+        ox, oy, oz = np.maximum(qx, 0.0), np.maximum(qy, 0.0), np.maximum(qz, 0.0)
+        box = np.sqrt(ox * ox + oy * oy + oz * oz) + np.minimum(
+            np.maximum(np.maximum(qx, qy), qz), 0.0
         )
-        q = np.abs(local) - self._box_half
-        box = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
         radial = np.hypot(n - cyl_c[:, 0], e - cyl_c[:, 1]) - self._cyl_r
         vertical = np.abs(up - self._cyl_zc) - self._cyl_half_h
-        qc = np.stack([radial, vertical], axis=1)
-        cyl = np.linalg.norm(np.maximum(qc, 0.0), axis=1) + np.minimum(qc.max(axis=1), 0.0)
+        orad, over = np.maximum(radial, 0.0), np.maximum(vertical, 0.0)
+        cyl = np.sqrt(orad * orad + over * over) + np.minimum(np.maximum(radial, vertical), 0.0)
         return box, cyl
 
     def nearest(self, point_ned_m, t_s: float, include_ground: bool = False) -> Nearest:
