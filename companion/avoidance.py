@@ -19,12 +19,7 @@ from beesight.companion.camera import Camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig
 from beesight.companion.failsafe import Action, Assessment, Inputs, Reason, assess
-from beesight.companion.flight_log import (
-    TIMING_COLUMNS,
-    FrameLog,
-    VideoRecorder,
-    frame_row,
-)
+from beesight.companion.flight_log import TIMING_COLUMNS, FrameLog, VideoRecorder, frame_row
 from beesight.companion.frame_timing import FrameTiming, FrozenDetector
 from beesight.companion.guard import StopRequested, VehicleGuard, limits_from
 from beesight.companion.link import MavlinkLink
@@ -128,9 +123,7 @@ class AvoidanceLoop:
         if self.recorder is not None:
             self.recorder.write(frame.image)
         self.link.poll()  # the telemetry of the frame interval first, then the rates over it
-        stages = self.stats.stages
-        wall1 = time.perf_counter()
-        stages.link_s += wall1 - wall0
+        wall1 = self.stats.stages.lap("link_s", wall0)
         st = self.link.state
         kind = self.timing.classify(frame.timestamp_s)
         if kind == "skip":
@@ -138,8 +131,7 @@ class AvoidanceLoop:
             return
         burst = kind == "burst"
         if burst:
-            # a stream's buffer draining: stamped as they arrive, the flow between them would
-            # read many times too fast (near): start the flow again from this one
+            # a buffer draining: its flow would read many times too fast; start from this one
             self.stats.burst_frames += 1
             self.pipeline.reset()
             self._prev_frame_boot_s = None
@@ -158,11 +150,9 @@ class AvoidanceLoop:
                 self._prev_frame_boot_s = None
             return
         self._prev_frame_boot_s = self.link.to_boot_s(frame.timestamp_s)
-        frozen = self._frozen(frame, st)
-        wall2 = time.perf_counter()
-        stages.vision_s += wall2 - wall1
-        if frozen:
+        if self._frozen(frame, st):
             return
+        wall2 = self.stats.stages.lap("vision_s", wall1)
         self.last_capture_s = frame.timestamp_s
         if burst and rf is None and self.decision is not None:
             self.last_flow = None  # logged as no flow; the last decision stands until the next
@@ -175,9 +165,7 @@ class AvoidanceLoop:
             self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m, course=course)
         self.seen_frame = True
         self.stats.frames += 1
-        wall3 = time.perf_counter()
-        stages.control_s += wall3 - wall2
-        compute_s = wall3 - wall0
+        compute_s = self.stats.stages.lap("control_s", wall2) - wall0
         self.stats.process_ms.append(1e3 * compute_s)
         self.clock.spent(compute_s)  # a simulated clock charges it (or a set latency)
 

@@ -68,6 +68,12 @@ class FrameStages:
     vision_s: float = 0.0  # the vision pipeline, the frozen-camera check
     control_s: float = 0.0  # the frontal stage and the fuzzy controller
 
+    def lap(self, stage: str, since_s: float) -> float:
+        """Add the wall time since ``since_s`` (perf_counter) to ``stage``; returns now."""
+        now = time.perf_counter()
+        setattr(self, stage, getattr(self, stage) + now - since_s)
+        return now
+
 
 @dataclass
 class LoopStats:

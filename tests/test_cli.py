@@ -131,7 +131,8 @@ def test_bench_sitl_prints_real_time_factors():
     assert "hover, physics only" in out
     flight = next(line for line in out.splitlines() if line.startswith("lockstep flight"))
     assert float(flight.split()[-1].rstrip("x")) > 0
-    assert "vision + control" in out.splitlines()[-1]
+    stages = out.splitlines()[-9:]
+    assert "companion: vision pipeline" in stages[2] and stages[-1].split()[0] == "total"
 
 
 def test_bench_companion_prints_latency():
