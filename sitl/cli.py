@@ -229,11 +229,12 @@ def _sim(args: argparse.Namespace) -> int:
 
         c = json.loads(summary.read_text())
         lat, link = c["compute_latency"], c["link"]
+        measured = "" if lat["measured_ms"] is None else f"{lat['measured_ms']:.2f} ms measured, "
         print(
             f"  companion            latency {c['latency_ms_median']:.1f} ms (compute "
-            f"{lat['mode']}: {lat['measured_ms'] or 0:.2f} ms measured, {lat['charged_ms']:.1f}"
-            f" ms charged); link rx {link['rx_packets']} lost {link['rx_lost']}, tx "
-            f"{link['tx_packets']}; states {c['failsafe_frames']}"
+            f"{lat['mode']}: {measured}{lat['charged_ms']:.1f} ms charged); link rx "
+            f"{link['rx_packets']} lost {link['rx_lost']}, tx {link['tx_packets']}; states "
+            f"{c['failsafe_frames']}"
         )
     print(f"  report: {out / 'report.html'}")
     return 0
