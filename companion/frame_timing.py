@@ -72,7 +72,10 @@ class FrameTiming:
             if burst:
                 self.bursts += 1
                 return "burst"
-        if t_s - self._last_processed_s < SKIP_FRACTION * self.period_s:
+        # decimate only a source measured faster than the configured rate: at that rate, a
+        # frame that comes soon after a late one is jitter, not a frame too many
+        faster = self.measured_period_s < SKIP_FRACTION * self.period_s
+        if faster and t_s - self._last_processed_s < SKIP_FRACTION * self.period_s:
             self.skipped += 1
             return "skip"
         self._last_processed_s = t_s

@@ -216,8 +216,10 @@ def test_a_camera_that_fails_to_open_is_an_error(source):
 
 def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
     """Live: the companion flies with the SITL camera and records what it saw. Replay: the
-    file through the file source. Tolerance: the live run stamps frames on arrival (wall-clock
-    jitter of a few ms on 100 ms) where the file has exact 10 fps times, so the scaled flow
+    file through the file source. The live run stamps frames on arrival (wall-clock jitter of
+    a few ms on 100 ms, more on a loaded machine) where the file has exact 10 fps times, and
+    flow is displacement over that interval: so each live value is brought to the file's
+    interval (times its own interval / 0.1 s, where unsaturated), and then the scaled flow
     (0-10) agrees to 0.5 on 95% of frames and 0.15 in the median."""
     import csv
 
@@ -252,12 +254,16 @@ def test_replay_of_a_recorded_flight_gives_the_live_series(tmp_path):
     rows = replay(str(video), load_config(cfg_file))
     assert abs(len(rows) - len(live)) <= 1 and len(rows) > 60
     diffs = []
-    for a, b in zip(live, rows, strict=False):
+    for prev, a, b in zip(live, live[1:], rows[1:], strict=False):
         if not a["left"] or "left" not in b:  # no flow (first frame, a burst restart)
             continue
+        if int(a["frame"]) != int(prev["frame"]) + 1:
+            continue  # the flow spans frames the camera dropped: not the file's interval
+        interval_s = float(a["capture_s"]) - float(prev["capture_s"])
         for k in ("left", "middle", "right"):
-            diffs.append(abs(float(a[k]) - b[k]))
-    assert len(diffs) > 3 * 60
+            if float(a[k]) < 9.5 and b[k] < 9.5:  # saturated values say nothing of the scale
+                diffs.append(abs(float(a[k]) * interval_s / 0.1 - b[k]))
+    assert len(diffs) > 2 * 60
     diffs = np.array(diffs)
     assert np.percentile(diffs, 95) <= 0.5 and np.median(diffs) <= 0.15, (
         np.percentile(diffs, 95),

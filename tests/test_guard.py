@@ -201,6 +201,17 @@ def test_a_camera_at_three_times_the_rate_is_decimated_not_bursts():
     assert abs(t.measured_period_s - 1 / 30) < 1e-3
 
 
+def test_a_late_frame_at_the_configured_rate_is_jitter_not_a_frame_too_many():
+    """10 fps with one frame 35 ms late: the next, on time, comes 65 ms after it, and is
+    processed (decimating it would drop a frame of a camera that is not too fast, and a
+    recording would no longer match the frames flown)."""
+    t = FrameTiming(10.0, 300.0)
+    times = [0.1 * i for i in range(10)]
+    times[5] += 0.035
+    kinds = [t.classify(s) for s in times]
+    assert kinds == ["process"] * 10
+
+
 def test_a_draining_buffer_is_a_burst_and_a_slow_source_widens_the_stale_limit():
     t = FrameTiming(10.0, 300.0)
     for i in range(5):
