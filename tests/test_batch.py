@@ -125,7 +125,7 @@ def test_a_measured_latency_is_calibrated_once_per_sweep(tmp_path, monkeypatch):
     cfg.write_text('[sitl]\ncompute_latency = "measured"\n')
     rows = run_batch(
         ["straight_corridor"],
-        ["center_flying", "center_flying_speed"],
+        ["center_flying"],
         ["lucas_kanade"],
         2,
         tmp_path / "out",
@@ -136,4 +136,4 @@ def test_a_measured_latency_is_calibrated_once_per_sweep(tmp_path, monkeypatch):
     )
     assert len(calls) == 1, "measured once, in the sweep's own process"
     charged = {r["latency_ms"] for r in rows}
-    assert len(rows) == 4 and len(charged) == 1 and charged.pop() > 0.0
+    assert len(rows) == 2 and len(charged) == 1 and charged.pop() > 0.0

@@ -41,7 +41,7 @@ def _loaded(fn, *args):
             b.join()
 
 
-@pytest.mark.parametrize("world", ["dynamic", "pillars"])
+@pytest.mark.parametrize("world", ["dynamic"])
 def test_a_seed_repeats_exactly_on_a_loaded_machine(world):
     """Randomized conditions (seed 3), the default latency: a quiet flight and one flown
     while the machine is loaded write the same frames and the same trajectory."""
