@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 
 def beesight(*args: str, timeout: float = 120) -> str:
@@ -133,6 +134,18 @@ def test_bench_sitl_prints_real_time_factors():
     assert float(flight.split()[-1].rstrip("x")) > 0
     stages = out.splitlines()[-9:]
     assert "companion: vision pipeline" in stages[2] and stages[-1].split()[0] == "total"
+
+
+def test_bench_sitl_against_another_checkout_flies_both_side_by_side():
+    """--against a source folder (here this very checkout): both sides fly, alternating, and
+    the ratio of the medians is printed."""
+    repo = str(Path(__file__).resolve().parents[1])
+    out = beesight(
+        "bench", "sitl", "--seconds", "1", "--against", repo, "--rounds", "1", timeout=300
+    )
+    flights = [line for line in out.splitlines() if line.startswith("lockstep flight")]
+    assert len(flights) == 2 and "this checkout" in flights[0] and repo in flights[1]
+    assert f"this checkout / {repo}:" in out.splitlines()[-1]
 
 
 def test_bench_companion_prints_latency():
