@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -102,14 +102,11 @@ def run(
 
 @dataclass(frozen=True)
 class FlightTiming:
-    """A lockstep flight's real-time factor and its wall ms per simulated second by stage."""
+    """A lockstep flight's real-time factor and its wall ms per simulated second by stage
+    (the keys of :data:`STAGE_LABELS`)."""
 
     real_time_factor: float
-    render_ms: float
-    vision_control_ms: float
-    physics_ms: float
-    other_ms: float
-    stages_ms: dict[str, float] = field(default_factory=dict)  # finer, where known
+    stages_ms: dict[str, float]
 
 
 STAGE_LABELS = {
@@ -163,11 +160,4 @@ def _flight(world, cfg, seconds: float) -> FlightTiming:
     ms = {k: 1e3 * v / flown_s for k, v in per_s.items()}
     total_ms = 1e3 / result.metrics.real_time_factor
     ms["other"] = total_ms - sum(ms.values())
-    return FlightTiming(
-        result.metrics.real_time_factor,
-        ms["render"],
-        ms["link"] + ms["vision"] + ms["control"],
-        ms["physics"] + ms["autopilot"],
-        ms["other"] + ms["checks"],
-        ms,
-    )
+    return FlightTiming(result.metrics.real_time_factor, ms)

@@ -114,14 +114,13 @@ def compare(against: str, seconds: float, rounds: int) -> None:
         print(f"{'lockstep flight, one core':<30}{factors[name]:>11.1f}x  {name} (rounds: {each})")
     for name, ts in runs.items():
         best = max(ts, key=lambda t: t["real_time_factor"])
-        best.setdefault("stages_ms", {})
-        if not best["stages_ms"]:  # an older checkout: its four coarse stages
-            best["stages_ms"] = {
-                "render": best["render_ms"],
-                "companion vision + control (+ link in)": best["vision_control_ms"],
-                "physics + autopilot": best["physics_ms"],
-                "other": best["other_ms"],
-            }
-        print_stages(FlightTiming(**best), f", {name} (its fastest round)")
+        stages = best.get("stages_ms") or {  # an older checkout: its four coarse stages
+            "render": best["render_ms"],
+            "companion vision + control (+ link in)": best["vision_control_ms"],
+            "physics + autopilot": best["physics_ms"],
+            "other": best["other_ms"],
+        }
+        timing = FlightTiming(best["real_time_factor"], stages)
+        print_stages(timing, f", {name} (its fastest round)")
     ratio = factors["this checkout"] / factors[against]
     print(f"\nthis checkout / {against}: {ratio:.2f}x (medians of {rounds} alternating rounds)")

@@ -91,16 +91,18 @@ class LockstepFlight:
         self._next_progress = 0.0
 
     @property
+    def _loop(self):
+        return self.mission.loop if self.mission is not None else None
+
+    @property
     def frame_ms(self) -> list[float]:
         """The companion's vision + control wall time per frame (the newest 10 000)."""
-        loop = self.mission.loop if self.mission is not None else None
-        return list(loop.process_ms) if loop is not None else []
+        return list(self._loop.process_ms) if self._loop is not None else []
 
     @property
     def frame_stages(self):
         """The companion's per-stage wall seconds over its frames (:class:`FrameStages`)."""
-        loop = self.mission.loop if self.mission is not None else None
-        return loop.stats.stages if loop is not None else None
+        return self._loop.stats.stages if self._loop is not None else None
 
     # ------------------------------------------------------------------ harness side
     def _on_render(self, camera: SimCamera):

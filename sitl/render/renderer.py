@@ -284,10 +284,9 @@ class Renderer:
         fbo.use()
         sensor = sensor or EXACT
         for p in (prog, self._sky_prog):
-            if "u_gain" in p:
-                p["u_gain"].value = sensor.gain
-                p["u_noise_std"].value = sensor.noise_std_grey / 255.0
-                p["u_seed"].value = sensor.seed
+            p["u_gain"].value = sensor.gain
+            p["u_noise_std"].value = sensor.noise_std_grey / 255.0
+            p["u_seed"].value = sensor.seed
         fbo.clear(*self._sky_bgr, 1.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
