@@ -25,10 +25,11 @@ from beesight.companion.guard import StopRequested, VehicleGuard, limits_from
 from beesight.companion.link import MavlinkLink
 from beesight.companion.loop_events import ExitReason, FrameEvent, FrameListener
 from beesight.companion.loop_stats import LoopStats, LoopSummary
+from beesight.companion.map_log import MapLog
 from beesight.companion.stream import SetpointStream
 from beesight.config.errors import BeesightError, FrameSizeChangedError
 from beesight.control.controller import AvoidanceController, build_evaluator
-from beesight.control.types import ControlDecision, Course, VelocitySetpoint
+from beesight.control.types import ControlDecision, Course, Pose, VelocitySetpoint
 from beesight.vision.pipeline import VisionPipeline
 from beesight.vision.translation import CameraVelocity
 from beesight.vision.types import Frame
@@ -58,7 +59,7 @@ class AvoidanceLoop:
         guard: VehicleGuard | None = None,
     ) -> None:
         """``controller``: the control stage (default: the configured fuzzy controller), with
-        ``step(region_flow, t_s, height_m[, course=])`` and ``reset()``. ``stream`` and
+        ``step(region_flow, t_s, height_m, course=, pose=)`` and ``reset()``. ``stream`` and
         ``guard``: a mission's (default: the loop's own). ``course``: a leg's line, read from
         the autopilot's state each frame. ``append_logs``: a mission's later legs add to the
         run folder's frames.csv and timing.csv."""
@@ -87,11 +88,11 @@ class AvoidanceLoop:
         self.listeners = list(listeners)
         self.course = course
         self.frame_log = FrameLog(log_dir / "frames.csv", append=append_logs) if log_dir else None
-        self.timing_log = (
-            FrameLog(log_dir / "timing.csv", TIMING_COLUMNS, append=append_logs)
-            if log_dir
-            else None
-        )
+        self.timing_log = log_dir and FrameLog(log_dir / "timing.csv", TIMING_COLUMNS, append_logs)
+        frontal = getattr(self.controller, "frontal", None)
+        self.map_log = log_dir and frontal and MapLog(log_dir / "map.npz", frontal, append_logs)
+        if self.map_log:
+            self.listeners.append(self.map_log.on_frame)
         self._prev_frame_boot_s: float | None = None  # autopilot time of the previous frame
         self.log_dir = log_dir
         self.decision: ControlDecision | None = None
@@ -158,11 +159,11 @@ class AvoidanceLoop:
             self.last_flow = None  # logged as no flow; the last decision stands until the next
             return
         self.last_flow = rf
-        if self.course is None:
-            self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m)
-        else:
-            course = self.course(st)
-            self.decision = self.controller.step(rf, frame.timestamp_s, st.height_m, course=course)
+        pose = Pose(*st.position_ned_m[:2], st.yaw_rad) if ok else None
+        course = None if self.course is None else self.course(st)
+        self.decision = self.controller.step(
+            rf, frame.timestamp_s, st.height_m, course=course, pose=pose
+        )
         self.seen_frame = True
         self.stats.frames += 1
         compute_s = self.stats.stages.lap("control_s", wall2) - wall0
@@ -371,7 +372,7 @@ class AvoidanceLoop:
         finally:
             log.info("avoidance ended: %s", reason.value)
             self._write_summary(reason)
-            for frame_log in (self.frame_log, self.timing_log):
+            for frame_log in (self.frame_log, self.timing_log, self.map_log):
                 if frame_log is not None:
                     frame_log.close()
             if self.recorder is not None:

@@ -114,15 +114,18 @@ class _Look:
     def reset(self) -> None:
         self.inner.reset()
 
-    def step(self, rf, timestamp_s, height_m=None, course: Course | None = None):
-        d = self.inner.step(rf, timestamp_s, height_m)
+    def step(self, rf, timestamp_s, height_m=None, course: Course | None = None, pose=None):
+        d = self.inner.step(rf, timestamp_s, height_m, pose=pose)
         if rf is not None:
             self.middle.append(rf.middle.scaled)
         right = self.speed_m_s if timestamp_s - self.t0_s < LOOK_S / 2 else -self.speed_m_s
-        if self.inner.cfg.frontal.enabled and self.inner.frontal.beside.side_closed(
-            1 if right > 0 else -1, self.inner.cfg.frontal.path_half_width_m
-        ):
-            right = 0.0
+        frontal = self.inner.frontal
+        if self.inner.cfg.frontal.enabled:
+            if frontal.beside.side_closed(
+                1 if right > 0 else -1, self.inner.cfg.frontal.path_half_width_m
+            ):
+                right = 0.0
+            _, right, _ = frontal.check.bound(0.0, right, d.guard)  # the map's say
         sp = replace(d.setpoint, forward_m_s=0.0, right_m_s=right, yaw_rate_rad_s=0.0)
         return ControlDecision(sp, d.fuzzy, d.guard)
 

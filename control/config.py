@@ -91,6 +91,16 @@ class FrontalConfig(Section):
         2.0, ge=0.0, le=10.0, help="at most this far back along the way it came; 0 = never"
     )
 
+    map_enabled: bool = setting(
+        True, help="every move consults the local obstacle map (control/obstacle_map.py)"
+    )
+    unseen_allowance_m: float = setting(
+        0.2, ge=0.0, le=10.0, help="a move may go this far into space never seen (0: none)"
+    )
+    lane_keep_s: float = setting(
+        10.0, ge=0.0, le=120.0, help="where something moved stays closed this long after"
+    )
+
     def validate(self) -> None:
         if self.evade_distance_m <= self.stop_distance_m:
             raise ConfigError(

@@ -26,7 +26,14 @@ from beesight.control.shaping import (
     lowpass,
     slew,
 )
-from beesight.control.types import ControlDecision, Course, FuzzyOutput, Guard, VelocitySetpoint
+from beesight.control.types import (
+    ControlDecision,
+    Course,
+    FuzzyOutput,
+    Guard,
+    Pose,
+    VelocitySetpoint,
+)
 from beesight.vision.types import RegionFlow
 
 log = logging.getLogger("beesight.control")
@@ -143,10 +150,12 @@ class AvoidanceController:
         timestamp_s: float,
         height_m: float | None = None,
         course: Course | None = None,
+        pose: Pose | None = None,
     ) -> ControlDecision:
         """``course``: a mission leg (see :class:`Course`): the frontal stage pulls the vehicle
         back to its line when the way is clear, and the forward speed slows into the target
-        (braking at ``ARRIVAL_BRAKING_M_S2`` to stop on it)."""
+        (braking at ``ARRIVAL_BRAKING_M_S2`` to stop on it). ``pose``: the autopilot's local
+        position and heading, for the frontal stage's map (None: it dead-reckons)."""
         cfg = self.cfg
         guard = guard_for(rf, cfg.low_confidence)
         fuzzy = None
@@ -159,7 +168,8 @@ class AvoidanceController:
 
         dt_s = 0.0 if self._last_t_s is None else max(0.0, timestamp_s - self._last_t_s)
         if cfg.frontal.enabled:
-            self.frontal.observe(rf, timestamp_s, height_m, (self._forward_m_s, self._right_m_s))
+            commanded = (self._forward_m_s, self._right_m_s)
+            self.frontal.observe(rf, timestamp_s, height_m, commanded, pose)
             forward, right, guard = self.frontal.shape(
                 forward, right, guard, rf, dt_s if math.isfinite(dt_s) else 0.0, course
             )

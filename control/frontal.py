@@ -51,9 +51,10 @@ from beesight.control.depth_profile import (
     surface_points,
 )
 from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
+from beesight.control.map_check import MapCheck
 from beesight.control.shaping import Streak
 from beesight.control.surface_memory import SurfaceMemory
-from beesight.control.types import Course, Guard, Phase
+from beesight.control.types import Course, Guard, Phase, Pose
 from beesight.vision.types import RegionFlow
 
 CREEP_M_S = 0.05  # a braking cap below this is a stop
@@ -82,7 +83,8 @@ class FrontalStage:
         self.beside = self.profile
         self.ahead_m = math.inf
         self.looming_s = math.inf
-        self.search = HeldSearch(self.cfg)
+        self.check = MapCheck(self.cfg)
+        self.search = HeldSearch(self.cfg, self.check.lateral_m_s)
         self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
         self._looming = Streak()
         self._moving = Streak()
@@ -102,10 +104,12 @@ class FrontalStage:
         timestamp_s: float,
         height_m: float | None,
         commanded_m_s: tuple[float, float],
+        pose: Pose | None = None,
     ) -> None:
         """Move the remembered points by the vehicle's motion since the last frame (the
         measured velocity when the frame has it, else the last command), forget old ones, add
-        this frame's within the height band, and rebuild the profile."""
+        this frame's within the height band, and rebuild the profile; then the map, at
+        ``pose`` (None: dead-reckoned)."""
         cfg = self.cfg
         ahead = rf.ahead if rf is not None else None
         dt = 0.0 if self._last_s is None else max(0.0, timestamp_s - self._last_s)
@@ -124,9 +128,10 @@ class FrontalStage:
             hw = cfg.path_half_width_m
             self.memory.move(fwd * dt, right * dt, self._travel_m, timestamp_s, cfg.memory_m, hw)
         self.looming_s = math.inf
+        surface = None
         if ahead is not None and ahead.count:
-            x, z, sz = surface_points(ahead, height_m, self.cfg)
-            self.memory.add(x, z, sz, timestamp_s, self._travel_m)
+            surface = surface_points(ahead, height_m, self.cfg)
+            self.memory.add(*surface, timestamp_s, self._travel_m)
         self.moving_ahead = self._moving(ahead is not None and ahead.moving_ahead >= MOVING_SAMPLES)
         # which side something moves on: keep away from it
         side = 0
@@ -138,6 +143,9 @@ class FrontalStage:
         self.moving_side = side if self._moving_side(side) else 0
         if self.moving_side:
             self._moved_at = (self.moving_side, self._travel_m, timestamp_s)
+        moving = self.moving_ahead or self.moving_side != 0
+        moved = (fwd * dt, right * dt)
+        self.check.observe(pose, moved, timestamp_s, ahead, surface, height_m, moving)
         # slow or held, a static-world depth cannot see an obstacle coming head-on; its
         # looming can
         looming = (
@@ -212,9 +220,14 @@ class FrontalStage:
         dt_s: float,
         course: Course | None = None,
     ) -> tuple[float, float, Guard]:
-        """The fuzzy model's command after the frontal stage, and the guard that explains it.
-        ``course``: a mission's leg; the way clear, the vehicle is pulled back to its line
-        (instead of to the track this stage stepped off)."""
+        """The fuzzy model's command after the frontal stage, and the guard that explains it,
+        bounded by the map (control.map_check). ``course``: a mission's leg; the way clear,
+        the vehicle is pulled back to its line (instead of to the track this stage stepped
+        off)."""
+        forward, right, guard = self._shape(forward_m_s, right_m_s, guard, rf, dt_s, course)
+        return self.check.bound(forward, right, guard, self.coming)
+
+    def _shape(self, forward_m_s, right_m_s, guard, rf, dt_s, course):
         cfg = self.cfg
         in_path = self.ahead_m <= cfg.evade_distance_m
         coming = self.coming
@@ -249,7 +262,7 @@ class FrontalStage:
             # at the vehicle: then being hit is the surer harm
             closed = (
                 frozenset() if coming else frozenset(d for d in (1, -1) if guard.blind_toward(d))
-            )
+            ) | frozenset(d for d in (1, -1) if self.check.side_closed(d, coming))
             held = forward <= CREEP_M_S
             way = SIDE_HELD_M if held else SIDE_SAFE_M
             if held and not coming:
@@ -267,6 +280,7 @@ class FrontalStage:
                 self.phase = Phase.EVADING
                 speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
                 d = 1 if shift > 0 else -1
+                speed = min(speed, self.check.lateral_m_s(d, coming))
                 if held:  # sliding along what it is held short of: part of the search
                     if self.beside.side_closed(d, cfg.path_half_width_m, SIDE_SAFE_M):
                         speed = min(speed, cfg.remeasure_speed_m_s)  # something near beside
@@ -307,7 +321,7 @@ class FrontalStage:
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
         for d in (prefer, -prefer):
-            speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s)
+            speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s, coming=True)
             if speed > 0.0:
                 self.phase, self.search.side = Phase.REMEASURING, d
                 return 0.0, d * speed, Guard.EVADING_AHEAD

@@ -6,6 +6,9 @@ both sides are searched (boxed in: blocked), or it was boxed in before it could 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import SIDE_HELD_M, SIDE_SAFE_M, DepthProfile
 from beesight.control.types import Phase
@@ -15,6 +18,7 @@ KEEP_MARGIN_M = 0.1  # held nearer than the stop distance less this (a wall ahea
 KEEP_BACK_M_S = 0.15  # the way it slides), it eases back at up to this: sliding along a wall
 # at the stop distance, the wall beside the sides stays beyond SIDE_SAFE_M (the faster search)
 REAPPROACH_M = 1.0  # boxed in where it was held (both sides closed at once): back off this far
+MAP_CREEP_M_S = 0.05  # the map allows less sideways: that side is closed
 REAPPROACH_STILL_M = 0.3  # (searched less than this since held) and approach again, once
 
 
@@ -23,8 +27,13 @@ class HeldSearch:
     ``offset_m`` from where it was held (+ right), the sides ``tried``, the farthest it got
     (``searched_m``), and the one back-off to look again (``back_from``: travel and time)."""
 
-    def __init__(self, cfg: FrontalConfig) -> None:
+    def __init__(
+        self, cfg: FrontalConfig, limit: Callable[[int, bool], float] = lambda _d, _c: math.inf
+    ) -> None:
+        """``limit(direction, coming)``: the fastest sideways speed the map allows that way
+        (``coming``: something is coming at the vehicle)."""
         self.cfg = cfg
+        self.limit = limit
         self.side = 0
         self.back_from: tuple[float, float] | None = None
         self.clear()
@@ -86,7 +95,9 @@ class HeldSearch:
         self.eased_m += speed * dt_s
         return -speed
 
-    def side_speed(self, beside: DepthProfile, direction: int, fast_m_s: float) -> float:
+    def side_speed(
+        self, beside: DepthProfile, direction: int, fast_m_s: float, coming: bool = False
+    ) -> float:
         """How fast a held vehicle may sidestep toward ``direction``: 0 where something is
         nearer than ``SIDE_HELD_M`` just beside the swept band (closed), the re-measure speed
         where something is nearer than ``SIDE_SAFE_M`` (it stops within what it can see, a
@@ -94,9 +105,12 @@ class HeldSearch:
         hw = self.cfg.path_half_width_m
         if beside.side_closed(direction, hw, SIDE_HELD_M):
             return 0.0
+        mapped = self.limit(direction, coming)
+        if mapped < MAP_CREEP_M_S:
+            return 0.0  # the map closes it: a wall or a column beside, out of view, or unseen
         if beside.side_closed(direction, hw, SIDE_SAFE_M):
-            return min(fast_m_s, self.cfg.remeasure_speed_m_s)
-        return fast_m_s
+            return min(fast_m_s, self.cfg.remeasure_speed_m_s, mapped)
+        return min(fast_m_s, mapped)
 
     def remeasure(
         self,
@@ -123,7 +137,7 @@ class HeldSearch:
             self.side, self.offset_m = -moved, 0.0  # not toward what moves there
         # something coming closer (looming): get out of its way at the evade speed
         fast = cfg.evade_speed_m_s if coming else cfg.remeasure_speed_m_s
-        speed = self.side_speed(beside, self.side, fast)
+        speed = self.side_speed(beside, self.side, fast, coming)
         if self.side * self.offset_m >= cfg.remeasure_max_m or speed <= 0.0:
             self.tried.add(self.side)
             if -self.side in self.tried:
@@ -138,6 +152,6 @@ class HeldSearch:
                     return 0.0, Phase.RETREATING
                 return 0.0, Phase.BLOCKED
             self.side = -self.side
-            speed = self.side_speed(beside, self.side, fast)
+            speed = self.side_speed(beside, self.side, fast, coming)
         self.step(self.side * speed, dt_s)
         return self.side * speed, Phase.REMEASURING

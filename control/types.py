@@ -76,6 +76,16 @@ class Phase(enum.Enum):
 
 
 @dataclass(frozen=True)
+class Pose:
+    """Where the vehicle is in the odometry frame (the autopilot's LOCAL_POSITION_NED origin):
+    north and east in metres, heading from north in radians."""
+
+    north_m: float
+    east_m: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
 class Course:
     """A mission's leg as the controller reads it each frame (see companion.course): how far
     right of the leg's line the vehicle is, along its own right axis, and how far ahead the

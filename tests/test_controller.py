@@ -206,11 +206,16 @@ def wall(distance_m, half_width_m=4.0):
 
 
 FRONTAL_ON = FrontalConfig(enabled=True)
+# the stage's own rules, in synthetic scenes that show only their surfaces: nothing beside the
+# vehicle is ever seen, so the map (tests/test_obstacle_map.py) would close every side
+PROFILE_ONLY = FrontalConfig(enabled=True, map_enabled=False)
 
 
 def test_frontal_stage_brakes_and_stops_short_of_a_wall():
     # a wall without end (it moves with the vehicle): searched 1.5 m each way, then blocked
-    cfg = ControlConfig(model="turn_at_threshold", frontal=replace(FRONTAL_ON, remeasure_max_m=1.5))
+    cfg = ControlConfig(
+        model="turn_at_threshold", frontal=replace(PROFILE_ONLY, remeasure_max_m=1.5)
+    )
     c = AvoidanceController(cfg, build_evaluator(cfg))
     assert c.step(seen(0.0, [], 1.0), 0.0, 1.5).guard is Guard.NORMAL
     ahead, speed, t, commands = 6.0, 1.0, 0.0, []
@@ -237,7 +242,7 @@ def test_frontal_stage_brakes_and_stops_short_of_a_wall():
 
 
 def test_a_post_ahead_is_sidestepped_away_from_where_it_is():
-    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
+    cfg = ControlConfig(model="center_flying", frontal=PROFILE_ONLY)
     c = AvoidanceController(cfg, build_evaluator(cfg))
     post = [(0.2, 2.5), (0.3, 2.5)]  # a 0.2 m post, slightly right of the path, 2.5 m ahead
     for i in range(4):

@@ -15,7 +15,7 @@ from beesight.control.frontal import FrontalStage
 from beesight.control.types import Guard
 from beesight.vision.ahead import AheadPoints
 from beesight.vision.translation import CameraVelocity
-from tests.test_controller import FRONTAL_ON, flow, seen, wall
+from tests.test_controller import FRONTAL_ON, PROFILE_ONLY, flow, seen, wall
 
 
 def pile(t, forward_m, relative_sigma, speed_m_s=1.0):
@@ -93,7 +93,7 @@ def test_held_short_while_evading_it_re_measures_on_the_way_it_was_going():
     region flow reads the right as nearer; turning back wasted a maze's time."""
     from beesight.control.types import Phase
 
-    stage = FrontalStage(FRONTAL_ON)
+    stage = FrontalStage(PROFILE_ONLY)
     post = [(-0.2, 2.5), (-0.1, 2.5)]  # left of the path: the nearest clear way is right
     t = 0.0
     for _ in range(4):
@@ -184,11 +184,11 @@ def test_boxed_in_where_it_stopped_it_backs_off_and_looks_again_once():
     from beesight.control.types import Phase
 
     sides = [(s * (0.55 + 0.03 * i), z) for s in (1, -1) for i in range(3) for z in (0.4, 0.5)]
-    stage = FrontalStage(FRONTAL_ON)
+    stage = FrontalStage(PROFILE_ONLY)
     t, backed_m, phases = 0.0, 0.0, []
     for _ in range(80):
         t += 0.1
-        fwd = -FRONTAL_ON.retreat_speed_m_s if stage.phase is Phase.RETREATING else 0.0
+        fwd = -PROFILE_ONLY.retreat_speed_m_s if stage.phase is Phase.RETREATING else 0.0
         rf = seen(t, wall(1.0) + sides, speed_m_s=fwd)
         stage.observe(rf, t, 1.5, (fwd, 0.0))
         forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
@@ -294,7 +294,7 @@ def test_evading_one_way_it_keeps_to_it_while_a_way_is_there():
     def post(lo, hi, z=2.5):
         return [(x, z) for x in np.arange(lo, hi + 1e-6, 0.05)]
 
-    stage = FrontalStage(FRONTAL_ON)
+    stage = FrontalStage(PROFILE_ONLY)
     t, rights = 0.0, []
     for scene in [post(-0.2, 0.6)] * 3 + [post(-0.6, 0.2)] * 3:
         t += 0.1

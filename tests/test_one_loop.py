@@ -137,8 +137,8 @@ class YawStep:
     def __init__(self, inner, t_step_s: float, yaw_rate_rad_s: float) -> None:
         self.inner, self.t_step_s, self.rate = inner, t_step_s, yaw_rate_rad_s
 
-    def step(self, rf, t_s, height_m=None):
-        d = self.inner.step(rf, t_s, height_m)
+    def step(self, rf, t_s, height_m=None, **kw):
+        d = self.inner.step(rf, t_s, height_m, **kw)
         sp = dataclasses.replace(
             d.setpoint,
             forward_m_s=0.0,

@@ -22,6 +22,7 @@ across the sidestep's direction.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -49,6 +50,11 @@ class AheadPoints:
     moving_ahead: int = 0  # samples in the image centre moving as no static surface does
     moving_left: int = 0  # ... and anywhere left and right of the centre line
     moving_right: int = 0
+    # where moving samples are, for the map's lane: their tan angles (at most MOVER_SAMPLES)
+    # and the lowest of them (normalised y, + down; nan when none): over the ground at height
+    # h, a mover seen at y is at most h / y deep
+    moving_tan: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0, np.float32))
+    moving_low_y: float = math.nan
 
     @property
     def count(self) -> int:
@@ -79,6 +85,8 @@ its translational flow (plus twice the tracking noise)."""
 MOVING_MIN_PX_S = 25.0  # a moving sample's flow: 2.5 px a frame at 10 fps
 LOOMING_MIN_RADIUS = 0.15  # of fx: nearer the centre the expansion is too small to time
 LOOMING_MIN_SAMPLES = 4
+MOVER_SAMPLES = 48
+MOVER_MIN_SAMPLES = 5
 
 
 def surface_points(
@@ -114,8 +122,11 @@ def surface_points(
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
-    moving_centre, moving_left, moving_right = _moving(field, x, y, dx, dy, r2, res2, centre)
+    counts, mover_tan, mover_low_y = _moving(field, x, y, dx, dy, r2, res2, centre)
+    moving_centre, moving_left, moving_right = counts
     return AheadPoints(
+        moving_tan=mover_tan,
+        moving_low_y=mover_low_y,
         moving_ahead=moving_centre,
         moving_left=moving_left,
         moving_right=moving_right,
@@ -129,29 +140,36 @@ def surface_points(
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre) -> tuple[int, int, int]:
-    """Samples within the height band whose flow is large, not what any static surface shows,
-    and not expanding: something moving across the way (a sliding door, a crossing
-    obstacle), whose depth the static model cannot give. (What expands is coming closer: the
-    looming cue's.) The count in the image's middle third, and over the whole width left and
-    right of its centre line."""
+def _moving(field, x, y, dx, dy, r2, res2, centre):
+    """Samples whose flow is large, not what any static surface shows, and not expanding:
+    something moving across the way (a sliding door, a crossing obstacle), whose depth the
+    static model cannot give. (What expands is coming closer: the looming cue's.) Within the
+    height band, the counts in the image's middle third and over the whole width left and
+    right of its centre line; at any height below the top of the band, their directions (tan)
+    and the 90th percentile of their y (the mover's lowest part, near its ground contact)."""
     fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     mag2 = fu * fu + fv * fv
     # expanding away from the image centre is something approaching: looming, not crossing
     expanding = fu * dx + fv * dy > np.float32(0.7) * np.sqrt(mag2 * r2)
-    moving = (
+    anywhere = (
         field.valid
         & (y > -0.6)
-        & (y < 0.35)
         & ~expanding
         & (mag2 > np.float32(MOVING_MIN_PX_S**2))
         & (res2 > np.float32(0.25) * mag2)
     )
-    return (
+    moving = anywhere & (y < 0.35)
+    counts = (
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
         int((moving & (x > 0.0)).sum()),
     )
+    n = int(anywhere.sum())
+    if n < MOVER_MIN_SAMPLES:
+        return counts, np.empty(0, np.float32), math.nan
+    xs, ys = x[anywhere], y[anywhere]
+    low_y = float(np.percentile(ys, 90))
+    return counts, xs[:: max(1, n // MOVER_SAMPLES)], low_y
 
 
 def _looming_s(

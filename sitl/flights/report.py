@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from beesight.sitl.flights.map_plot import write_map_plot  # noqa: E402
 from beesight.sitl.flights.records import FlightResult  # noqa: E402
 from beesight.sitl.world.map import draw_world  # noqa: E402
 from beesight.sitl.world.model import World  # noqa: E402
@@ -151,6 +152,8 @@ def write_report(
     _flow_plot(result, out / "flow.png")
     _companion_plot(result, out / "companion.png")
     images = ["path.png", "speed.png", "flow.png", "companion.png"]
+    if write_map_plot(world, result, out / "map.npz", out / "map.png"):
+        images.insert(1, "map.png")
     snap = result.snapshot
     if snap is not None:
         img = draw_flow(snap.image, snap.field, regions, snap.rf, arrow_scale_s=snap.rf.dt_s * 3)
@@ -189,7 +192,7 @@ margin:8px;vertical-align:top}} img{{max-width:640px}}</style></head><body>
 <h1>{html.escape(title)}</h1><table>{rows}</table>{legs}
 <h2>What the companion knew</h2><table>{_companion_rows(result.companion)}</table>{video}{figs}
 <p>Files: config.toml, metrics.json, trajectory.csv (truth), and the companion's own logs as on
-a board: frames.csv, timing.csv, summary.json, companion.tlog, companion.log; sim.tlog (the
-autopilot's side)</p></body></html>"""
+a board: frames.csv, timing.csv, map.npz (the obstacle map per frame), summary.json,
+companion.tlog, companion.log; sim.tlog (the autopilot's side)</p></body></html>"""
     (out / "report.html").write_text(page)
     return out / "report.html"

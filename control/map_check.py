@@ -1,0 +1,150 @@
+"""Every move the frontal stage commands, checked against the local obstacle map
+(control.obstacle_map): the stage asks which sides are closed and how fast it may move each
+way, and its final command is bounded so that the disc the vehicle sweeps over its stopping
+distance stays clear of surfaces, of a mover's lane, and (sideways and back) of space the
+camera never saw. Ahead, the depth profile (what the camera sees now) judges surfaces; the
+map adds the lanes of what moved."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from beesight.control.config import FrontalConfig
+from beesight.control.obstacle_map import ObstacleMap, speed_for
+from beesight.control.types import Guard, Pose
+
+MARGIN_M = 0.05  # kept from a closed cell beyond the disc's own margin
+SIDE_CLOSED_M = 0.15  # a side whose clearance is less is closed to every sideways move
+CREEP_M_S = 0.05
+
+
+@dataclass(frozen=True)
+class Clearances:
+    """How far each way (body frame) the swept disc is clear, metres (<= MAX_CHECK_M): of
+    surfaces and lanes, and (``*_seen_m``) also of space never seen beyond the allowance."""
+
+    right_m: float
+    left_m: float
+    forward_m: float
+    back_m: float
+    right_seen_m: float
+    left_seen_m: float
+    back_seen_m: float
+
+
+OPEN = Clearances(*(math.inf,) * 7)
+
+
+class MapCheck:
+    """``observe`` each frame (after the stage has its points), then ask."""
+
+    def __init__(self, cfg: FrontalConfig) -> None:
+        self.cfg = cfg
+        self.map = ObstacleMap(cfg.path_half_width_m, cfg.unseen_allowance_m, cfg.lane_keep_s)
+        self.pose = Pose(0.0, 0.0, 0.0)
+        self.clear = OPEN
+        self.bounded = False  # the last command was cut by the map
+
+    def observe(
+        self,
+        pose: Pose | None,
+        moved_m: tuple[float, float],
+        timestamp_s: float,
+        ahead,
+        surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        height_m: float | None,
+        moving: bool,
+    ) -> None:
+        """``pose``: the autopilot's (None: dead-reckoned from ``moved_m``, forward and right
+        since the last frame, on the last heading). ``moving``: the stage saw something move
+        (two frames running): its lane is marked where the frame places it."""
+        if not self.cfg.map_enabled:
+            return
+        if pose is None:
+            p = self.pose
+            c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
+            f, r = moved_m
+            pose = Pose(p.north_m + f * c - r * s, p.east_m + f * s + r * c, p.yaw_rad)
+        self.pose = pose
+        measured = None
+        mover = None
+        if ahead is not None and ahead.count:
+            measured = (ahead.x, ahead.forward_m)
+        if (
+            moving
+            and ahead is not None
+            and height_m is not None
+            and math.isfinite(ahead.moving_low_y)
+            and ahead.moving_low_y > 0.03
+        ):
+            deepest_m = height_m / ahead.moving_low_y
+            if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
+                mover = (ahead.moving_tan, deepest_m)
+        if measured is None and not self.map.measured:
+            return  # no depth measured yet (no velocity known): the map has nothing to say
+        self.map.update(pose, timestamp_s, surface, measured, mover)
+        m, p = self.map, pose
+        right, left = m.clearance_m(p, 0.0, 1.0), m.clearance_m(p, 0.0, -1.0)
+        back = m.clearance_m(p, -1.0, 0.0)
+        forward = m.clearance_m(p, 1.0, 0.0)[0]  # ahead is in view: unseen is only far
+        self.clear = Clearances(right[0], left[0], forward, back[0], right[1], left[1], back[1])
+
+    # ------------------------------------------------------------------ the questions
+    def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:
+        if math.isinf(clearance_m):
+            return math.inf
+        cfg = self.cfg
+        return speed_for(clearance_m - margin_m, cfg.braking_m_s2, cfg.reaction_time_s)
+
+    def _side_m(self, direction: int, coming: bool) -> float:
+        """Clear sideways: of everything, or (``coming``: something is coming at the vehicle,
+        and being hit is the surer harm) of what is known to be there."""
+        c = self.clear
+        if coming:
+            return c.right_m if direction > 0 else c.left_m
+        return c.right_seen_m if direction > 0 else c.left_seen_m
+
+    def side_closed(self, direction: int, coming: bool = False) -> bool:
+        """No sideways move that way at all (a wall, a column, a lane or the unseen, near)."""
+        return self._side_m(direction, coming) < SIDE_CLOSED_M
+
+    def lateral_m_s(self, direction: int, coming: bool = False) -> float:
+        """The fastest sideways speed that way that still stops within the clear space."""
+        return self._speed(self._side_m(direction, coming))
+
+    def forward_m_s(self) -> float:
+        """The fastest forward speed that stops ``stop_distance_m`` short of a mover's lane."""
+        return self._speed(self.clear.forward_m, self.cfg.stop_distance_m)
+
+    def bound(
+        self, forward_m_s: float, right_m_s: float, guard: Guard, coming: bool = False
+    ) -> tuple[float, float, Guard]:
+        """The command with each component, and a diagonal as a whole, within the map's
+        clear space (a component cut to what stops in time; a diagonal that would meet
+        something loses its sideways part)."""
+        self.bounded = False
+        if not self.cfg.map_enabled or self.clear is OPEN:
+            return forward_m_s, right_m_s, guard
+        f, r = forward_m_s, right_m_s
+        if r != 0.0:
+            d = 1 if r > 0 else -1
+            r = d * min(abs(r), self.lateral_m_s(d, coming))
+        if f > 0.0:
+            f = min(f, self.forward_m_s())
+        elif f < 0.0:
+            f = -min(-f, self._speed(self.clear.back_m if coming else self.clear.back_seen_m))
+        if f > 0.0 and abs(r) > CREEP_M_S:
+            diagonal = self.map.clearance_m(self.pose, f, r)[0 if coming else 1]
+            if self._speed(diagonal) < math.hypot(f, r):
+                r = 0.0
+        if abs(r) < CREEP_M_S <= abs(right_m_s):
+            r = 0.0
+        if f < CREEP_M_S <= forward_m_s:
+            f = 0.0
+        self.bounded = abs(f - forward_m_s) + abs(r - right_m_s) > 1e-3
+        if self.bounded and guard is Guard.NORMAL:
+            guard = Guard.BRAKING_AHEAD if f < forward_m_s else Guard.EVADING_AHEAD
+        return f, r, guard

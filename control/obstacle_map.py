@@ -1,0 +1,223 @@
+"""The local obstacle map: a 2-D grid in the odometry frame around the vehicle (0.1 m cells,
++-10.4 m, scrolling with it) that every move consults (control.frontal).
+
+Three layers per cell: hit ``evidence`` (surface points add, the camera's free rays erode;
+occupied at ``OCCUPIED``, never forgotten by time), ``seen`` (a camera ray or the vehicle's
+own footprint covered it), and ``lane_until_s`` (something that moved passed through it: closed
+until then). A move is checked for the disc the vehicle sweeps over its stopping distance:
+occupied and lane cells block it, and never-seen cells block it beyond an allowance (PX4's
+collision prevention with ``CP_GO_NO_DATA = 0``: no move where there is no data; see
+PX4-Autopilot src/lib/collision_prevention/CollisionPrevention.cpp, ``_getObstacleDistance``).
+Pure and I/O-free; the per-frame work touches only the cells a frame sees."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from beesight.control.types import Pose
+
+CELL_M = 0.1
+HALF_CELLS = 104  # the grid spans +-10.4 m around its origin
+SCROLL_M = 3.0  # the origin follows the vehicle in whole cells once it is this far off
+HIT = 1.0  # evidence a frame's credible surface points add to their cells
+FREE = 0.5  # ... a free ray passing through takes off (a mis-track is erased when seen through)
+EVIDENCE_MIN, EVIDENCE_MAX = -2.0, 8.0
+OCCUPIED = 2.5  # evidence from this on: a surface
+HIT_SIGMA_M = 0.2  # points whose depth sigma is larger do not mark cells (a cell is 0.1 m)
+FREE_RANGE_M = 5.0  # free rays reach at most this far
+FREE_SHORT_M = 0.2  # ... and stop this far short of the surface they meet
+RAY_BINS = 64  # free rays across the view, in tan(angle); depth is binned 4 to one
+DEPTH_BINS = 16
+VIEW_TAN = 0.95  # the rays' extent: just inside the 90-degree view
+LANE_DEPTH_M = 1.2  # a mover's lane, nearer than the deepest place it can be (ground contact)
+LANE_BEYOND_M = 0.3  # ... and this far beyond
+LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
+MOVER_MIN_Y = 0.03  # a mover's lowest sample must be this far below the horizon to place it
+STEP_M = 0.1  # a move is checked in steps of this
+MAX_CHECK_M = 2.5
+
+
+def _disc(radius_m: float) -> np.ndarray:
+    r = int(math.ceil(radius_m / CELL_M))
+    i, j = np.mgrid[-r : r + 1, -r : r + 1]
+    keep = np.hypot(i, j) * CELL_M <= radius_m + 1e-9
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.float64) * CELL_M
+
+
+class ObstacleMap:
+    """See the module docstring. ``update`` each frame, then ask ``clearance_m``."""
+
+    def __init__(self, radius_m: float, unseen_allowance_m: float, lane_keep_s: float) -> None:
+        self.radius_m = radius_m
+        self.unseen_allowance_m = unseen_allowance_m
+        self.lane_keep_s = lane_keep_s
+        n = 2 * HALF_CELLS
+        self.evidence = np.zeros((n, n), np.float32)
+        self.seen = np.zeros((n, n), bool)
+        self.lane_until_s = np.full((n, n), -np.inf, np.float32)
+        self.origin_ne_m = (0.0, 0.0)  # the grid's centre
+        self._started = False
+        self.measured = False  # a frame has measured depth
+        self.now_s = 0.0
+        self._disc = _disc(radius_m)
+        self._own = _disc(max(radius_m - CELL_M, CELL_M))
+        self._lane_disc = _disc(LANE_RADIUS_M)[::2]
+        tan = np.linspace(-VIEW_TAN, VIEW_TAN, RAY_BINS)
+        ranges = np.arange(0.3, FREE_RANGE_M + 1e-6, CELL_M)
+        norm = np.sqrt(1.0 + tan * tan)
+        # per ray sample: (right, forward) in the body frame, its range and its depth bin
+        self._ray_r = np.outer(tan / norm, ranges).ravel()
+        self._ray_f = np.outer(1.0 / norm, ranges).ravel()
+        self._ray_bin = np.repeat(np.arange(RAY_BINS) * DEPTH_BINS // RAY_BINS, ranges.size)
+
+    # ------------------------------------------------------------------ the cells
+    def _cells(self, north_m: np.ndarray, east_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column of world points (clipped to the grid; the edge is never queried)."""
+        n = 2 * HALF_CELLS
+        i = np.floor((north_m - self.origin_ne_m[0]) / CELL_M).astype(np.intp) + HALF_CELLS
+        j = np.floor((east_m - self.origin_ne_m[1]) / CELL_M).astype(np.intp) + HALF_CELLS
+        return np.clip(i, 0, n - 1), np.clip(j, 0, n - 1)
+
+    def _world(self, pose: Pose, right_m, forward_m) -> tuple[np.ndarray, np.ndarray]:
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        north = pose.north_m + forward_m * c - right_m * s
+        east = pose.east_m + forward_m * s + right_m * c
+        return north, east
+
+    def _scroll(self, pose: Pose) -> None:
+        """Keep the vehicle near the grid's centre, moving the layers by whole cells."""
+        if not self._started:
+            self.origin_ne_m, self._started = (pose.north_m, pose.east_m), True
+            return
+        dn = round((pose.north_m - self.origin_ne_m[0]) / CELL_M)
+        de = round((pose.east_m - self.origin_ne_m[1]) / CELL_M)
+        if max(abs(dn), abs(de)) * CELL_M < SCROLL_M:
+            return
+        for layer, empty in (
+            (self.evidence, 0.0),
+            (self.seen, False),
+            (self.lane_until_s, -np.inf),
+        ):
+            moved = np.full_like(layer, empty)
+            n = layer.shape[0]
+            src_i = slice(max(dn, 0), n + min(dn, 0))
+            dst_i = slice(max(-dn, 0), n + min(-dn, 0))
+            src_j = slice(max(de, 0), n + min(de, 0))
+            dst_j = slice(max(-de, 0), n + min(-de, 0))
+            moved[dst_i, dst_j] = layer[src_i, src_j]
+            layer[...] = moved
+        self.origin_ne_m = (self.origin_ne_m[0] + dn * CELL_M, self.origin_ne_m[1] + de * CELL_M)
+
+    # ------------------------------------------------------------------ each frame
+    def update(
+        self,
+        pose: Pose,
+        now_s: float,
+        surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        measured: tuple[np.ndarray, np.ndarray] | None,
+        mover: tuple[np.ndarray, float] | None = None,
+    ) -> None:
+        """One frame. ``surface``: the credible points in the height band (right, forward, sigma
+        of forward, metres, body frame). ``measured``: every sample whose depth the frame
+        measured, at any height ((tan right, forward m)): a free ray reaches at most as far as
+        its direction was measured, and short of the surface it meets. ``mover``: the tan
+        angles of samples moving as no static surface does and the deepest place they can be
+        (None: nothing moved, or its place is unknown)."""
+        self._scroll(pose)
+        self.now_s = now_s
+        i, j = self._cells(*self._world(pose, self._own[:, 1], self._own[:, 0]))
+        self.seen[i, j] = True  # where the vehicle is, is free
+        self.evidence[i, j] = np.minimum(self.evidence[i, j], 0.0)
+        if measured is not None and measured[0].size:
+            self.measured = True
+            self._free_rays(pose, surface, measured)
+        if surface is not None and surface[0].size:
+            x, z, sz = surface
+            sure = (sz <= HIT_SIGMA_M) & (z <= FREE_RANGE_M)
+            if sure.any():
+                i, j = self._cells(*self._world(pose, x[sure], z[sure]))
+                # one frame is one observation of a cell, however many of its points fall in it
+                self.evidence[i, j] = np.minimum(self.evidence[i, j] + HIT, EVIDENCE_MAX)
+                self.seen[i, j] = True
+        if mover is not None:
+            self._lane(pose, now_s, *mover)
+
+    def _free_rays(self, pose: Pose, surface, measured) -> None:
+        tan, depth = measured
+        b = np.clip(((tan + VIEW_TAN) / (2 * VIEW_TAN) * DEPTH_BINS).astype(np.intp), 0, None)
+        b = np.minimum(b, DEPTH_BINS - 1)
+        reach = np.zeros(DEPTH_BINS)
+        np.maximum.at(reach, b, np.minimum(depth, FREE_RANGE_M))
+        if surface is not None and surface[0].size:
+            x, z, _ = surface
+            sb = np.clip(
+                ((x / z + VIEW_TAN) / (2 * VIEW_TAN) * DEPTH_BINS).astype(np.intp), 0, None
+            )
+            near = np.full(DEPTH_BINS, np.inf)
+            np.minimum.at(near, np.minimum(sb, DEPTH_BINS - 1), z)
+            reach = np.minimum(reach, near - FREE_SHORT_M)
+        sel = self._ray_f < reach[self._ray_bin]
+        if not sel.any():
+            return
+        i, j = self._cells(*self._world(pose, self._ray_r[sel], self._ray_f[sel]))
+        self.seen[i, j] = True
+        self.evidence[i, j] = np.maximum(self.evidence[i, j] - FREE, EVIDENCE_MIN)
+
+    def _lane(self, pose: Pose, now_s: float, tan: np.ndarray, deepest_m: float) -> None:
+        """The places a mover can be in (each seen direction, over the depths from its ground
+        contact less ``LANE_DEPTH_M``), widened: closed for ``lane_keep_s``."""
+        depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
+        t = np.unique(np.round(tan, 2))
+        f = np.repeat(depths, t.size)
+        r = np.tile(t, depths.size) * f
+        r = (r[:, None] + self._lane_disc[None, :, 1]).ravel()
+        f = (f[:, None] + self._lane_disc[None, :, 0]).ravel()
+        i, j = self._cells(*self._world(pose, r, f))
+        self.lane_until_s[i, j] = now_s + self.lane_keep_s
+
+    # ------------------------------------------------------------------ the questions
+    def clearance_m(self, pose: Pose, forward: float, right: float) -> tuple[float, float]:
+        """How far the vehicle can move along the body-frame direction (``forward``,
+        ``right``) before the leading half of its disc meets an occupied cell or a live lane,
+        and before it meets those or a cell never seen, beyond the allowance (both at most
+        ``MAX_CHECK_M``)."""
+        norm = math.hypot(forward, right)
+        if norm == 0.0 or not self._started:
+            return MAX_CHECK_M, MAX_CHECK_M
+        f, r = forward / norm, right / norm
+        d = self._disc
+        lead = d[d[:, 0] * f + d[:, 1] * r > 0.0]
+        steps = np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M)
+        pf = (steps[:, None] * f + lead[None, :, 0]).ravel()
+        pr = (steps[:, None] * r + lead[None, :, 1]).ravel()
+        i, j = self._cells(*self._world(pose, pr, pf))
+        closed = (self.evidence[i, j] >= OCCUPIED) | (self.lane_until_s[i, j] > self.now_s)
+        beyond = np.repeat(steps > self.unseen_allowance_m, lead.shape[0])
+        unseen = closed | (beyond & ~self.seen[i, j])
+        return self._first(closed, steps, lead.shape[0]), self._first(unseen, steps, lead.shape[0])
+
+    @staticmethod
+    def _first(closed: np.ndarray, steps: np.ndarray, per_step: int) -> float:
+        hit = closed.reshape(steps.size, per_step).any(axis=1)
+        return float(steps[int(np.argmax(hit))]) if hit.any() else MAX_CHECK_M
+
+    def occupied_count(self) -> int:
+        return int((self.evidence >= OCCUPIED).sum())
+
+    def state_codes(self) -> np.ndarray:
+        """Per cell: bit 0 seen, bit 1 occupied, bit 2 in a live lane (uint8, rows north)."""
+        code = self.seen.astype(np.uint8)
+        code |= (self.evidence >= OCCUPIED).astype(np.uint8) << 1
+        code |= (self.lane_until_s > self.now_s).astype(np.uint8) << 2
+        return code
+
+
+def speed_for(clearance_m: float, braking_m_s2: float, reaction_s: float) -> float:
+    """The highest speed from which reacting for ``reaction_s`` and braking at
+    ``braking_m_s2`` stops within ``clearance_m``."""
+    if clearance_m <= 0.0:
+        return 0.0
+    bt = braking_m_s2 * reaction_s
+    return -bt + math.sqrt(bt * bt + 2.0 * braking_m_s2 * clearance_m)
