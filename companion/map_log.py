@@ -113,4 +113,4 @@ def replay(path: Path) -> Iterator[tuple[dict, np.ndarray]]:
             state[:] = 0
         state[cells[at : at + k]] = codes[at : at + k]
         at += k
-        yield values, state.reshape(n, n)
+        yield values, state.reshape(n, n).copy()

@@ -189,7 +189,7 @@ class ObstacleMap:
         f, r = forward / norm, right / norm
         d = self._disc
         lead = d[d[:, 0] * f + d[:, 1] * r > 0.0]
-        steps = np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M)
+        steps = np.round(np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M), 6)
         pf = (steps[:, None] * f + lead[None, :, 0]).ravel()
         pr = (steps[:, None] * r + lead[None, :, 1]).ravel()
         i, j = self._cells(*self._world(pose, pr, pf))

@@ -1,0 +1,186 @@
+"""The local obstacle map (control.obstacle_map) and the checks of every move against it
+(control.map_check): pure, with hand-made frames in the body frame."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from beesight.companion.map_log import MapLog, replay
+from beesight.control.config import FrontalConfig
+from beesight.control.map_check import MapCheck
+from beesight.control.obstacle_map import CELL_M, HALF_CELLS, ObstacleMap
+from beesight.control.types import Guard, Pose
+
+RADIUS_M = 0.45
+
+
+def new_map(allowance_m: float = 0.2, lane_keep_s: float = 10.0) -> ObstacleMap:
+    return ObstacleMap(RADIUS_M, allowance_m, lane_keep_s)
+
+
+def view(depth_m: float = 4.0, n: int = 120):
+    """Samples measured across the whole view (the ground ahead, at ``depth_m``): the
+    camera's free rays reach that far in every direction."""
+    tan = np.linspace(-0.95, 0.95, n).astype(np.float32)
+    return tan, np.full(n, depth_m, np.float32)
+
+
+def wall_in_view(right_m: float, from_m: float, to_m: float):
+    """Surface points of a wall parallel to the path at ``right_m`` (+ right), between
+    forward ``from_m`` and ``to_m``, where the 90-degree view sees it (forward > |right|)."""
+    z = np.arange(max(from_m, abs(right_m) + 0.05), to_m, 0.05, dtype=np.float32)
+    x = np.full(z.size, right_m, np.float32)
+    return x, z, np.full(z.size, 0.03, np.float32)
+
+
+def fly(m: ObstacleMap, north_from: float, north_to: float, surface_at, t0: float = 0.0):
+    """Fly north 0.1 m a frame; ``surface_at(north)`` gives the frame's body-frame points."""
+    t = t0
+    for north in np.arange(north_from, north_to, 0.1):
+        t += 0.1
+        m.update(Pose(float(north), 0.0, 0.0), t, surface_at(north), view())
+    return t
+
+
+def test_a_wall_seen_8_m_back_is_still_there_when_beside():
+    """Flown 10 m along a wall 1.0 m to the right, then held a minute seeing none of it: the
+    right is closed beside the vehicle (last seen ~1 m of flight back, at the view's edge)
+    and 8 m back, where the surface memory forgot it after 1.5 m of flight or 12 s; the left
+    stays open."""
+    m = new_map()
+    t = fly(m, 0.0, 10.05, lambda north: wall_in_view(1.0, 1.0, 5.0))
+    for north in (10.0, 2.0):
+        here = Pose(north, 0.0, 0.0)
+        m.update(Pose(10.0, 0.0, 0.0), t + 60.0, None, view())  # a minute later, held still
+        right, right_seen = m.clearance_m(here, 0.0, 1.0)
+        assert right <= 0.6 and right_seen <= 0.6, (north, right, right_seen)
+    left, _ = m.clearance_m(Pose(10.0, 0.0, 0.0), 0.0, -1.0)
+    assert left > 2.0, left
+
+
+def test_a_column_beside_out_of_view_closes_that_side():
+    """A column (0.3 m across) seen 3 m ahead and 0.9 m right: flown up beside it, out of the
+    view, a sidestep right is stopped short of it; with no map it would not be."""
+    m = new_map()
+
+    def column(north):
+        z = 3.0 - north
+        if z < 1.0:  # leaving the view at 45 degrees
+            return None
+        x = np.repeat(np.array([0.75, 0.9, 1.05], np.float32), 4)
+        return x, np.full(x.size, z, np.float32), np.full(x.size, 0.03, np.float32)
+
+    fly(m, 0.0, 3.0, column)
+    here = Pose(3.0, 0.0, 0.0)
+    right, _ = m.clearance_m(here, 0.0, 1.0)
+    left, left_seen = m.clearance_m(here, 0.0, -1.0)
+    assert right <= 0.9 - 0.15 - RADIUS_M + 0.1, right
+    assert left_seen > 2.0, left_seen
+    cfg = FrontalConfig()
+    check = MapCheck(cfg)
+    check.map, check.pose = m, here
+    check.clear = check.clear.__class__(right, left, 2.5, 2.5, right, left_seen, 2.5)
+    _, r, g = check.bound(0.0, 0.7, Guard.NORMAL)
+    assert 0.0 < r < 0.5 and g is Guard.EVADING_AHEAD, r  # what stops within ~0.3 m
+    assert check.bound(0.0, -0.7, Guard.NORMAL)[1] == -0.7
+
+
+def test_space_never_seen_blocks_a_sideways_move_beyond_the_allowance():
+    """At the start only the vehicle's own place is known: a sidestep may go the allowance
+    into the unknown (or, something coming, anywhere not known to be a surface); once the
+    camera has seen the space beside (flown 2 m past it), the move is free."""
+    m = new_map(allowance_m=0.2)
+    here = Pose(0.0, 0.0, 0.0)
+    m.update(here, 0.0, None, None)
+    known, with_unseen = m.clearance_m(here, 0.0, 1.0)
+    assert known == pytest.approx(2.5) and 0.2 <= with_unseen <= 0.35, (known, with_unseen)
+    fly(m, -2.5, 0.05, lambda n: None)
+    _, with_unseen = m.clearance_m(here, 0.0, 1.0)
+    assert with_unseen >= 1.5, with_unseen
+    strict = new_map(allowance_m=0.0)
+    strict.update(here, 0.0, None, None)
+    assert strict.clearance_m(here, 0.0, 1.0)[1] <= 0.15
+
+
+def test_a_mis_track_is_erased_when_seen_through_but_a_surface_stays():
+    m = new_map()
+    here = Pose(0.0, 0.0, 0.0)
+    once = (np.array([0.0], np.float32), np.array([2.0], np.float32), np.array([0.03], np.float32))
+    for k in range(3):  # three frames agree: occupied
+        m.update(here, 0.1 * k, once, view())
+    assert m.clearance_m(here, 1.0, 0.0)[0] < 2.0
+    for k in range(3, 12):  # then seen through, nothing there: free again
+        m.update(here, 0.1 * k, None, view())
+    assert m.clearance_m(here, 1.0, 0.0)[0] == pytest.approx(2.5)
+
+
+def test_a_movers_lane_stays_closed_for_a_while_then_opens():
+    """Something moving across the view at ground contact 4 m ahead: the lane it walks is
+    closed ahead (forward clearance short of it) over its whole width, kept lane_keep_s."""
+    m = new_map(lane_keep_s=5.0)
+    here = Pose(0.0, 0.0, 0.0)
+    mover = (np.linspace(-0.4, 0.4, 20).astype(np.float32), 4.0)
+    m.update(here, 0.0, None, view(), mover)
+    ahead, _ = m.clearance_m(here, 1.0, 0.0)
+    assert 1.5 <= ahead <= 2.5, ahead  # 4 m less the lane's depth, its width and the disc
+    m.update(here, 4.0, None, view())
+    assert m.clearance_m(here, 1.0, 0.0)[0] == ahead
+    m.update(here, 5.5, None, view())
+    assert m.clearance_m(here, 1.0, 0.0)[0] == pytest.approx(2.5)
+
+
+def test_the_map_scrolls_with_the_vehicle_and_keeps_what_it_passed():
+    """Flown 40 m along a wall 1.0 m to the right: the arrays stay their size, the wall is
+    where it was after every scroll, and what is behind is still closed beside."""
+    m = new_map()
+    size = m.evidence.shape
+    fly(m, 0.0, 40.0, lambda n: wall_in_view(1.0, 1.0, 5.0))
+    assert m.evidence.shape == size == (2 * HALF_CELLS, 2 * HALF_CELLS)
+    assert abs(m.origin_ne_m[0] - 40.0) <= 3.0 + CELL_M
+    for north in (39.0, 34.0):
+        right, _ = m.clearance_m(Pose(north, 0.0, 0.0), 0.0, 1.0)
+        left, _ = m.clearance_m(Pose(north, 0.0, 0.0), 0.0, -1.0)
+        assert right <= 0.6 and left > 2.0, (north, right, left)
+
+
+def test_the_odometry_frame_turns_with_the_heading():
+    """The same wall seen heading north and heading east lies in the odometry frame where it
+    is: a vehicle turned east has it on its left."""
+    m = new_map()
+    north = Pose(0.0, 0.0, 0.0)
+    pts = wall_in_view(1.0, 1.2, 3.0)
+    for k in range(4):
+        m.update(north, 0.1 * k, pts, view())
+    # the wall runs north 1.2-3.0 m at east +1.0: turned east at north 2, it is 1 m ahead
+    east = Pose(2.0, 0.0, math.pi / 2)
+    ahead, _ = m.clearance_m(east, 1.0, 0.0)
+    assert ahead <= 0.6, ahead
+    assert m.clearance_m(east, 0.0, 1.0)[0] == pytest.approx(2.5)  # its right is south
+    assert m.clearance_m(Pose(2.0, 0.0, 0.0), 0.0, 1.0)[0] <= 0.6  # heading north: right
+
+
+def test_the_map_log_replays_every_frames_cells(tmp_path):
+    class Stage:
+        check = MapCheck(FrontalConfig())
+
+    class Event:
+        def __init__(self, i):
+            self.index, self.capture_s = i, 0.1 * i
+
+    stage = Stage()
+    log = MapLog(tmp_path / "map.npz", stage)
+    states = []
+    for i, north in enumerate(np.arange(0.0, 6.0, 0.1)):
+        pose = Pose(float(north), 0.0, 0.0)
+        stage.check.pose = pose
+        stage.check.map.update(pose, 0.1 * i, wall_in_view(1.0, 1.0, 4.0), view())
+        log.on_frame(Event(i))
+        states.append(stage.check.map.state_codes().copy())
+    log.close()
+    replayed = list(replay(tmp_path / "map.npz"))
+    assert len(replayed) == len(states)
+    for (row, state), want in zip(replayed, states, strict=True):
+        assert np.array_equal(state, want), row["frame"]
