@@ -86,11 +86,9 @@ class MapCheck:
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)
-        m, p = self.map, pose
-        right, left = m.clearance_m(p, 0.0, 1.0), m.clearance_m(p, 0.0, -1.0)
-        back = m.clearance_m(p, -1.0, 0.0)
-        forward = m.clearance_m(p, 1.0, 0.0)[0]  # ahead is in view: unseen is only far
-        self.clear = Clearances(right[0], left[0], forward, back[0], right[1], left[1], back[1])
+        right, left, forward, back = self.map.axes_m(pose)
+        # ahead is in view: what is unseen there is only far
+        self.clear = Clearances(right[0], left[0], forward[0], back[0], right[1], left[1], back[1])
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:

@@ -37,6 +37,83 @@ LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
 MOVER_MIN_Y = 0.03  # a mover's lowest sample must be this far below the horizon to place it
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
+YAW_STEP_RAD = math.radians(0.5)  # the stencils are turned anew when the heading moves this
+DIRECTION_BINS = 72  # a move's direction, to the nearest 5 degrees, picks its stencil
+# every stencil stays within the grid: the vehicle is within SCROLL_M of its centre
+assert SCROLL_M + max(FREE_RANGE_M, MAX_CHECK_M + 0.5) + 0.2 < HALF_CELLS * CELL_M
+
+
+class _Stencils:
+    """The cells a frame's free rays and a move's swept disc cover, as flat offsets from the
+    vehicle's cell, turned to one heading (numpy's per-call overhead, not the arithmetic, is
+    the cost of a few thousand cells: they are computed once per heading). A move is its
+    swept cells, each with the distance at which the disc's leading half first covers it
+    and the distance at which, unseen, it blocks (the first step beyond the allowance while
+    the disc still covers it; inf: never)."""
+
+    def __init__(self, yaw_rad: float, own, ray_r, ray_f, disc, allowance_m: float) -> None:
+        self.yaw_rad = yaw_rad
+        self._c, self._s = math.cos(yaw_rad), math.sin(yaw_rad)
+        self.own = self.flat(own[:, 1], own[:, 0])
+        self.rays = self.flat(ray_r, ray_f)
+        self._disc = disc
+        self._beyond_m = float(STEPS[np.argmax(allowance_m < STEPS)])
+        self._moves: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        moves = [self.move(f, r) for f, r in AXES]
+        width = max(m[0].size for m in moves)  # padded alike (the vehicle's own cell, never)
+
+        def padded(k: int, fill) -> np.ndarray:
+            return np.concatenate(
+                [
+                    np.concatenate([m[k], np.full(width - m[k].size, fill, m[k].dtype)])
+                    for m in moves
+                ]
+            )
+
+        self.axes = (padded(0, 0), padded(1, np.inf), padded(2, np.inf))
+        self.axes_width = width
+
+    def flat(self, right_m: np.ndarray, forward_m: np.ndarray) -> np.ndarray:
+        north = forward_m * self._c - right_m * self._s
+        east = forward_m * self._s + right_m * self._c
+        i, j = np.rint(north / CELL_M).astype(np.intp), np.rint(east / CELL_M).astype(np.intp)
+        return i * (2 * HALF_CELLS) + j
+
+    def move(self, forward: float, right: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cells, entry m, unseen-block m) of the disc swept along a body direction."""
+        k = int(round(math.atan2(right, forward) / (2 * math.pi) * DIRECTION_BINS))
+        k %= DIRECTION_BINS
+        if k not in self._moves:
+            a = 2 * math.pi * k / DIRECTION_BINS
+            f, r = round(math.cos(a), 9), round(math.sin(a), 9)
+            d = self._disc
+            lead = d[d[:, 0] * f + d[:, 1] * r > 0.0]
+            pf = (STEPS[:, None] * f + lead[None, :, 0]).ravel()
+            pr = (STEPS[:, None] * r + lead[None, :, 1]).ravel()
+            at = np.repeat(STEPS, lead.shape[0])
+            cells, inverse = np.unique(self.flat(pr, pf), return_inverse=True)
+            entry = np.full(cells.size, np.inf)
+            leave = np.full(cells.size, -np.inf)
+            np.minimum.at(entry, inverse, at)
+            np.maximum.at(leave, inverse, at)
+            b = self._beyond_m
+            block = np.where(leave >= b, np.maximum(entry, b), np.inf)
+            self._moves[k] = (cells, entry, block)
+        return self._moves[k]
+
+
+STEPS = np.round(np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M), 6)
+AXES = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # right, left, forward, back
+
+
+def _per_bin(tan: np.ndarray, depth: np.ndarray, last: bool, empty: float) -> np.ndarray:
+    """Per depth bin (by direction, tan right): the largest (``last``) or smallest depth in
+    it, ``empty`` where none."""
+    b = ((tan + np.float32(VIEW_TAN)) * np.float32(DEPTH_BINS / (2 * VIEW_TAN))).astype(np.intp)
+    np.minimum(np.maximum(b, 0, out=b), DEPTH_BINS - 1, out=b)  # (np.clip's overhead is 10 us)
+    out = np.full(DEPTH_BINS, empty, np.float32)
+    (np.maximum if last else np.minimum).at(out, b, depth)
+    return out
 
 
 def _disc(radius_m: float) -> np.ndarray:
@@ -57,6 +134,9 @@ class ObstacleMap:
         self.evidence = np.zeros((n, n), np.float32)
         self.seen = np.zeros((n, n), bool)
         self.lane_until_s = np.full((n, n), -np.inf, np.float32)
+        # flat views of the layers (a scroll moves their contents in place)
+        self._evidence, self._seen = self.evidence.reshape(-1), self.seen.reshape(-1)
+        self._lane_until_s = self.lane_until_s.reshape(-1)
         self.origin_ne_m = (0.0, 0.0)  # the grid's centre
         self._started = False
         self.measured = False  # a frame has measured depth
@@ -69,7 +149,8 @@ class ObstacleMap:
         norm = np.sqrt(1.0 + tan * tan)
         # per ray sample: (right, forward) in the body frame, its range and its depth bin
         self._ray_r = np.outer(tan / norm, ranges).ravel()
-        self._ray_f = np.outer(1.0 / norm, ranges).ravel()
+        self._ray_f = np.outer(1.0 / norm, ranges).ravel().astype(np.float32)
+        self._stencils: _Stencils | None = None
         self._ray_bin = np.repeat(np.arange(RAY_BINS) * DEPTH_BINS // RAY_BINS, ranges.size)
 
     # ------------------------------------------------------------------ the cells
@@ -78,7 +159,32 @@ class ObstacleMap:
         n = 2 * HALF_CELLS
         i = np.floor((north_m - self.origin_ne_m[0]) / CELL_M).astype(np.intp) + HALF_CELLS
         j = np.floor((east_m - self.origin_ne_m[1]) / CELL_M).astype(np.intp) + HALF_CELLS
-        return np.clip(i, 0, n - 1), np.clip(j, 0, n - 1)
+        return np.minimum(np.maximum(i, 0), n - 1), np.minimum(np.maximum(j, 0), n - 1)
+
+    def _stencil(self, yaw_rad: float) -> _Stencils:
+        st = self._stencils
+        if st is None or abs(math.remainder(yaw_rad - st.yaw_rad, 2 * math.pi)) > YAW_STEP_RAD:
+            st = _Stencils(
+                yaw_rad, self._own, self._ray_r, self._ray_f, self._disc, self.unseen_allowance_m
+            )
+            self._stencils = st
+        return st
+
+    def _base(self, pose: Pose) -> int:
+        """The flat index of the vehicle's cell."""
+        i = int(round((pose.north_m - self.origin_ne_m[0]) / CELL_M - 0.5)) + HALF_CELLS
+        j = int(round((pose.east_m - self.origin_ne_m[1]) / CELL_M - 0.5)) + HALF_CELLS
+        return i * (2 * HALF_CELLS) + j
+
+    def _point_cells(self, pose: Pose, right_m: np.ndarray, forward_m: np.ndarray) -> np.ndarray:
+        """Flat cells of body-frame points (within the grid: nearer than the free range)."""
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        i0 = (pose.north_m - self.origin_ne_m[0]) / CELL_M + HALF_CELLS
+        j0 = (pose.east_m - self.origin_ne_m[1]) / CELL_M + HALF_CELLS
+        k = 1.0 / CELL_M
+        i = np.floor(i0 + (forward_m * (c * k) - right_m * (s * k))).astype(np.intp)
+        j = np.floor(j0 + (forward_m * (s * k) + right_m * (c * k))).astype(np.intp)
+        return i * (2 * HALF_CELLS) + j
 
     def _world(self, pose: Pose, right_m, forward_m) -> tuple[np.ndarray, np.ndarray]:
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
@@ -127,9 +233,9 @@ class ObstacleMap:
         (None: nothing moved, or its place is unknown)."""
         self._scroll(pose)
         self.now_s = now_s
-        i, j = self._cells(*self._world(pose, self._own[:, 1], self._own[:, 0]))
-        self.seen[i, j] = True  # where the vehicle is, is free
-        self.evidence[i, j] = np.minimum(self.evidence[i, j], 0.0)
+        own = self._base(pose) + self._stencil(pose.yaw_rad).own
+        self._seen[own] = True  # where the vehicle is, is free
+        self._evidence[own] = np.minimum(self._evidence[own], 0.0)
         if measured is not None and measured[0].size:
             self.measured = True
             self._free_rays(pose, surface, measured)
@@ -137,33 +243,25 @@ class ObstacleMap:
             x, z, sz = surface
             sure = (sz <= HIT_SIGMA_M) & (z <= FREE_RANGE_M)
             if sure.any():
-                i, j = self._cells(*self._world(pose, x[sure], z[sure]))
+                cells = self._point_cells(pose, x[sure], z[sure])
                 # one frame is one observation of a cell, however many of its points fall in it
-                self.evidence[i, j] = np.minimum(self.evidence[i, j] + HIT, EVIDENCE_MAX)
-                self.seen[i, j] = True
+                self._evidence[cells] = np.minimum(self._evidence[cells] + HIT, EVIDENCE_MAX)
+                self._seen[cells] = True
         if mover is not None:
             self._lane(pose, now_s, *mover)
 
     def _free_rays(self, pose: Pose, surface, measured) -> None:
         tan, depth = measured
-        b = np.clip(((tan + VIEW_TAN) / (2 * VIEW_TAN) * DEPTH_BINS).astype(np.intp), 0, None)
-        b = np.minimum(b, DEPTH_BINS - 1)
-        reach = np.zeros(DEPTH_BINS)
-        np.maximum.at(reach, b, np.minimum(depth, FREE_RANGE_M))
+        # per depth bin: as far as a sample measured (at any height), short of a surface
+        reach = np.minimum(_per_bin(tan, depth, last=True, empty=0.0), FREE_RANGE_M)
         if surface is not None and surface[0].size:
             x, z, _ = surface
-            sb = np.clip(
-                ((x / z + VIEW_TAN) / (2 * VIEW_TAN) * DEPTH_BINS).astype(np.intp), 0, None
-            )
-            near = np.full(DEPTH_BINS, np.inf)
-            np.minimum.at(near, np.minimum(sb, DEPTH_BINS - 1), z)
-            reach = np.minimum(reach, near - FREE_SHORT_M)
-        sel = self._ray_f < reach[self._ray_bin]
-        if not sel.any():
-            return
-        i, j = self._cells(*self._world(pose, self._ray_r[sel], self._ray_f[sel]))
-        self.seen[i, j] = True
-        self.evidence[i, j] = np.maximum(self.evidence[i, j] - FREE, EVIDENCE_MIN)
+            reach = np.minimum(reach, _per_bin(x / z, z, last=False, empty=np.inf) - FREE_SHORT_M)
+        cells = (
+            self._base(pose) + self._stencil(pose.yaw_rad).rays[self._ray_f < reach[self._ray_bin]]
+        )
+        self._seen[cells] = True
+        self._evidence[cells] = np.maximum(self._evidence[cells] - FREE, EVIDENCE_MIN)
 
     def _lane(self, pose: Pose, now_s: float, tan: np.ndarray, deepest_m: float) -> None:
         """The places a mover can be in (each seen direction, over the depths from its ground
@@ -178,30 +276,34 @@ class ObstacleMap:
         self.lane_until_s[i, j] = now_s + self.lane_keep_s
 
     # ------------------------------------------------------------------ the questions
+    def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):
+        """Per swept cell, where it stops the move: of surfaces and lanes, and of those or
+        the unseen."""
+        closed = (self._evidence[cells] >= OCCUPIED) | (self._lane_until_s[cells] > self.now_s)
+        at = np.where(closed, entry, np.inf)
+        return at, np.minimum(at, np.where(self._seen[cells], np.inf, block))
+
     def clearance_m(self, pose: Pose, forward: float, right: float) -> tuple[float, float]:
         """How far the vehicle can move along the body-frame direction (``forward``,
         ``right``) before the leading half of its disc meets an occupied cell or a live lane,
         and before it meets those or a cell never seen, beyond the allowance (both at most
         ``MAX_CHECK_M``)."""
-        norm = math.hypot(forward, right)
-        if norm == 0.0 or not self._started:
+        if math.hypot(forward, right) == 0.0 or not self._started:
             return MAX_CHECK_M, MAX_CHECK_M
-        f, r = forward / norm, right / norm
-        d = self._disc
-        lead = d[d[:, 0] * f + d[:, 1] * r > 0.0]
-        steps = np.round(np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M), 6)
-        pf = (steps[:, None] * f + lead[None, :, 0]).ravel()
-        pr = (steps[:, None] * r + lead[None, :, 1]).ravel()
-        i, j = self._cells(*self._world(pose, pr, pf))
-        closed = (self.evidence[i, j] >= OCCUPIED) | (self.lane_until_s[i, j] > self.now_s)
-        beyond = np.repeat(steps > self.unseen_allowance_m, lead.shape[0])
-        unseen = closed | (beyond & ~self.seen[i, j])
-        return self._first(closed, steps, lead.shape[0]), self._first(unseen, steps, lead.shape[0])
+        cells, entry, block = self._stencil(pose.yaw_rad).move(forward, right)
+        known, unseen = self._blocked(self._base(pose) + cells, entry, block)
+        return min(float(known.min()), MAX_CHECK_M), min(float(unseen.min()), MAX_CHECK_M)
 
-    @staticmethod
-    def _first(closed: np.ndarray, steps: np.ndarray, per_step: int) -> float:
-        hit = closed.reshape(steps.size, per_step).any(axis=1)
-        return float(steps[int(np.argmax(hit))]) if hit.any() else MAX_CHECK_M
+    def axes_m(self, pose: Pose) -> tuple[tuple[float, float], ...]:
+        """``clearance_m`` right, left, forward and back at once (one gather for all four)."""
+        if not self._started:
+            return ((MAX_CHECK_M, MAX_CHECK_M),) * 4
+        st = self._stencil(pose.yaw_rad)
+        cells, entry, block = st.axes
+        known, unseen = self._blocked(self._base(pose) + cells, entry, block)
+        known = np.minimum(known.reshape(4, st.axes_width).min(axis=1), MAX_CHECK_M)
+        unseen = np.minimum(unseen.reshape(4, st.axes_width).min(axis=1), MAX_CHECK_M)
+        return tuple((float(a), float(b)) for a, b in zip(known, unseen, strict=True))
 
     def occupied_count(self) -> int:
         return int((self.evidence >= OCCUPIED).sum())

@@ -108,7 +108,8 @@ def test_space_never_seen_blocks_a_sideways_move_beyond_the_allowance():
 def test_a_mis_track_is_erased_when_seen_through_but_a_surface_stays():
     m = new_map()
     here = Pose(0.0, 0.0, 0.0)
-    once = (np.array([0.0], np.float32), np.array([2.0], np.float32), np.array([0.03], np.float32))
+    post = np.array([-0.1, 0.0, 0.1], np.float32)  # a post 0.3 m across, 2 m ahead
+    once = (post, np.full(3, 2.0, np.float32), np.full(3, 0.03, np.float32))
     for k in range(3):  # three frames agree: occupied
         m.update(here, 0.1 * k, once, view())
     assert m.clearance_m(here, 1.0, 0.0)[0] < 2.0

@@ -14,7 +14,7 @@ from beesight.control.controller import AvoidanceController
 from beesight.control.exact import ExactModel
 from beesight.control.frontal import FrontalStage
 from beesight.control.model import load_model
-from beesight.control.types import Guard
+from beesight.control.types import Guard, Pose
 from beesight.vision.ahead import AheadPoints
 from beesight.vision.translation import CameraVelocity
 from beesight.vision.types import RegionFlow, RegionStats
@@ -105,19 +105,37 @@ def _corridor_frames(rng: np.random.Generator, n: int, speed_m_s: float = 1.0):
 
 
 def run_frontal(cfg: ControlConfig, frames: int = 600, seed: int = 7) -> None:
-    """The frontal stage's per-frame cost (observe + shape), beside the fuzzy step."""
-    stage = FrontalStage(cfg.frontal)
-    times, points = [], []
-    for rf in _corridor_frames(np.random.default_rng(seed), frames):
-        t0 = time.perf_counter()
-        stage.observe(rf, rf.timestamp_s, 1.5, (1.0, 0.0))
-        stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
-        times.append(time.perf_counter() - t0)
-        points.append(stage.point_count)
-    warm = times[frames // 4 :]  # once the memory has filled
+    """The frontal stage's per-frame cost (observe + shape), beside the fuzzy step: with its
+    obstacle map and without, fed the same frames in turn (side by side, so a busy machine
+    slows both alike), and the map's own share (update and the checks of every move)."""
+    on = FrontalStage(replace(cfg.frontal, map_enabled=True))
+    off = FrontalStage(replace(cfg.frontal, map_enabled=False))
+    times: dict[str, list[float]] = {"on": [], "off": [], "map": []}
+    points = []
+    for k, rf in enumerate(_corridor_frames(np.random.default_rng(seed), frames)):
+        pose = Pose(0.1 * k, 0.0, 0.0)
+        for name, stage in (("on", on), ("off", off)) if k % 2 else (("off", off), ("on", on)):
+            t0 = time.perf_counter()
+            stage.observe(rf, rf.timestamp_s, 1.5, (1.0, 0.0), pose)
+            stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
+            times[name].append(time.perf_counter() - t0)
+        points.append(on.point_count)
+        t0 = time.perf_counter()  # the map alone, as the stage runs it
+        on.check.observe(pose, (0.1, 0.0), rf.timestamp_s, rf.ahead, None, 1.5, False)
+        on.check.bound(1.0, 0.3, Guard.NORMAL)
+        times["map"].append(time.perf_counter() - t0)
+    w = frames // 4  # once the memory has filled
+
+    def ms(name: str, q: float = 50) -> float:
+        return 1e3 * float(np.percentile(times[name][w:], q))
+
     print(
-        f"frontal stage: {1e3 * statistics.median(warm):.3f} ms a frame median, "
-        f"p99 {1e3 * float(np.percentile(warm, 99)):.3f} ms, "
-        f"{statistics.mean(points[frames // 4 :]):.0f} points remembered "
+        f"frontal stage: {ms('on'):.3f} ms a frame median with its map, p99 {ms('on', 99):.3f}"
+        f" ms; {ms('off'):.3f} ms without (p99 {ms('off', 99):.3f} ms); "
+        f"{statistics.mean(points[w:]):.0f} points remembered "
         f"({frames} corridor frames at 1 m/s, 110 samples each)"
+    )
+    print(
+        f"obstacle map: update and checks {ms('map'):.3f} ms a frame median, "
+        f"p99 {ms('map', 99):.3f} ms ({on.check.map.occupied_count()} cells occupied)"
     )
