@@ -1,0 +1,76 @@
+"""Flights of the obstacle map's findings (issue: never move where it has not seen): held
+short of a beam in a 3 m corridor it never slides into a wall it saw on the way in, and a
+person pacing across the path is waited for short of their lane. Each fails with the map
+off (``map_enabled = false``), as the surface memory alone flew them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from beesight.sitl.flights.flight import LockstepFlight
+from beesight.sitl.flights.sim import configure
+from beesight.sitl.world.files import load_world
+
+
+def fly(world: str, seed: int, map_enabled: bool = True, duration_s: float | None = None):
+    cfg = configure(None, world, "center_flying_speed", None, seed)
+    c = cfg.control
+    frontal = dataclasses.replace(c.frontal, map_enabled=map_enabled)
+    cfg = dataclasses.replace(cfg, control=dataclasses.replace(c, frontal=frontal))
+    w = load_world(world)
+    flight = LockstepFlight(cfg, w, duration_s or w.goal.time_limit_s)
+    return flight, flight.run()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_held_short_of_a_beam_it_searches_only_within_the_corridor(seed):
+    """The beam leaves 0.6 m, too narrow: the vehicle is held short of it and searches
+    between the walls for the whole minute, never touching one (with the map off it slid
+    into the left wall 34 and 44 s in)."""
+    _, r = fly("beam_dead_end", seed)
+    m = r.metrics
+    assert not m.collided and m.min_clearance_m > 0.35, m
+    north = np.array([s.pos[0] for s in r.samples])
+    east = np.array([s.pos[1] for s in r.samples])
+    assert north.max() < 12.0 - 0.2 - 0.25, "held short of the beam"
+    assert np.abs(east).max() < 1.4 - 0.25 - 0.1, "within the corridor, off its walls"
+
+
+def test_a_person_pacing_across_the_path_is_waited_for_short_of_their_lane():
+    """The person walks across the hall 12 m ahead three times, then stands by the right
+    wall: while they walk, the vehicle stays at least the stop distance (less 0.3 m) short
+    of the lane they walk in, not at its edge; then it goes on to the goal."""
+    flight, r = fly("person_crossing", 0)
+    assert not r.metrics.collided and r.metrics.goal_reached, r.metrics
+    person = next(b for b in flight.world.boxes if b.label == "person")
+    motion = person.motion
+    walking_until_s = motion.start_delay_s + 16.0 / motion.speed_m_s  # 5 crossings of 3.2 m
+    lane_edge_m = person.center_ne_m[0] - person.size_m[0] / 2
+    gaps = [
+        lane_edge_m - s.pos[0] for s in r.samples if motion.start_delay_s < s.t_s < walking_until_s
+    ]
+    stop_m = flight.cfg.control.frontal.stop_distance_m
+    assert min(gaps) - 0.25 >= stop_m - 0.3, min(gaps)  # the vehicle's radius 0.25 m
+
+
+@pytest.mark.parametrize(
+    ("world", "check"),
+    [("beam_dead_end", "collided"), ("person_crossing", "waited")],
+)
+def test_with_the_map_off_the_same_flights_fail(world, check):
+    """The two flights above, with the map off: the proof that they test the map."""
+    flight, r = fly(world, 0, map_enabled=False)
+    if check == "collided":
+        assert r.metrics.collided, r.metrics
+        return
+    person = next(b for b in flight.world.boxes if b.label == "person")
+    motion = person.motion
+    walking_until_s = motion.start_delay_s + 16.0 / motion.speed_m_s
+    lane_edge_m = person.center_ne_m[0] - person.size_m[0] / 2
+    gaps = [
+        lane_edge_m - s.pos[0] for s in r.samples if motion.start_delay_s < s.t_s < walking_until_s
+    ]
+    assert r.metrics.collided or min(gaps) - 0.25 < 0.7, min(gaps)
