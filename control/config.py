@@ -97,8 +97,14 @@ class FrontalConfig(Section):
     unseen_allowance_m: float = setting(
         0.2, ge=0.0, le=10.0, help="a move may go this far into space never seen (0: none)"
     )
+    unseen_speed_m_s: float = setting(
+        0.7,
+        ge=0.0,
+        le=2.0,
+        help="beyond the allowance, into space never seen at most this fast; 0: not at all",
+    )
     lane_keep_s: float = setting(
-        10.0, ge=0.0, le=120.0, help="where something moved stays closed this long after"
+        5.0, ge=0.0, le=120.0, help="where something crossed stays closed ahead this long"
     )
 
     def validate(self) -> None:

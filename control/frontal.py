@@ -143,9 +143,8 @@ class FrontalStage:
         self.moving_side = side if self._moving_side(side) else 0
         if self.moving_side:
             self._moved_at = (self.moving_side, self._travel_m, timestamp_s)
-        moving = self.moving_ahead or self.moving_side != 0
         moved = (fwd * dt, right * dt)
-        self.check.observe(pose, moved, timestamp_s, ahead, surface, height_m, moving)
+        self.check.observe(pose, moved, timestamp_s, ahead, surface, height_m, self.moving_ahead)
         # slow or held, a static-world depth cannot see an obstacle coming head-on; its
         # looming can
         looming = (

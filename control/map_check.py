@@ -1,9 +1,10 @@
 """Every move the frontal stage commands, checked against the local obstacle map
 (control.obstacle_map): the stage asks which sides are closed and how fast it may move each
 way, and its final command is bounded so that the disc the vehicle sweeps over its stopping
-distance stays clear of surfaces, of a mover's lane, and (sideways and back) of space the
-camera never saw. Ahead, the depth profile (what the camera sees now) judges surfaces; the
-map adds the lanes of what moved."""
+distance stays clear of surfaces, and goes into space the camera never saw only at
+``unseen_speed_m_s`` (0: not at all, PX4's ``CP_GO_NO_DATA = 0``). Forward, a mover's lane
+stops it ``stop_distance_m`` short (the depth profile, what the camera sees now, judges the
+surfaces ahead)."""
 
 from __future__ import annotations
 
@@ -87,8 +88,8 @@ class MapCheck:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)
         right, left, forward, back = self.map.axes_m(pose)
-        # ahead is in view: what is unseen there is only far
-        self.clear = Clearances(right[0], left[0], forward[0], back[0], right[1], left[1], back[1])
+        # lanes hold only forward moves; ahead is in view: what is unseen there is only far
+        self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:
@@ -97,21 +98,29 @@ class MapCheck:
         cfg = self.cfg
         return speed_for(clearance_m - margin_m, cfg.braking_m_s2, cfg.reaction_time_s)
 
-    def _side_m(self, direction: int, coming: bool) -> float:
-        """Clear sideways: of everything, or (``coming``: something is coming at the vehicle,
-        and being hit is the surer harm) of what is known to be there."""
-        c = self.clear
+    def _limit(self, known_m: float, seen_m: float, coming: bool) -> float:
+        """The fastest speed that stops short of a surface, and beyond the allowance into
+        space never seen goes at most ``unseen_speed_m_s`` (``coming``: something is coming
+        at the vehicle, and being hit is the surer harm: only surfaces count)."""
+        known = self._speed(known_m)
         if coming:
-            return c.right_m if direction > 0 else c.left_m
-        return c.right_seen_m if direction > 0 else c.left_seen_m
+            return known
+        return min(known, max(self._speed(seen_m), self.cfg.unseen_speed_m_s))
 
     def side_closed(self, direction: int, coming: bool = False) -> bool:
-        """No sideways move that way at all (a wall, a column, a lane or the unseen, near)."""
-        return self._side_m(direction, coming) < SIDE_CLOSED_M
+        """No sideways move that way at all (a wall or a column near; with
+        ``unseen_speed_m_s = 0``, the unseen near too)."""
+        c = self.clear
+        known, seen = (c.right_m, c.right_seen_m) if direction > 0 else (c.left_m, c.left_seen_m)
+        strict = self.cfg.unseen_speed_m_s <= 0.0 and not coming
+        return known < SIDE_CLOSED_M or (strict and seen < SIDE_CLOSED_M)
 
     def lateral_m_s(self, direction: int, coming: bool = False) -> float:
-        """The fastest sideways speed that way that still stops within the clear space."""
-        return self._speed(self._side_m(direction, coming))
+        """The fastest sideways speed that way (see ``_limit``)."""
+        c = self.clear
+        if direction > 0:
+            return self._limit(c.right_m, c.right_seen_m, coming)
+        return self._limit(c.left_m, c.left_seen_m, coming)
 
     def forward_m_s(self) -> float:
         """The fastest forward speed that stops ``stop_distance_m`` short of a mover's lane."""
@@ -133,10 +142,10 @@ class MapCheck:
         if f > 0.0:
             f = min(f, self.forward_m_s())
         elif f < 0.0:
-            f = -min(-f, self._speed(self.clear.back_m if coming else self.clear.back_seen_m))
+            f = -min(-f, self._limit(self.clear.back_m, self.clear.back_seen_m, coming))
         if f > 0.0 and abs(r) > CREEP_M_S:
-            diagonal = self.map.clearance_m(self.pose, f, r)[0 if coming else 1]
-            if self._speed(diagonal) < math.hypot(f, r):
+            known_m, seen_m = self.map.clearance_m(self.pose, f, r)
+            if self._limit(known_m, seen_m, coming) < math.hypot(f, r):
                 r = 0.0
         if abs(r) < CREEP_M_S <= abs(right_m_s):
             r = 0.0

@@ -277,33 +277,35 @@ class ObstacleMap:
 
     # ------------------------------------------------------------------ the questions
     def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):
-        """Per swept cell, where it stops the move: of surfaces and lanes, and of those or
-        the unseen."""
-        closed = (self._evidence[cells] >= OCCUPIED) | (self._lane_until_s[cells] > self.now_s)
-        at = np.where(closed, entry, np.inf)
-        return at, np.minimum(at, np.where(self._seen[cells], np.inf, block))
+        """Per swept cell, where it stops the move: a surface; a surface or a live lane; a
+        surface or space never seen."""
+        occupied = self._evidence[cells] >= OCCUPIED
+        surface = np.where(occupied, entry, np.inf)
+        lane = np.where(occupied | (self._lane_until_s[cells] > self.now_s), entry, np.inf)
+        return surface, lane, np.minimum(surface, np.where(self._seen[cells], np.inf, block))
 
     def clearance_m(self, pose: Pose, forward: float, right: float) -> tuple[float, float]:
         """How far the vehicle can move along the body-frame direction (``forward``,
-        ``right``) before the leading half of its disc meets an occupied cell or a live lane,
-        and before it meets those or a cell never seen, beyond the allowance (both at most
-        ``MAX_CHECK_M``)."""
+        ``right``) before the leading half of its disc meets an occupied cell, and before it
+        meets one or a cell never seen, beyond the allowance (both at most ``MAX_CHECK_M``)."""
         if math.hypot(forward, right) == 0.0 or not self._started:
             return MAX_CHECK_M, MAX_CHECK_M
         cells, entry, block = self._stencil(pose.yaw_rad).move(forward, right)
-        known, unseen = self._blocked(self._base(pose) + cells, entry, block)
+        known, _, unseen = self._blocked(self._base(pose) + cells, entry, block)
         return min(float(known.min()), MAX_CHECK_M), min(float(unseen.min()), MAX_CHECK_M)
 
-    def axes_m(self, pose: Pose) -> tuple[tuple[float, float], ...]:
-        """``clearance_m`` right, left, forward and back at once (one gather for all four)."""
+    def axes_m(self, pose: Pose) -> tuple[tuple[float, float, float], ...]:
+        """Right, left, forward and back at once (one gather for all four): how far to a
+        surface, to a surface or a live lane, and to a surface or the unseen."""
         if not self._started:
-            return ((MAX_CHECK_M, MAX_CHECK_M),) * 4
+            return ((MAX_CHECK_M,) * 3,) * 4
         st = self._stencil(pose.yaw_rad)
         cells, entry, block = st.axes
-        known, unseen = self._blocked(self._base(pose) + cells, entry, block)
-        known = np.minimum(known.reshape(4, st.axes_width).min(axis=1), MAX_CHECK_M)
-        unseen = np.minimum(unseen.reshape(4, st.axes_width).min(axis=1), MAX_CHECK_M)
-        return tuple((float(a), float(b)) for a, b in zip(known, unseen, strict=True))
+        per_axis = [
+            np.minimum(a.reshape(4, st.axes_width).min(axis=1), MAX_CHECK_M)
+            for a in self._blocked(self._base(pose) + cells, entry, block)
+        ]
+        return tuple(tuple(float(a[k]) for a in per_axis) for k in range(4))
 
     def occupied_count(self) -> int:
         return int((self.evidence >= OCCUPIED).sum())

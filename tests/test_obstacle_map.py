@@ -125,12 +125,14 @@ def test_a_movers_lane_stays_closed_for_a_while_then_opens():
     here = Pose(0.0, 0.0, 0.0)
     mover = (np.linspace(-0.4, 0.4, 20).astype(np.float32), 4.0)
     m.update(here, 0.0, None, view(), mover)
-    ahead, _ = m.clearance_m(here, 1.0, 0.0)
-    assert 1.5 <= ahead <= 2.5, ahead  # 4 m less the lane's depth, its width and the disc
+    right, left, forward, back = m.axes_m(here)
+    ahead = forward[1]  # to a surface or a live lane
+    assert 1.5 <= ahead <= 2.3, ahead  # 4 m less the lane's depth, its width and the disc
+    assert forward[0] == right[1] == pytest.approx(2.5), "a lane holds forward moves only"
     m.update(here, 4.0, None, view())
-    assert m.clearance_m(here, 1.0, 0.0)[0] == ahead
+    assert m.axes_m(here)[2][1] == ahead
     m.update(here, 5.5, None, view())
-    assert m.clearance_m(here, 1.0, 0.0)[0] == pytest.approx(2.5)
+    assert m.axes_m(here)[2][1] == pytest.approx(2.5)
 
 
 def test_the_map_scrolls_with_the_vehicle_and_keeps_what_it_passed():
