@@ -104,7 +104,7 @@ class FrontalConfig(Section):
         help="beyond the allowance, into space never seen at most this fast; 0: not at all",
     )
     lane_keep_s: float = setting(
-        5.0, ge=0.0, le=120.0, help="where something crossed stays closed ahead this long"
+        2.0, ge=0.0, le=120.0, help="where something crossed stays closed ahead this long"
     )
 
     def validate(self) -> None:

@@ -5,9 +5,10 @@ Three layers per cell: hit ``evidence`` (surface points add, the camera's free r
 occupied at ``OCCUPIED``, never forgotten by time), ``seen`` (a camera ray or the vehicle's
 own footprint covered it), and ``lane_until_s`` (something that moved passed through it: closed
 until then). A move is checked for the disc the vehicle sweeps over its stopping distance:
-occupied and lane cells block it, and never-seen cells block it beyond an allowance (PX4's
-collision prevention with ``CP_GO_NO_DATA = 0``: no move where there is no data; see
-PX4-Autopilot src/lib/collision_prevention/CollisionPrevention.cpp, ``_getObstacleDistance``).
+how far it goes to an occupied cell, to one or a live lane, and to one or a cell never seen
+beyond an allowance (control.map_check turns these into speeds; PX4's collision prevention
+with ``CP_GO_NO_DATA = 0`` moves nowhere it has no data: PX4-Autopilot
+src/lib/collision_prevention/CollisionPrevention.cpp).
 Pure and I/O-free; the per-frame work touches only the cells a frame sees."""
 
 from __future__ import annotations
