@@ -52,7 +52,7 @@ from beesight.control.depth_profile import (
 )
 from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
 from beesight.control.map_check import MapCheck
-from beesight.control.shaping import Streak
+from beesight.control.shaping import Streak, stopping_speed_m_s
 from beesight.control.surface_memory import SurfaceMemory
 from beesight.control.types import Course, Guard, Phase, Pose
 from beesight.vision.types import RegionFlow
@@ -192,10 +192,7 @@ class FrontalStage:
         margin = self.ahead_m - cfg.stop_distance_m
         if math.isinf(margin):
             return careful
-        if margin <= 0.0:
-            return 0.0
-        bt = cfg.braking_m_s2 * cfg.reaction_time_s
-        cap = -bt + math.sqrt(bt * bt + 2.0 * cfg.braking_m_s2 * margin)
+        cap = stopping_speed_m_s(margin, cfg.braking_m_s2, cfg.reaction_time_s)
         return 0.0 if cap < CREEP_M_S else min(cap, careful)
 
     def _open_side(self, rf: RegionFlow | None) -> int:

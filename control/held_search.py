@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import SIDE_HELD_M, SIDE_SAFE_M, DepthProfile
+from beesight.control.map_check import CREEP_M_S
 from beesight.control.types import Phase
 
 MOVED_RECENT_S = 8.0  # something moved on a side within this: not searched toward first
@@ -18,7 +19,6 @@ KEEP_MARGIN_M = 0.1  # held nearer than the stop distance less this (a wall ahea
 KEEP_BACK_M_S = 0.15  # the way it slides), it eases back at up to this: sliding along a wall
 # at the stop distance, the wall beside the sides stays beyond SIDE_SAFE_M (the faster search)
 REAPPROACH_M = 1.0  # boxed in where it was held (both sides closed at once): back off this far
-MAP_CREEP_M_S = 0.05  # the map allows less sideways: that side is closed
 REAPPROACH_STILL_M = 0.3  # (searched less than this since held) and approach again, once
 
 
@@ -106,7 +106,7 @@ class HeldSearch:
         if beside.side_closed(direction, hw, SIDE_HELD_M):
             return 0.0
         mapped = self.limit(direction, coming)
-        if mapped < MAP_CREEP_M_S:
+        if mapped < CREEP_M_S:
             return 0.0  # the map closes it: a wall or a column beside, out of view, or unseen
         if beside.side_closed(direction, hw, SIDE_SAFE_M):
             return min(fast_m_s, self.cfg.remeasure_speed_m_s, mapped)

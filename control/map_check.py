@@ -14,12 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from beesight.control.config import FrontalConfig
-from beesight.control.obstacle_map import ObstacleMap, speed_for
+from beesight.control.obstacle_map import ObstacleMap
+from beesight.control.shaping import stopping_speed_m_s
 from beesight.control.types import Guard, Pose
 
 MARGIN_M = 0.05  # kept from a closed cell beyond the disc's own margin
 SIDE_CLOSED_M = 0.15  # a side whose clearance is less is closed to every sideways move
-CREEP_M_S = 0.05
+CREEP_M_S = 0.05  # less, a move is no move (a side the map allows less is closed)
+MOVER_MIN_Y = 0.03  # a mover's lowest sample must be this far below the horizon to place it
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,6 @@ class MapCheck:
         self.map = ObstacleMap(cfg.path_half_width_m, cfg.unseen_allowance_m, cfg.lane_keep_s)
         self.pose = Pose(0.0, 0.0, 0.0)
         self.clear = OPEN
-        self.bounded = False  # the last command was cut by the map
 
     def observe(
         self,
@@ -79,7 +80,7 @@ class MapCheck:
             and ahead is not None
             and height_m is not None
             and math.isfinite(ahead.moving_low_y)
-            and ahead.moving_low_y > 0.03
+            and ahead.moving_low_y > MOVER_MIN_Y
         ):
             deepest_m = height_m / ahead.moving_low_y
             if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
@@ -96,7 +97,7 @@ class MapCheck:
         if math.isinf(clearance_m):
             return math.inf
         cfg = self.cfg
-        return speed_for(clearance_m - margin_m, cfg.braking_m_s2, cfg.reaction_time_s)
+        return stopping_speed_m_s(clearance_m - margin_m, cfg.braking_m_s2, cfg.reaction_time_s)
 
     def _limit(self, known_m: float, seen_m: float, coming: bool) -> float:
         """The fastest speed that stops short of a surface, and beyond the allowance into
@@ -132,7 +133,6 @@ class MapCheck:
         """The command with each component, and a diagonal as a whole, within the map's
         clear space (a component cut to what stops in time; a diagonal that would meet
         something loses its sideways part)."""
-        self.bounded = False
         if not self.cfg.map_enabled or self.clear is OPEN:
             return forward_m_s, right_m_s, guard
         f, r = forward_m_s, right_m_s
@@ -151,7 +151,7 @@ class MapCheck:
             r = 0.0
         if f < CREEP_M_S <= forward_m_s:
             f = 0.0
-        self.bounded = abs(f - forward_m_s) + abs(r - right_m_s) > 1e-3
-        if self.bounded and guard is Guard.NORMAL:
+        bounded = abs(f - forward_m_s) + abs(r - right_m_s) > 1e-3
+        if bounded and guard is Guard.NORMAL:
             guard = Guard.BRAKING_AHEAD if f < forward_m_s else Guard.EVADING_AHEAD
         return f, r, guard

@@ -35,7 +35,6 @@ VIEW_TAN = 0.95  # the rays' extent: just inside the 90-degree view
 LANE_DEPTH_M = 1.2  # a mover's lane, nearer than the deepest place it can be (ground contact)
 LANE_BEYOND_M = 0.3  # ... and this far beyond
 LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
-MOVER_MIN_Y = 0.03  # a mover's lowest sample must be this far below the horizon to place it
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
 YAW_STEP_RAD = math.radians(0.5)  # the stencils are turned anew when the heading moves this
@@ -128,7 +127,6 @@ class ObstacleMap:
     """See the module docstring. ``update`` each frame, then ask ``clearance_m``."""
 
     def __init__(self, radius_m: float, unseen_allowance_m: float, lane_keep_s: float) -> None:
-        self.radius_m = radius_m
         self.unseen_allowance_m = unseen_allowance_m
         self.lane_keep_s = lane_keep_s
         n = 2 * HALF_CELLS
@@ -155,13 +153,6 @@ class ObstacleMap:
         self._ray_bin = np.repeat(np.arange(RAY_BINS) * DEPTH_BINS // RAY_BINS, ranges.size)
 
     # ------------------------------------------------------------------ the cells
-    def _cells(self, north_m: np.ndarray, east_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Row and column of world points (clipped to the grid; the edge is never queried)."""
-        n = 2 * HALF_CELLS
-        i = np.floor((north_m - self.origin_ne_m[0]) / CELL_M).astype(np.intp) + HALF_CELLS
-        j = np.floor((east_m - self.origin_ne_m[1]) / CELL_M).astype(np.intp) + HALF_CELLS
-        return np.minimum(np.maximum(i, 0), n - 1), np.minimum(np.maximum(j, 0), n - 1)
-
     def _stencil(self, yaw_rad: float) -> _Stencils:
         st = self._stencils
         if st is None or abs(math.remainder(yaw_rad - st.yaw_rad, 2 * math.pi)) > YAW_STEP_RAD:
@@ -177,21 +168,21 @@ class ObstacleMap:
         j = int(round((pose.east_m - self.origin_ne_m[1]) / CELL_M - 0.5)) + HALF_CELLS
         return i * (2 * HALF_CELLS) + j
 
-    def _point_cells(self, pose: Pose, right_m: np.ndarray, forward_m: np.ndarray) -> np.ndarray:
-        """Flat cells of body-frame points (within the grid: nearer than the free range)."""
+    def _point_cells(
+        self, pose: Pose, right_m: np.ndarray, forward_m: np.ndarray, clip: bool = False
+    ) -> np.ndarray:
+        """Flat cells of body-frame points: within the grid when nearer than the free range,
+        else ``clip`` them to its edge (never queried)."""
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         i0 = (pose.north_m - self.origin_ne_m[0]) / CELL_M + HALF_CELLS
         j0 = (pose.east_m - self.origin_ne_m[1]) / CELL_M + HALF_CELLS
         k = 1.0 / CELL_M
         i = np.floor(i0 + (forward_m * (c * k) - right_m * (s * k))).astype(np.intp)
         j = np.floor(j0 + (forward_m * (s * k) + right_m * (c * k))).astype(np.intp)
+        if clip:
+            n = 2 * HALF_CELLS
+            i, j = np.minimum(np.maximum(i, 0), n - 1), np.minimum(np.maximum(j, 0), n - 1)
         return i * (2 * HALF_CELLS) + j
-
-    def _world(self, pose: Pose, right_m, forward_m) -> tuple[np.ndarray, np.ndarray]:
-        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        north = pose.north_m + forward_m * c - right_m * s
-        east = pose.east_m + forward_m * s + right_m * c
-        return north, east
 
     def _scroll(self, pose: Pose) -> None:
         """Keep the vehicle near the grid's centre, moving the layers by whole cells."""
@@ -273,8 +264,7 @@ class ObstacleMap:
         r = np.tile(t, depths.size) * f
         r = (r[:, None] + self._lane_disc[None, :, 1]).ravel()
         f = (f[:, None] + self._lane_disc[None, :, 0]).ravel()
-        i, j = self._cells(*self._world(pose, r, f))
-        self.lane_until_s[i, j] = now_s + self.lane_keep_s
+        self._lane_until_s[self._point_cells(pose, r, f, clip=True)] = now_s + self.lane_keep_s
 
     # ------------------------------------------------------------------ the questions
     def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):
@@ -317,12 +307,3 @@ class ObstacleMap:
         code |= (self.evidence >= OCCUPIED).astype(np.uint8) << 1
         code |= (self.lane_until_s > self.now_s).astype(np.uint8) << 2
         return code
-
-
-def speed_for(clearance_m: float, braking_m_s2: float, reaction_s: float) -> float:
-    """The highest speed from which reacting for ``reaction_s`` and braking at
-    ``braking_m_s2`` stops within ``clearance_m``."""
-    if clearance_m <= 0.0:
-        return 0.0
-    bt = braking_m_s2 * reaction_s
-    return -bt + math.sqrt(bt * bt + 2.0 * braking_m_s2 * clearance_m)

@@ -64,6 +64,15 @@ def denormalise(angle: float, speed: float, cfg: SetpointConfig) -> tuple[float,
     return forward, right
 
 
+def stopping_speed_m_s(distance_m: float, braking_m_s2: float, reaction_s: float) -> float:
+    """The highest speed from which reacting for ``reaction_s`` and then braking at
+    ``braking_m_s2`` stops within ``distance_m`` (0 when there is no room)."""
+    if distance_m <= 0.0:
+        return 0.0
+    bt = braking_m_s2 * reaction_s
+    return -bt + math.sqrt(bt * bt + 2.0 * braking_m_s2 * distance_m)
+
+
 def slew(previous: float, target: float, max_rate: float, dt_s: float) -> float:
     step = max_rate * dt_s
     return previous + clamp(target - previous, step)
