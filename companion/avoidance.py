@@ -107,10 +107,9 @@ class AvoidanceLoop:
 
     # -------------------------------------------------------------- per frame
     def _frame_interval(self, frame: Frame) -> tuple[float | None, float | None]:
-        """The interval this frame's flow measures in the autopilot's boot time: from the
-        previous frame the pipeline took to this one, so the ATTITUDE and LOCAL_POSITION_NED
-        messages that count are those stamped in it (not those that happened to arrive since
-        the last frame). (None, None) before the boot clock is known."""
+        """The interval this frame's flow measures, in the autopilot's boot time (from the
+        previous frame taken), so the telemetry stamped in it counts; (None, None) before the
+        boot clock is known."""
         t1 = self.link.to_boot_s(frame.timestamp_s)
         if t1 is None:
             return None, None
@@ -283,14 +282,14 @@ class AvoidanceLoop:
         return fs.camera_lost_action_px4 if px4 else fs.camera_lost_action_ardupilot
 
     @property
-    def setpoints_sent(self) -> int:
-        """Setpoints the stream sent while this loop ran."""
+    def setpoints_sent(self) -> int:  # while this loop ran
         return self.stream.sent - self._stream_sent0
 
     def _try_statustext(self, text: str) -> None:
         self.guard._try_statustext(text)
 
     def _publish(self, frame: Frame, sp: VelocitySetpoint | None, latency_ms) -> None:
+        st, fix, pre = self.link.state, self.link.position_ok(), self.pipeline.last_preprocessed
         event = FrameEvent(
             index=frame.index,
             capture_s=frame.timestamp_s,
@@ -299,9 +298,14 @@ class AvoidanceLoop:
             decision=self.decision,
             setpoint=sp,
             reason=self.assessment.reason,
-            mode=self.link.state.mode,
+            mode=st.mode,
             latency_ms=latency_ms,
             process_ms=self.stats.process_ms[-1] if self.stats.process_ms else 0.0,
+            gray=None if pre is None else pre.enhanced,
+            field=self.pipeline.last_field,
+            position_ned_m=tuple(st.position_ned_m) if fix else None,
+            velocity_ned_m_s=tuple(st.velocity_ned_m_s) if fix else None,
+            yaw_rad=st.yaw_rad,
         )
         if self.frame_log is not None:
             self.frame_log.row(frame_row(event))
@@ -372,11 +376,9 @@ class AvoidanceLoop:
         finally:
             log.info("avoidance ended: %s", reason.value)
             self._write_summary(reason)
-            for frame_log in (self.frame_log, self.timing_log, self.map_log):
-                if frame_log is not None:
-                    frame_log.close()
-            if self.recorder is not None:
-                self.recorder.close()
+            for log_file in (self.frame_log, self.timing_log, self.map_log, self.recorder):
+                if log_file is not None:
+                    log_file.close()
 
     def summary(self, reason: ExitReason | None = None) -> LoopSummary:
         return self.stats.summary(

@@ -7,6 +7,8 @@ import os
 from pathlib import Path
 
 FLOW_COLUMNS = ("left", "middle", "right", "conf_left", "conf_middle", "conf_right")
+# the autopilot's local position (m), velocity (m/s) and heading (rad) at the frame
+VEHICLE_COLUMNS = ("north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad")
 DECISION_COLUMNS = ("angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s")
 FRAME_COLUMNS = (
     "time_s",
@@ -17,6 +19,7 @@ FRAME_COLUMNS = (
     "mode",
     "reason",
     "latency_ms",
+    *VEHICLE_COLUMNS,
 )
 # wall-clock compute per frame: apart from frames.csv, which in the lockstep SITL is a pure
 # function of the seed and config (a machine's timing is not)
@@ -105,7 +108,16 @@ def frame_row(event) -> dict:
         "latency_ms": "" if event.latency_ms is None else event.latency_ms,
         **decision_columns(event.decision, event.setpoint),
         **flow_columns(event.region_flow),
+        **vehicle_columns(event),
     }
+
+
+def vehicle_columns(event) -> dict:
+    """The autopilot's position, velocity and heading at the frame (none without a fix)."""
+    if event.position_ned_m is None or event.velocity_ned_m_s is None:
+        return {}
+    values = (*event.position_ned_m, *event.velocity_ned_m_s, event.yaw_rad)
+    return dict(zip(VEHICLE_COLUMNS, (float(v) for v in values), strict=True))
 
 
 class VideoRecorder:

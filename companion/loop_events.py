@@ -7,9 +7,11 @@ import enum
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from beesight.companion.failsafe import Reason
 from beesight.control.types import ControlDecision, VelocitySetpoint
-from beesight.vision.types import RegionFlow
+from beesight.vision.types import FlowField, RegionFlow
 
 
 class ExitReason(enum.Enum):
@@ -26,7 +28,7 @@ class ExitReason(enum.Enum):
 class FrameEvent:
     """One processed frame as the loop saw it, for listeners (logs, the SITL's report).
     ``setpoint`` is what went out for it (None: nothing was sent); ``sent_s`` and
-    ``capture_s`` are on the loop's clock."""
+    ``capture_s`` are on the loop's clock; the vehicle's state is the autopilot's."""
 
     index: int
     capture_s: float
@@ -38,6 +40,11 @@ class FrameEvent:
     mode: str
     latency_ms: float | None
     process_ms: float
+    gray: np.ndarray | None = None  # the equalised frame the flow was measured on
+    field: FlowField | None = None  # its flow vectors
+    position_ned_m: tuple[float, float, float] | None = None  # the autopilot's (None: no fix)
+    velocity_ned_m_s: tuple[float, float, float] | None = None
+    yaw_rad: float | None = None
 
 
 FrameListener = Callable[[FrameEvent], None]

@@ -10,11 +10,8 @@
         m.avoid(seconds=20)
         m.land()
 
-Every wait has a timeout (MissionError says what did not happen) and honours a stop request
-(a signal: StopRequested); every exit runs the guard's stop path (``close``). On a board
-``connect`` and ``camera`` are connection strings; the lockstep SITL hands in its own link
-and camera, and the same mission code flies in both.
-"""
+Every wait times out (MissionError) and honours a stop request (StopRequested); every exit
+runs the guard's stop path. The lockstep SITL hands in its own link and camera."""
 
 from __future__ import annotations
 
@@ -44,6 +41,7 @@ from beesight.companion.run_dir import log_to, open_run_dir, remove_log
 from beesight.companion.signals import StopSignals
 from beesight.companion.stream import SetpointStream
 from beesight.companion.takeoff import take_off
+from beesight.companion.telemetry import TelemetrySinks
 from beesight.config.errors import BeesightError
 
 log = logging.getLogger("beesight.mission")
@@ -67,9 +65,11 @@ class Mission:
         write_logs: bool = True,
         clock: Clock | None = None,
         on_event: Callback | None = None,
+        live: tuple[str, int] | None = None,
     ) -> None:
         """``on_event``: called with each :class:`MissionEvent` (engaged, held, blocked,
-        arrived, pilot took over, ...) as it happens; all are kept in ``events``."""
+        arrived, pilot took over, ...) as it happens; all are kept in ``events``. ``live``:
+        (host, port) of a Foxglove WebSocket server to serve the telemetry on."""
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
         self.events: list[MissionEvent] = []
         self.on_event = on_event
@@ -93,6 +93,7 @@ class Mission:
             self._log_handler = log_to(self.log_dir / "companion.log", lambda: self.clock)
             self.run_dir.report_previous()
         self.guard: VehicleGuard | None = None
+        self.telemetry = TelemetrySinks.none()
         self._signals = StopSignals(self._on_signal)
         try:
             if isinstance(connect, MavlinkLink):
@@ -105,6 +106,7 @@ class Mission:
                     tlog_path=self.log_dir / "companion.tlog" if self.log_dir else None,
                 )
             self.clock = self.link.clock or MonotonicClock()
+            self.telemetry = TelemetrySinks.for_run(self.cfg, self.clock, self.log_dir, live)
             unfinished = self.run_dir is not None and self.run_dir.previous_unfinished is not None
             self.guard = VehicleGuard(
                 self.link, self.cfg.companion.failsafe, limits_from(self.cfg), unfinished
@@ -125,6 +127,7 @@ class Mission:
             self.guard.stream = self.stream
             self.stream.start()
         except BaseException:
+            self.telemetry.close()
             if self._upkeep is not None:
                 self._upkeep.cancel()
             self._signals.restore()
@@ -294,7 +297,7 @@ class Mission:
             clock=self.clock,
             print_status=self.print_status,
             record_path=record,
-            listeners=(*self.listeners, *listeners),
+            listeners=(*self.listeners, *listeners, *self.telemetry.listeners),
             controller=controller,
             stream=self.stream,
             course=course,
@@ -371,6 +374,7 @@ class Mission:
             if self.camera is not None:
                 self.camera.close()
             self.link.close()
+            self.telemetry.close()
             self._signals.restore()
             if self.run_dir is not None:
                 self.run_dir.finish(self.guard.stop_reason or reason if self.guard else reason)

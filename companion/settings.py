@@ -98,5 +98,6 @@ class CompanionConfig(Section):
     )
     status_interval_s: float = setting(1.0, gt=0.0, le=60.0, help="console status line")
     log_dir: str = setting("runs", help="per-flight logs go to LOG_DIR/fly-TIMESTAMP")
+    mcap_log: bool = setting(True, help="every frame to flight.mcap (Foxglove) in the run folder")
     link: LinkConfig = setting(LinkConfig())
     failsafe: FailsafeConfig = setting(FailsafeConfig())

@@ -38,6 +38,7 @@ from beesight.sitl.flights.records import (
     flight_metrics,
 )
 from beesight.sitl.flights.runner import SitlRunner
+from beesight.sitl.flights.truth_log import TruthLog
 from beesight.sitl.world.model import World
 
 log = logging.getLogger("beesight.sim")
@@ -81,13 +82,15 @@ class LockstepFlight:
         self.mission: Mission | None = None
         self.measured_compute_s: float | None = None
         self.charge_s = 0.0
-        self._t0 = 0.0
+        self.t0_s = 0.0  # the companion's clock when avoidance began (truth's t = 0)
         self._centring: dict[int, float | None] = {}
         self._frames: deque[FrameRecord] = deque()
         self._blocked_since: float | None = None
         self._blocked = False
         self._snapshot: FlowSnapshot | None = None
         self._writer = None
+        self._truth_log: TruthLog | None = None
+        self.home_ned_m = (0.0, 0.0, 0.0)  # the autopilot's local origin in the world
         self._next_progress = 0.0
 
     @property
@@ -138,7 +141,7 @@ class LockstepFlight:
     # ------------------------------------------------------------------ companion side
     def _on_frame(self, ev: FrameEvent) -> None:
         """A listener on the companion's loop: what it computed and sent, per frame."""
-        t = ev.capture_s - self._t0
+        t = ev.capture_s - self.t0_s
         sent = ev.setpoint
         was = self._frames[-1].sent if self._frames else None
         starts = (
@@ -166,6 +169,9 @@ class LockstepFlight:
             self._blocked_since = ev.capture_s
         elif ev.capture_s - self._blocked_since >= BLOCKED_END_S:
             self._blocked = True
+        if self._truth_log is not None:
+            runner = self.runner
+            self._truth_log.on_frame(ev.capture_s, runner.time_s, runner.vehicle.state)
         loop = self.mission.loop
         rf = ev.region_flow
         if self._snapshot is None and rf is not None and t >= 0.4 * self.duration_s:
@@ -216,8 +222,11 @@ class LockstepFlight:
             except BeesightError as exc:
                 log.warning("take-off failed: %s", exc)
                 return self._finish(FlightEnd.TAKEOFF_FAILED, None, wall0, wall0)
-            self._t0 = clock.now()
+            self.t0_s = clock.now()
             self._next_progress = 0.0
+            self.home_ned_m = home = runner.autopilot.home_ned_m
+            if mission.telemetry.file is not None:
+                self._truth_log = TruthLog(mission.telemetry.file, self.world, home)
             wall_avoid0 = time.perf_counter()
             stage0 = dataclasses.replace(runner.stage_wall_s)
             if self.script is not None:
@@ -280,11 +289,11 @@ class LockstepFlight:
     def _finish(self, end: FlightEnd, exit_reason, wall_avoid0: float, wall0: float):
         wall = time.perf_counter() - wall_avoid0
         runner = self.runner
-        flown_s = max(0.0, runner.time_s - self._t0) if exit_reason is not None else 0.0
+        flown_s = max(0.0, runner.time_s - self.t0_s) if exit_reason is not None else 0.0
         samples = [
-            Sample(s.t_s - self._t0, s.pos, s.vel, s.yaw, s.clearance_m)
+            Sample(s.t_s - self.t0_s, s.pos, s.vel, s.yaw, s.clearance_m)
             for s in runner.samples
-            if s.t_s >= self._t0 - 1e-9
+            if s.t_s >= self.t0_s - 1e-9
         ]
         loop = self.mission.loop if self.mission is not None else None
         companion = loop.summary(exit_reason).as_dict() if loop is not None else {}
@@ -295,9 +304,9 @@ class LockstepFlight:
             samples,
             frames,
             [
-                Collision(c.t_s - self._t0, c.label, c.position_ned_m)
+                Collision(c.t_s - self.t0_s, c.label, c.position_ned_m)
                 for c in runner.collisions
-                if c.t_s >= self._t0
+                if c.t_s >= self.t0_s
             ],
             flown_s,
             wall,

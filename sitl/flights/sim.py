@@ -13,6 +13,7 @@ from beesight.sitl.config import SimulationConfig, load_sim_config
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.records import write_run_folder
 from beesight.sitl.flights.report import write_report
+from beesight.sitl.flights.truth_log import write_sitl_json
 from beesight.sitl.world.files import load_world
 
 
@@ -99,6 +100,7 @@ def run_sim(
     )
     result = flight.run()
     write_run_folder(out, config_text(cfg), result)
+    write_sitl_json(out, flight.world, flight.t0_s, flight.home_ned_m[:2], "lockstep")
     write_report(
         out,
         flight.world,
