@@ -23,9 +23,21 @@ def _fly(args: argparse.Namespace) -> int:
     from beesight.companion.script import flight
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    live = None
+    if args.live is not None:
+        from beesight.companion.telemetry import parse_live
+
+        live = parse_live(args.live or None)
     mission = Mission(
-        args.connect, args.camera, args.config, log_dir=Path(args.log_dir) if args.log_dir else None
+        args.connect,
+        args.camera,
+        args.config,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+        live=live,
     )
+    if live is not None:
+        port = mission.telemetry.live_port
+        print(f"beesight fly: live view on ws://{live[0]}:{port} (Foxglove)", flush=True)
     mission.guard.on_phase = lambda phase: print(f"beesight fly: phase {phase.value}", flush=True)
     mission.guard.on_phase(mission.guard.phase)
     if args.fault_hooks:
@@ -49,6 +61,26 @@ def _fly(args: argparse.Namespace) -> int:
         if args.land and mission.guard.ours() and mission.guard.stop_reason is None:
             mission.land()
         end.why = reason.value
+    _write_report(mission.log_dir)
+    return 0
+
+
+def _write_report(run_dir: Path | None) -> None:
+    """The run's report.html; a report that cannot be written never fails the flight."""
+    if run_dir is None:
+        return
+    from beesight.companion.report import write_report
+
+    try:
+        print(f"beesight fly: report {write_report(run_dir)}", flush=True)
+    except Exception as exc:  # the flight is over and its logs are safe: say why, go on
+        print(f"beesight fly: no report ({type(exc).__name__}: {exc})", flush=True)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from beesight.companion.report import write_report
+
+    print(f"beesight report: {write_report(Path(args.run_dir))}")
     return 0
 
 
@@ -145,7 +177,19 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--log-dir", help="folder for this flight's logs")
     fl.add_argument("--fault-hooks", action="store_true", help=argparse.SUPPRESS)
     fl.add_argument("--record", help="save the camera's frames as a video (.avi) for replay")
+    fl.add_argument(
+        "--live",
+        nargs="?",
+        const="",
+        metavar="[HOST:]PORT",
+        help="serve the telemetry live to Foxglove over its WebSocket protocol (default"
+        " 127.0.0.1:8765; the camera throttled to a third of the frames, half size)",
+    )
     fl.set_defaults(func=_fly)
+
+    rep = sub.add_parser("report", help="a run folder's report.html (sim and fly write it)")
+    rep.add_argument("run_dir", help="the run folder (beesight fly --log-dir, beesight sim --out)")
+    rep.set_defaults(func=_report)
 
     rp = sub.add_parser("replay", help="a recorded video through vision and control, as CSV")
     rp.add_argument("video", help="video file (e.g. recorded with beesight fly --record)")

@@ -35,7 +35,12 @@ from beesight.config.errors import BeesightError, ConfigError
 from beesight.config.schema import CONFIG_DIR
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.ports import free_port
-from beesight.sitl.flights.processes import CLI, fly_command, process_metrics, process_report
+from beesight.sitl.flights.processes import (
+    CLI,
+    fly_command,
+    process_metrics,
+    write_flight_report,
+)
 from beesight.sitl.flights.runner import SitlSummary
 from beesight.sitl.flights.sim import config_text
 from beesight.sitl.world.files import load_world
@@ -330,13 +335,5 @@ def run_firmware(
         physics=sitl_summary.autopilot,
     )
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    process_report(
-        out,
-        world,
-        traj,
-        metrics,
-        title=f"real {firmware} firmware in the loop",
-        logs="sitl/ (trajectory.csv, events, sitl_summary.json), firmware/ (console.txt, the "
-        "firmware's own logs), fly/ (frames.csv, companion.tlog, companion.log, summary.json)",
-    )
+    write_flight_report(out, world, traj, "firmware")
     return out, metrics

@@ -5,7 +5,6 @@ real time, talking MAVLink over loopback UDP; the run folder gathers both sides'
 from __future__ import annotations
 
 import csv
-import html
 import json
 import math
 import os
@@ -17,19 +16,16 @@ import threading
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from beesight.companion.loop_stats import LoopSummary  # noqa: E402
-from beesight.sitl.config import SimulationConfig  # noqa: E402
-from beesight.sitl.flights.monitor import SitlSummary  # noqa: E402
-from beesight.sitl.flights.ports import free_port  # noqa: E402
-from beesight.sitl.flights.sim import config_text  # noqa: E402
-from beesight.sitl.world.files import load_world  # noqa: E402
-from beesight.sitl.world.map import draw_world  # noqa: E402
+from beesight.companion.loop_stats import LoopSummary
+from beesight.companion.report import write_report
+from beesight.sitl.config import SimulationConfig
+from beesight.sitl.flights.monitor import SitlSummary
+from beesight.sitl.flights.ports import free_port
+from beesight.sitl.flights.sim import config_text
+from beesight.sitl.flights.truth_log import write_sitl_json
+from beesight.sitl.world.files import load_world
 
 CLI = [sys.executable, "-m", "beesight.companion.cli"]
 
@@ -141,7 +137,7 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
         traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
     metrics = process_metrics(world, sitl_summary, fly_summary, traj)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    process_report(out, world, traj, metrics)
+    write_flight_report(out, world, traj, "processes")
     return out, metrics
 
 
@@ -182,39 +178,9 @@ def process_metrics(
     }
 
 
-def process_report(
-    out: Path,
-    world,
-    traj: list[dict],
-    metrics: dict,
-    title: str = "SITL and companion as processes",
-    logs: str = "sitl/ (sitl.tlog, trajectory.csv, sitl_summary.json), fly/ (frames.csv, "
-    "companion.tlog, companion.log, summary.json)",
-) -> None:
-    """path.png (the world, the path coloured by speed) and report.html with the metrics."""
-    fig, ax = plt.subplots(figsize=(6, 8), dpi=100)
-    draw_world(ax, world, traj[-1]["t_s"] if traj else 0.0)
-    if traj:
-        sp = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in traj]
-        sc = ax.scatter(
-            [r["east_m"] for r in traj],
-            [r["north_m"] for r in traj],
-            c=sp,
-            s=5,
-            cmap="viridis",
-            zorder=5,
-        )
-        fig.colorbar(sc, ax=ax, label="speed (m/s)", shrink=0.7)
-    ax.set_title(f"{world.name} ({title}): {metrics['exit_reason']}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "path.png")
-    plt.close(fig)
-    rows = "".join(
-        f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
-        for k, v in metrics.items()
-    )
-    (out / "report.html").write_text(
-        f"<!doctype html><html><head><meta charset='utf-8'><title>{world.name}</title></head>"
-        f"<body><h1>{world.name}: {html.escape(title)}</h1><table border=1>{rows}"
-        f"</table><img src='path.png'><p>Logs: {html.escape(logs)}</p></body></html>"
-    )
+def write_flight_report(out: Path, world, traj: list[dict], kind: str) -> None:
+    """``sitl.json`` (the world; the autopilot's home where the truth began, on the ground;
+    the SITL's clock not tied to the companion's) and ``report.html`` from the run's files."""
+    origin = (traj[0]["north_m"], traj[0]["east_m"]) if traj else None
+    write_sitl_json(out, world, None, origin, kind)
+    write_report(out)

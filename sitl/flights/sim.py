@@ -8,11 +8,11 @@ import json
 import time
 from pathlib import Path
 
+from beesight.companion.report import write_report
 from beesight.companion.script import MissionScript
 from beesight.sitl.config import SimulationConfig, load_sim_config
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.records import write_run_folder
-from beesight.sitl.flights.report import write_report
 from beesight.sitl.flights.truth_log import write_sitl_json
 from beesight.sitl.world.files import load_world
 
@@ -101,12 +101,5 @@ def run_sim(
     result = flight.run()
     write_run_folder(out, config_text(cfg), result)
     write_sitl_json(out, flight.world, flight.t0_s, flight.home_ned_m[:2], "lockstep")
-    write_report(
-        out,
-        flight.world,
-        result,
-        cfg.vision.regions,
-        f"{world.name} / {cfg.control.model} / {cfg.vision.flow.method} / seed {cfg.sitl.seed}"
-        + (f" / mission {script.path.name}" if script is not None else ""),
-    )
+    write_report(out)
     return out, result.metrics.as_dict()
