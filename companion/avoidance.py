@@ -58,11 +58,10 @@ class AvoidanceLoop:
         append_logs: bool = False,
         guard: VehicleGuard | None = None,
     ) -> None:
-        """``controller``: the control stage (default: the configured fuzzy controller), with
-        ``step(region_flow, t_s, height_m, course=, pose=)`` and ``reset()``. ``stream`` and
-        ``guard``: a mission's (default: the loop's own). ``course``: a leg's line, read from
-        the autopilot's state each frame. ``append_logs``: a mission's later legs add to the
-        run folder's frames.csv and timing.csv."""
+        """``controller``: the control stage (default: the configured fuzzy controller).
+        ``stream`` and ``guard``: a mission's (default: the loop's own). ``course``: a leg's
+        line, from the autopilot's state each frame. ``append_logs``: a mission's later legs
+        add to the run folder's logs."""
         self.cfg = cfg
         self.link = link
         self.camera = camera
@@ -289,6 +288,7 @@ class AvoidanceLoop:
         self.guard._try_statustext(text)
 
     def _publish(self, frame: Frame, sp: VelocitySetpoint | None, latency_ms) -> None:
+        wall0 = time.perf_counter()
         st, fix, pre = self.link.state, self.link.position_ok(), self.pipeline.last_preprocessed
         event = FrameEvent(
             index=frame.index,
@@ -313,6 +313,7 @@ class AvoidanceLoop:
             self.timing_log.row({"frame": event.index, "process_ms": event.process_ms})
         for listener in self.listeners:
             listener(event)
+        self.stats.stages.lap("logs_s", wall0)
 
     # -------------------------------------------------------------- run
     def run(

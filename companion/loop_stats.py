@@ -45,6 +45,7 @@ class LoopSummary:
     skipped_frames: int = 0  # the source ran faster than [camera] fps: frames not processed
     frozen_frames: int = 0  # frames refused while the camera read as frozen
     stop: str | None = None  # why the stop path ran, and what it did (None: it did not)
+    logs_ms_per_frame: float | None = None  # the logs' and viewers' wall time, after the send
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -67,6 +68,7 @@ class FrameStages:
     link_s: float = 0.0  # reading and decoding the telemetry of the frame's interval
     vision_s: float = 0.0  # the vision pipeline, the frozen-camera check
     control_s: float = 0.0  # the frontal stage and the fuzzy controller
+    logs_s: float = 0.0  # after the setpoint: frames.csv, map.npz, flight.mcap, a live viewer
 
     def lap(self, stage: str, since_s: float) -> float:
         """Add the wall time since ``since_s`` (perf_counter) to ``stage``; returns now."""
@@ -125,4 +127,5 @@ class LoopStats:
             link=link,
             skipped_frames=self.skipped_frames,
             frozen_frames=self.frozen_frames,
+            logs_ms_per_frame=1e3 * self.stages.logs_s / self.frames if self.frames else None,
         )

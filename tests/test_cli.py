@@ -148,9 +148,13 @@ def test_bench_sitl_against_another_checkout_flies_both_side_by_side():
     assert f"this checkout / {repo}:" in out.splitlines()[-1]
 
 
-def test_bench_companion_prints_latency():
-    out = beesight("bench", "companion", "--seconds", "3", timeout=180)
-    assert "frame -> setpoint latency" in out and "p99" in out
+def test_bench_companion_prints_latency_with_logs_off_on_and_a_viewer_attached():
+    out = beesight("bench", "companion", "--seconds", "3", timeout=300)
+    assert "frame -> setpoint median (ms)" in out and "p99" in out
+    header = next(line for line in out.splitlines() if "mcap + live viewer" in line)
+    assert "logs off" in header and "flight.mcap" in header
+    images = next(line for line in out.splitlines() if "viewer: images per s" in line).split()
+    assert images[-3:-1] == ["-", "-"] and float(images[-1]) > 0, "only the viewer's column"
 
 
 def test_sim_writes_a_run_folder_with_report(tmp_path):
@@ -181,10 +185,10 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
         "sim.tlog",
         "metrics.json",
         "report.html",
-        "path.png",
-        "speed.png",
-        "flow.png",
-        "flow_frame.png",
+        "flight.mcap",
+        "foxglove-layout.json",
+        "sitl.json",
+        "map.npz",
     ):
         assert (out / name).is_file(), name
     import json
@@ -192,7 +196,8 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["collided"] is False and metrics["flight_time_s"] > 5.0
     html = (out / "report.html").read_text()
-    assert "path.png" in html and "min_clearance_m" in html
+    assert "id=verdict" in html and "closest approach to anything" in html
+    assert "min_clearance_m" not in html, "labels, not raw keys"
     from beesight.companion.mavlink import mavutil
 
     log = mavutil.mavlink_connection(str(out / "sim.tlog"))
@@ -231,8 +236,9 @@ def test_sim_processes_flies_as_deployed(tmp_path):
         "sitl/trajectory.csv",
         "fly/frames.csv",
         "fly/companion.tlog",
+        "fly/flight.mcap",
+        "sitl.json",
         "report.html",
-        "path.png",
     ):
         assert (out / name).is_file(), name
 

@@ -122,7 +122,7 @@ def _sim_firmware(
     )
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert (out / "report.html").is_file() and (out / "path.png").is_file()
+    assert (out / "report.html").is_file() and (out / "sitl.json").is_file()
     assert (out / "fly" / "frames.csv").is_file() and (out / "sitl" / "trajectory.csv").is_file()
     return metrics
 

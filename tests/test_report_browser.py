@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from beesight.companion.telemetry_layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
+from beesight.sitl.bench.foxglove_client import receive
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.processes import run_processes
 from beesight.sitl.flights.sim import configure, run_sim
-from tests.foxglove_client import receive
 from tests.process_helpers import Sitl, fly, wait_for_line
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -123,6 +123,29 @@ def _compute_note(summary: dict) -> str:
     return ""
 
 
+def _legs_table(mission: dict | None) -> str:
+    """A mission's legs: the target (local N, E), how each ended, where, how long."""
+    if not mission or not mission.get("legs"):
+        return ""
+    head = (
+        "<tr><th>leg</th><th>target N, E (m)</th><th>end</th><th>at N, E (m)</th>"
+        "<th>time (s)</th><th>to go (m)</th><th>turns</th></tr>"
+    )
+    rows = []
+    targets = mission.get("targets", [])
+    for k, leg in enumerate(mission["legs"], 1):
+        t = targets[k - 1] if k <= len(targets) else None
+        target = f"{t['north_m']:.1f}, {t['east_m']:.1f}" if t else "-"
+        n, e = leg["position_ne_m"]
+        rows.append(
+            f"<tr><td>{k}</td><td class=v>{target}</td><td>{html.escape(leg['end'])}</td>"
+            f"<td class=v>{n:.1f}, {e:.1f}</td><td class=v>{leg['duration_s']:.1f}</td>"
+            f"<td class=v>{_fmt(leg.get('to_go_m'), '', 2)}</td><td class=v>{leg['turns']}</td>"
+            "</tr>"
+        )
+    return f"<h2>The mission's legs</h2><table>{head}{''.join(rows)}</table>"
+
+
 def _title(run: RunData) -> tuple[str, str]:
     world = ((run.sitl or {}).get("world") or {}).get("name")
     where = {
@@ -187,7 +210,7 @@ coloured by speed, the mission's route and legs, holds, failsafes and the collis
 velocity, the L/M/R flow and its confidence, the fuzzy outputs, the control phase, the
 companion's state and the autopilot's mode, frame-to-setpoint latency. Dotted lines: the
 moments below.</p>{figs[1]}
-<h2>Key moments</h2><table>{moments_rows}</table>
+{_legs_table(run.mission)}<h2>Key moments</h2><table>{moments_rows}</table>
 <h2>The camera then</h2><p class=cap>The equalised frame the flow was measured on, the flow
 (green tracked, red lost) and the L/M/R regions with their values (0-10).</p>
 {_keyframes_html(run, ms)}

@@ -14,11 +14,12 @@ import csv
 import itertools
 import os
 import statistics
-import sys
 from collections import defaultdict
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
+
+from tqdm import tqdm
 
 from beesight.config.errors import BeesightError
 
@@ -134,13 +135,10 @@ def fly_job(job: FlightJob) -> dict:
 def _run_local(jobs: list[FlightJob], workers: int, progress: bool) -> list[dict]:
     results = []
     with get_context("spawn").Pool(workers) as pool:
-        for i, r in enumerate(pool.imap(fly_job, jobs), 1):
+        flights = pool.imap(fly_job, jobs)
+        # tqdm: quiet when stderr is not a terminal (disable=None), or when asked
+        for r in tqdm(flights, total=len(jobs), unit="flight", disable=None if progress else True):
             results.append(r)
-            if progress:
-                sys.stderr.write(f"\r{i}/{len(jobs)} flights")
-                sys.stderr.flush()
-    if progress:
-        sys.stderr.write("\n")
     return results
 
 

@@ -15,11 +15,12 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import sys
 import time
 from collections import Counter, deque
 from collections.abc import Callable
 from pathlib import Path
+
+from tqdm import tqdm
 
 from beesight.companion.avoidance import ExitReason, FrameEvent
 from beesight.companion.mission import Mission
@@ -92,6 +93,7 @@ class LockstepFlight:
         self._truth_log: TruthLog | None = None
         self.home_ned_m = (0.0, 0.0, 0.0)  # the autopilot's local origin in the world
         self._next_progress = 0.0
+        self._bar: tqdm | None = None  # the progress bar, once the flight is under way
 
     @property
     def _loop(self):
@@ -183,7 +185,7 @@ class LockstepFlight:
         if self.on_frame is not None:
             self.on_frame(t)
         if self.progress and t >= self._next_progress:
-            self._next_progress += 5.0
+            self._next_progress += 1.0
             self._progress(t)
 
     # ------------------------------------------------------------------ the flight
@@ -252,8 +254,8 @@ class LockstepFlight:
             runner.close()
             if self._writer is not None:
                 self._writer.release()
-            if self.progress:
-                sys.stderr.write("\n")
+            if self._bar is not None:
+                self._bar.close()
 
     def _fly_script(self, mission: Mission, clock, wall_avoid0: float, wall0: float, stage0):
         runner = self.runner
@@ -330,10 +332,12 @@ class LockstepFlight:
         return (samples[0].pos[0], samples[0].pos[1]) if samples else None
 
     def _progress(self, t: float) -> None:
-        done = min(1.0, t / self.duration_s)
-        bar = "#" * int(30 * done)
-        sys.stderr.write(f"\r[{bar:<30}] {t:5.1f}/{self.duration_s:g} s simulated")
-        sys.stderr.flush()
+        """The simulated seconds so far (tqdm: quiet when stderr is not a terminal)."""
+        if self._bar is None:
+            self._bar = tqdm(
+                total=self.duration_s, unit="s", desc="simulated", disable=None, leave=False
+            )
+        self._bar.update(min(t, self.duration_s) - self._bar.n)
 
     def _write_video(self, pipeline, rf) -> None:
         import cv2

@@ -86,7 +86,11 @@ def fly_command(
     return cmd + (["--config", str(config)] if config else [])
 
 
-def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) -> tuple[Path, dict]:
+def run_processes(
+    cfg: SimulationConfig, out: Path | None, duration_s: float, fly_args: tuple[str, ...] = ()
+) -> tuple[Path, dict]:
+    """The SITL and ``beesight fly`` (with ``fly_args``) as processes; the run folder and its
+    metrics."""
     world = load_world(cfg.sitl.world)
     out = out or Path("runs") / (
         f"sim-processes-{world.name}-{cfg.control.model}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -112,7 +116,8 @@ def run_processes(cfg: SimulationConfig, out: Path | None, duration_s: float) ->
                 duration_s,
                 config,
                 takeoff_m=cfg.control.altitude.target_height_m,
-            ),
+            )
+            + list(fly_args),
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,

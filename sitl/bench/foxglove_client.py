@@ -77,3 +77,43 @@ def _decoder(channel: dict):
         data=base64.b64decode(channel["schema"]),
     )
     return DecoderFactory().decoder_for("protobuf", schema)
+
+
+def watch(url: str, give_up_s: float = 60.0) -> dict:
+    """A viewer attached for the whole flight: connects as soon as the server is up,
+    subscribes to every channel advertised, counts messages and bytes until the server
+    goes; {"messages": n, "bytes": n, "images": n, "seconds": s}."""
+    deadline = time.monotonic() + give_up_s
+    while True:
+        try:
+            ws = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=2, max_size=None)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    counts = {"messages": 0, "bytes": 0, "images": 0, "seconds": 0.0}
+    subscribed: set[int] = set()
+    image_subs: set[int] = set()
+    t0 = time.monotonic()
+    with ws:
+        try:
+            for raw in ws:
+                if isinstance(raw, str):
+                    msg = json.loads(raw)
+                    if msg.get("op") != "advertise":
+                        continue
+                    new = [c for c in msg["channels"] if c["id"] not in subscribed]
+                    subscribed |= {c["id"] for c in new}
+                    image_subs |= {c["id"] for c in new if c["topic"].endswith("/image")}
+                    subs = [{"id": c["id"], "channelId": c["id"]} for c in new]
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                elif raw[0] == MESSAGE_DATA:
+                    sub_id = struct.unpack_from("<I", raw, 1)[0]
+                    counts["messages"] += 1
+                    counts["bytes"] += len(raw)
+                    counts["images"] += sub_id in image_subs
+        except Exception:  # the server stopping ends the watch
+            pass
+    counts["seconds"] = time.monotonic() - t0
+    return counts
