@@ -1,6 +1,7 @@
 """Batch comparisons: every combination flown under identical conditions."""
 
 import csv
+from pathlib import Path
 
 from beesight.sitl.bench.flights import FlightJob, fly_job, markdown, run_batch, summarise, wilson
 
@@ -30,6 +31,10 @@ def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp
     assert (tmp_path / "summary.md").read_text().startswith("| autopilot | world | model |")
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert (tmp_path / "flights.csv").is_file()
+    page = (tmp_path / "index.html").read_text()
+    for r in results:  # each flight's report, linked from the comparison page
+        assert Path(r["report"]).is_file()
+        assert f'href="{Path(r["report"]).relative_to(tmp_path)}"' in page
 
 
 def test_summary_counts_each_outcome_with_a_wilson_interval():
@@ -79,7 +84,8 @@ def test_ray_gives_the_same_results_as_the_local_pool(tmp_path):
 
     def comparable(rows):
         return sorted(
-            (r["seed"], {k: v for k, v in r.items() if k != "real_time_factor"}) for r in rows
+            (r["seed"], {k: v for k, v in r.items() if k not in ("real_time_factor", "report")})
+            for r in rows
         )
 
     assert [r for _, r in comparable(local)] == [r for _, r in comparable(remote)]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from beesight.companion.telemetry_layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
+from beesight.sitl.bench.flights import run_batch
 from beesight.sitl.bench.foxglove_client import receive
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.processes import run_processes
@@ -137,3 +138,34 @@ def test_a_board_flights_report_in_a_browser(board_run, tmp_path):
     check_report(seen, ("No truth",))
     run = json.loads((log_dir / "run.json").read_text())
     assert run["finished"]
+
+
+def test_the_bench_comparison_page_links_each_flights_report(tmp_path):
+    run_batch(
+        ["straight_corridor"],
+        ["center_flying"],
+        ["lucas_kanade"],
+        2,
+        tmp_path,
+        5.0,
+        workers=2,
+        progress=False,
+    )
+    from playwright.sync_api import sync_playwright
+
+    errors: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page()
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.route("http*://**", lambda route: route.abort())
+        page.goto((tmp_path / "index.html").as_uri())
+        assert "2 flights, 0 collisions" in page.inner_text("#verdict")
+        assert page.locator(".seeds a").count() == 2 and page.locator(".bar span").count() >= 1
+        page.click(".seeds a >> nth=1")
+        page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length")
+        assert "flights/ardupilot-straight_corridor-center_flying-lucas_kanade-s1" in page.url
+        assert page.inner_text("#verdict")
+        browser.close()
+    assert not errors, errors

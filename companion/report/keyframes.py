@@ -24,7 +24,7 @@ _LINE_LIST, _LINE_LOOP = 4, 2  # foxglove.PointsAnnotationType
 class KeyFrame:
     moment: Moment
     frame: int
-    png_base64: str
+    jpeg_base64: str
 
 
 def _colour(c) -> tuple[int, int, int]:
@@ -86,7 +86,7 @@ def key_frames(
         if frame not in images:
             continue
         img = _draw(images[frame].data, annotations.get(frame))
-        ok, png = cv2.imencode(".png", img)
+        ok, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 88])
         if ok:
-            out.append(KeyFrame(m, frame, base64.b64encode(png.tobytes()).decode()))
+            out.append(KeyFrame(m, frame, base64.b64encode(jpeg.tobytes()).decode()))
     return out

@@ -165,7 +165,7 @@ def _keyframes_html(run: RunData, ms) -> str:
         return f"<p class=sub>No camera frames: {why}.</p>"
     return "".join(
         f'<figure><img alt="{html.escape(k.moment.label)}" width=640 '
-        f'src="data:image/png;base64,{k.png_base64}"><figcaption>{html.escape(k.moment.label)}'
+        f'src="data:image/jpeg;base64,{k.jpeg_base64}"><figcaption>{html.escape(k.moment.label)}'
         f" - t = {k.moment.t_s:.1f} s, frame {k.frame}</figcaption></figure>"
         for k in frames
     )

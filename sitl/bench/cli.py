@@ -73,6 +73,7 @@ def _bench_flights(args: argparse.Namespace) -> int:
         args.config,
         autopilots=args.autopilots,
         nominal=args.nominal,
+        reports=not args.no_reports,
     )
     return 0
 
@@ -200,6 +201,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     bf.add_argument("--ray", help="Ray cluster address, or 'local' for a local Ray instance")
     bf.add_argument("--config", help="TOML file overriding config/default.toml")
     bf.add_argument("--out", help="output folder (default runs/bench-flights-TIMESTAMP)")
+    bf.add_argument(
+        "--no-reports",
+        action="store_true",
+        help="metrics only: no run folder and report per flight (index.html links none)",
+    )
     bf.set_defaults(func=needs_sim(_bench_flights))
     bmi = bench_sub.add_parser(
         "missions", help="mission scripts over randomized seeds: legs arrived, collisions"

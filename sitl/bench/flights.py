@@ -19,9 +19,11 @@ from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 
+from plotly.offline import get_plotlyjs
 from tqdm import tqdm
 
 from beesight.config.errors import BeesightError
+from beesight.sitl.bench.comparison import write_comparison
 
 SUMMARY_COLUMNS = (
     "autopilot",
@@ -44,6 +46,7 @@ blocked (blocked short of what is ahead, or held still all flight because it cou
 or the time up (or the companion ended) without the goal."""
 
 
+PLOTLY_JS = "plotly.min.js"  # one copy for the sweep's reports, beside its index.html
 HELD_MEAN_SPEED_M_S = 0.05  # a flight that timed out at this mean speed held still throughout
 
 
@@ -88,6 +91,12 @@ class FlightJob:
     nominal: bool = False
     mission: str | None = None  # a mission script's path: flown instead of plain avoidance
     latency_ms: float | None = None  # the sweep's calibrated compute latency, charged fixed
+    run_dir: str | None = None  # the flight's run folder and report (None: metrics only)
+
+    @property
+    def name(self) -> str:
+        what = Path(self.mission).stem if self.mission else self.world
+        return f"{self.autopilot}-{what}-{self.model}-{self.flow}-s{self.seed}"
 
 
 def fly_job(job: FlightJob) -> dict:
@@ -96,7 +105,7 @@ def fly_job(job: FlightJob) -> dict:
 
     from beesight.companion.script import load_script
     from beesight.sitl.flights.flight import LockstepFlight
-    from beesight.sitl.flights.sim import configure
+    from beesight.sitl.flights.sim import configure, write_flight_folder
     from beesight.sitl.world.files import load_world
     from beesight.sitl.world.model import flight_duration_s
 
@@ -110,7 +119,13 @@ def fly_job(job: FlightJob) -> dict:
     script = load_script(job.mission) if job.mission else None
     world = load_world(job.world)
     duration_s = flight_duration_s(world, job.duration_s)
-    result = LockstepFlight(cfg, world, duration_s, script=script).run()
+    out = Path(job.run_dir) if job.run_dir else None
+    flight = LockstepFlight(cfg, world, duration_s, out=out, script=script)
+    result = flight.run()
+    report = ""
+    if out is not None:
+        js = os.path.relpath(out.parent.parent / PLOTLY_JS, out)
+        report = str(write_flight_folder(out, cfg, flight, result, js))
     extra = {}
     if result.mission is not None:
         legs = result.mission.legs
@@ -129,6 +144,7 @@ def fly_job(job: FlightJob) -> dict:
         "latency_ms": result.companion["compute_latency"]["charged_ms"],
         **result.metrics.as_dict(),
         **extra,
+        "report": report,
     }
 
 
@@ -287,6 +303,7 @@ def run_batch(
     autopilots=("ardupilot",),
     nominal: bool = False,
     missions=(),
+    reports: bool = True,
 ) -> list[dict]:
     """``missions``: mission script paths, each flown in its own ``WORLD`` (then ``worlds``
     is not used)."""
@@ -318,6 +335,10 @@ def run_batch(
             autopilots, flown, models, flows, range(seeds)
         )
     ]
+    if reports and not ray:  # a cluster's workers have no shared folder to write them to
+        out.mkdir(parents=True, exist_ok=True)
+        jobs = [replace(j, run_dir=str(out / "flights" / j.name)) for j in jobs]
+        (out / PLOTLY_JS).write_text(get_plotlyjs())
     if ray:
         results = _run_ray(jobs, ray)
     else:
@@ -335,6 +356,7 @@ def run_batch(
     table = markdown(rows)
     (out / "summary.md").write_text(table + "\n")
     _plot(rows, out / "comparison.png")
+    write_comparison(out / "index.html", rows, results, [outcome(r) for r in results])
     print(table)
     n_coll = sum(r["collision"] for r in rows)
     rtf = statistics.mean(r["real_time_factor"] for r in results)
@@ -345,6 +367,6 @@ def run_batch(
     )
     print(
         f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "
-        f"{out / 'comparison.png'}"
+        f"{out / 'comparison.png'}, {out / 'index.html'} (the flights' reports linked)"
     )
     return results

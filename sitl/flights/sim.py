@@ -99,7 +99,15 @@ def run_sim(
         script=script,
     )
     result = flight.run()
+    write_flight_folder(out, cfg, flight, result)
+    return out, result.metrics.as_dict()
+
+
+def write_flight_folder(
+    out: Path, cfg: SimulationConfig, flight: LockstepFlight, result, plotly_js: str | None = None
+) -> Path:
+    """A flown lockstep flight's files beside the companion's logs, and its report
+    (``plotly_js``: see :func:`beesight.companion.report.write_report`)."""
     write_run_folder(out, config_text(cfg), result)
     write_sitl_json(out, flight.world, flight.t0_s, flight.home_ned_m[:2], "lockstep")
-    write_report(out)
-    return out, result.metrics.as_dict()
+    return write_report(out, plotly_js)
