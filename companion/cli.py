@@ -25,7 +25,7 @@ def _fly(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     live = None
     if args.live is not None:
-        from beesight.companion.telemetry import parse_live
+        from beesight.companion.telemetry_sinks import parse_live
 
         live = parse_live(args.live or None)
     mission = Mission(
@@ -42,26 +42,28 @@ def _fly(args: argparse.Namespace) -> int:
     mission.guard.on_phase(mission.guard.phase)
     if args.fault_hooks:
         _install_fault_hooks()
-    with flight(mission, lambda text: print(f"beesight fly: {text}", flush=True)) as end:
-        print(
-            f"beesight fly: autopilot {mission.state.kind.value} in {mission.state.mode}; "
-            f"logs in {mission.log_dir}",
-            flush=True,
-        )
-        mission.preflight(strict=args.strict)
-        if args.takeoff is not None:
-            mission.wait_ready(args.ready_timeout)
-            mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
-            mission.arm()
-            mission.takeoff(args.takeoff)
-        reason = mission.avoid(
-            seconds=args.duration, record=Path(args.record) if args.record else None
-        )
-        _print_figures(mission, reason.value)
-        if args.land and mission.guard.ours() and mission.guard.stop_reason is None:
-            mission.land()
-        end.why = reason.value
-    _write_report(mission.log_dir)
+    try:
+        with flight(mission, lambda text: print(f"beesight fly: {text}", flush=True)) as end:
+            print(
+                f"beesight fly: autopilot {mission.state.kind.value} in {mission.state.mode}; "
+                f"logs in {mission.log_dir}",
+                flush=True,
+            )
+            mission.preflight(strict=args.strict)
+            if args.takeoff is not None:
+                mission.wait_ready(args.ready_timeout)
+                mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
+                mission.arm()
+                mission.takeoff(args.takeoff)
+            reason = mission.avoid(
+                seconds=args.duration, record=Path(args.record) if args.record else None
+            )
+            _print_figures(mission, reason.value)
+            if args.land and mission.guard.ours() and mission.guard.stop_reason is None:
+                mission.land()
+            end.why = reason.value
+    finally:  # every end of the flight, an error's too
+        _write_report(mission.log_dir)
     return 0
 
 

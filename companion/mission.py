@@ -41,7 +41,7 @@ from beesight.companion.run_dir import log_to, open_run_dir, remove_log
 from beesight.companion.signals import StopSignals
 from beesight.companion.stream import SetpointStream
 from beesight.companion.takeoff import take_off
-from beesight.companion.telemetry import TelemetrySinks
+from beesight.companion.telemetry_sinks import TelemetrySinks
 from beesight.config.errors import BeesightError
 
 log = logging.getLogger("beesight.mission")

@@ -190,10 +190,14 @@ def map_figure(run: RunData, moments: list[Moment]) -> go.Figure:
                 name=f"collision ({with_})",
             )
         )
-    if world:
-        (nmin, nmax), (emin, emax) = world["extent_ne_m"]
-        fig.update_xaxes(range=[emin, emax])
-        fig.update_yaxes(range=[nmin, nmax])
+    ns, es = [*n[np.isfinite(n)]], [*e[np.isfinite(e)]]
+    for b in (world or {}).get("boxes", []):
+        ns += [c[0] for c in b["corners_ne_m"]]
+        es += [c[1] for c in b["corners_ne_m"]]
+    if ns:  # what there is to see, with a margin, within the world's extent
+        (nmin, nmax), (emin, emax) = (world or {}).get("extent_ne_m", ((-1e9, 1e9),) * 2)
+        fig.update_xaxes(range=[max(emin, min(es) - 2), min(emax, max(es) + 2)])
+        fig.update_yaxes(range=[max(nmin, min(ns) - 2), min(nmax, max(ns) + 2)])
     fig.update_yaxes(scaleanchor="x", scaleratio=1, title="north (m)")
     fig.update_xaxes(title="east (m)")
     fig.update_layout(
