@@ -306,10 +306,10 @@ class AvoidanceLoop:
             position_ned_m=tuple(st.position_ned_m) if fix else None,
             velocity_ned_m_s=tuple(st.velocity_ned_m_s) if fix else None,
             yaw_rad=st.yaw_rad,
+            phase=f.phase.value if (f := getattr(self.controller, "frontal", None)) else "",
         )
         if self.frame_log is not None:
             self.frame_log.row(frame_row(event))
-        if self.timing_log is not None:
             self.timing_log.row({"frame": event.index, "process_ms": event.process_ms})
         for listener in self.listeners:
             listener(event)

@@ -20,6 +20,7 @@ FRAME_COLUMNS = (
     "reason",
     "latency_ms",
     *VEHICLE_COLUMNS,
+    "phase",
 )
 # wall-clock compute per frame: apart from frames.csv, which in the lockstep SITL is a pure
 # function of the seed and config (a machine's timing is not)
@@ -106,6 +107,7 @@ def frame_row(event) -> dict:
         "mode": event.mode,
         "reason": event.reason.value,
         "latency_ms": "" if event.latency_ms is None else event.latency_ms,
+        "phase": event.phase,
         **decision_columns(event.decision, event.setpoint),
         **flow_columns(event.region_flow),
         **vehicle_columns(event),

@@ -45,6 +45,7 @@ class FrameEvent:
     position_ned_m: tuple[float, float, float] | None = None  # the autopilot's (None: no fix)
     velocity_ned_m_s: tuple[float, float, float] | None = None
     yaw_rad: float | None = None
+    phase: str = ""  # the frontal stage's (control.types.Phase), "" without one
 
 
 FrameListener = Callable[[FrameEvent], None]

@@ -64,7 +64,9 @@ REGIONS_SCHEMA = _object_schema(
     ("left", "middle", "right", "conf_left", "conf_middle", "conf_right"),
 )
 CONTROL_SCHEMA = _object_schema(
-    "beesight.Decision", ("angle", "speed", "frame", "latency_ms"), ("phase", "reason", "mode")
+    "beesight.Decision",
+    ("angle", "speed", "frame", "latency_ms"),
+    ("phase", "guard", "reason", "mode"),
 )
 SETPOINT_SCHEMA = _object_schema(
     "beesight.VelocitySetpoint", ("forward_m_s", "right_m_s", "down_m_s", "yaw_rate_rad_s")
@@ -238,7 +240,8 @@ class Telemetry:
                 "speed": None if fz is None else fz.speed,
                 "frame": event.index,
                 "latency_ms": event.latency_ms,
-                "phase": d.guard.value,
+                "phase": event.phase,
+                "guard": d.guard.value,
                 "reason": event.reason.value,
                 "mode": event.mode,
             },

@@ -259,7 +259,7 @@ TIMELINE_ROWS = (
     "L / M / R flow (0-10)",
     "confidence (0-1)",
     "fuzzy outputs",
-    "control phase",
+    "frontal stage's phase",
     "companion state / mode",
     "latency (ms)",
 )
@@ -305,7 +305,10 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
         )
     n = len(t)
     empty = np.array([""] * n, dtype=object)
-    _band(fig, 6, t, run.frames.get("guard", empty), "phase")
+    phase, guard = run.frames.get("phase", empty), run.frames.get("guard", empty)
+    if not any(phase):  # a run from before the phase was logged, or no frontal stage
+        phase = guard
+    _band(fig, 6, t, phase, "frontal phase")
     reason, mode = run.frames.get("reason", empty), run.frames.get("mode", empty)
     _band(fig, 7, t, np.array([f"{m} / {r}" for m, r in zip(mode, reason, strict=True)]), "state")
     for m in moments:
