@@ -8,7 +8,6 @@ Foxglove's Image, 3D and Log panels read; the scalar series are JSON with a JSON
 from __future__ import annotations
 
 import logging
-import math
 
 import cv2
 import foxglove
@@ -50,6 +49,7 @@ from beesight.companion.telemetry_layout import (
     TOPIC_VEHICLE,
 )
 from beesight.vision.config import RegionsConfig
+from beesight.vision.frames import flu_from_ned, flu_quaternion_from_ned_yaw
 from beesight.vision.regions import column_bounds
 
 
@@ -98,9 +98,14 @@ def _stamp(t_ns: int) -> Timestamp:
     return Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
 
 
-def _yaw_quaternion(yaw_rad: float) -> Quaternion:
-    """NED yaw as a rotation about FLU's z (up): the sign flips."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(-yaw_rad / 2), w=math.cos(-yaw_rad / 2))
+def flu_yaw_quaternion(yaw_rad: float) -> Quaternion:
+    x, y, z, w = flu_quaternion_from_ned_yaw(yaw_rad)
+    return Quaternion(x=x, y=y, z=z, w=w)
+
+
+def flu_vector(position_ned_m) -> Vector3:
+    x, y, z = flu_from_ned(*position_ned_m)
+    return Vector3(x=x, y=y, z=z)
 
 
 class Telemetry:
@@ -272,8 +277,8 @@ class Telemetry:
                             timestamp=_stamp(t),
                             parent_frame_id=FRAME_ODOM,
                             child_frame_id=FRAME_BODY,
-                            translation=Vector3(x=n, y=-e, z=-down),
-                            rotation=_yaw_quaternion(yaw),
+                            translation=flu_vector((n, e, down)),
+                            rotation=flu_yaw_quaternion(yaw),
                         )
                     ]
                 ),

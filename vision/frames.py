@@ -6,6 +6,8 @@
   as MAVLink's ATTITUDE: R_world_from_body = Rz(yaw) Ry(pitch) Rx(roll).
 - Camera (OpenCV): x right, y down, z forward; a forward camera has x_cam = y_body,
   y_cam = z_body, z_cam = x_body.
+- Foxglove / ROS (the telemetry's 3-D view): FLU, x north, y west, z up (REP 103's axes with
+  x on north), so a NED yaw turns the other way about z.
 """
 
 from __future__ import annotations
@@ -52,3 +54,13 @@ def body_to_world_yaw_only(forward: float, right: float, yaw_rad: float) -> tupl
     BODY_NED / BODY_OFFSET_NED velocity targets)."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     return c * forward - s * right, s * forward + c * right
+
+
+def flu_from_ned(north_m: float, east_m: float, down_m: float) -> tuple[float, float, float]:
+    """A NED position as FLU (x north, y west, z up), m."""
+    return north_m, -east_m, -down_m
+
+
+def flu_quaternion_from_ned_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a NED heading (from north, clockwise seen from above) in FLU."""
+    return 0.0, 0.0, math.sin(-yaw_rad / 2), math.cos(-yaw_rad / 2)

@@ -16,14 +16,14 @@ from foxglove.messages import (
     FrameTransform,
     FrameTransforms,
     Pose,
-    Quaternion,
     SceneEntity,
     SceneUpdate,
     Timestamp,
     Vector3,
 )
 
-from beesight.companion.telemetry import FRAME_ODOM, Telemetry
+from beesight.companion.telemetry import Telemetry, flu_vector, flu_yaw_quaternion
+from beesight.companion.telemetry_layout import FRAME_ODOM
 from beesight.sitl.world.map import _box_corners_en
 from beesight.sitl.world.model import World
 
@@ -95,10 +95,6 @@ def write_sitl_json(
     (out / SITL_FILE).write_text(json.dumps(record, indent=1))
 
 
-def _q_yaw(yaw_rad: float) -> Quaternion:
-    return Quaternion(x=0.0, y=0.0, z=math.sin(-yaw_rad / 2), w=math.cos(-yaw_rad / 2))
-
-
 def _rgba(hex_color: str, alpha: float = 0.8) -> Color:
     r, g, b = (int(hex_color[i : i + 2], 16) / 255 for i in (1, 3, 5))
     return Color(r=r, g=g, b=b, a=alpha)
@@ -123,8 +119,8 @@ class TruthLog:
             n, e = b.center_at(t_s)
             cube = CubePrimitive(
                 pose=Pose(
-                    position=Vector3(x=n, y=-e, z=b.base_m + b.size_m[2] / 2),
-                    orientation=_q_yaw(math.radians(b.yaw_deg)),
+                    position=flu_vector((n, e, -(b.base_m + b.size_m[2] / 2))),
+                    orientation=flu_yaw_quaternion(math.radians(b.yaw_deg)),
                 ),
                 size=Vector3(x=b.size_m[0], y=b.size_m[1], z=b.size_m[2]),
                 color=_rgba(_hex(self.world, b.material)),
@@ -138,8 +134,8 @@ class TruthLog:
             n, e = c.center_at(t_s)
             cyl = CylinderPrimitive(
                 pose=Pose(
-                    position=Vector3(x=n, y=-e, z=c.base_m + c.height_m / 2),
-                    orientation=_q_yaw(0.0),
+                    position=flu_vector((n, e, -(c.base_m + c.height_m / 2))),
+                    orientation=flu_yaw_quaternion(0.0),
                 ),
                 size=Vector3(x=2 * c.radius_m, y=2 * c.radius_m, z=c.height_m),
                 bottom_scale=1.0,
@@ -165,8 +161,8 @@ class TruthLog:
                 timestamp=stamp,
                 parent_frame_id=FRAME_WORLD,
                 child_frame_id=FRAME_TRUTH,
-                translation=Vector3(x=n, y=-e, z=-d),
-                rotation=_q_yaw(state.yaw_rad),
+                translation=flu_vector((n, e, d)),
+                rotation=flu_yaw_quaternion(state.yaw_rad),
             )
         ]
         if self._first:
@@ -176,8 +172,8 @@ class TruthLog:
                     timestamp=stamp,
                     parent_frame_id=FRAME_WORLD,
                     child_frame_id=FRAME_ODOM,
-                    translation=Vector3(x=on, y=-oe, z=-od),
-                    rotation=_q_yaw(0.0),
+                    translation=flu_vector((on, oe, od)),
+                    rotation=flu_yaw_quaternion(0.0),
                 )
             )
         self.tf.log(FrameTransforms(transforms=transforms), log_time=t)
