@@ -205,5 +205,5 @@ def test_sim_mission_writes_the_run_folder_with_the_route(tmp_path):
     assert [leg["end"] for leg in record["legs"]] == ["arrived", "arrived"]
     assert record["goal_reached"] is True
     page = (out / "report.html").read_text()
-    assert "Mission complete: all 2 legs done." in page and "the mission's legs" in page
+    assert "Mission complete: all 2 legs done." in page and "The mission's legs" in page
     assert dataclasses.is_dataclass(load_script(REPO / "config" / "missions" / "corner_turn.py"))

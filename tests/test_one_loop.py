@@ -38,10 +38,12 @@ def test_two_runs_with_one_seed_write_identical_frames_and_trajectory(tmp_path):
         assert len(text.splitlines()) > 50, name
         assert text == (b / name).read_text(), f"{name} differs between two runs of one seed"
     rows = (a / "frames.csv").read_text().splitlines()
-    assert rows[0].split(",")[-3:] == ["mode", "reason", "latency_ms"]
+    header = rows[0].split(",")
+    latency = header.index("latency_ms")
+    assert header[latency - 2 : latency] == ["mode", "reason"]
     # the first frame may predate the loop's start (rendered during the take-off's last
     # interval); after it, every setpoint leaves the charged 2.5 ms after its frame
-    assert all(r.split(",")[-1] == "2.5000" for r in rows[2:]), "the charged latency"
+    assert all(r.split(",")[latency] == "2.5000" for r in rows[2:]), "the charged latency"
 
 
 def test_the_lockstep_flight_runs_the_companions_loop_over_mavlink_bytes():

@@ -124,7 +124,8 @@ def test_fly_live_serves_images_and_flow_to_a_foxglove_client(board_run):
     _, first = images[0]
     img = cv2.imdecode(np.frombuffer(first.data, np.uint8), cv2.IMREAD_UNCHANGED)
     assert img.shape == (100, 160), "downscaled by half for the link"
-    assert len(flows) == len(images) and any(len(f.points) for _, f in flows)
+    # each image's annotations (the 4 s window may cut between an image and its annotations)
+    assert abs(len(flows) - len(images)) <= 1 and any(len(f.points) for _, f in flows)
     assert {"left", "middle", "right"} <= set(regions[-1][1])
     times = [t for t, _ in regions]
     assert times == sorted(times)
