@@ -133,3 +133,18 @@ def test_a_folder_that_is_not_a_run_is_refused_by_name(tmp_path):
     (tmp_path / "bad" / "summary.json").write_text("{not json")
     with pytest.raises(ReportError, match="summary.json: not JSON"):
         load_run(tmp_path / "bad")
+
+
+def test_held_short_searching_to_the_end_is_a_hold_not_a_timeout(tmp_path):
+    searching = write_run(
+        tmp_path / "s",
+        n=120,
+        phase=lambda i: "clear" if i < 40 else ("braking" if i % 7 else "remeasuring"),
+        vn_m_s=lambda i: 1.0 if i < 40 else 0.05,
+        metrics={"collided": False, "goal_reached": False, "progress_fraction": 0.38},
+    )
+    v = verdict(load_run(searching))
+    assert v.outcome is Outcome.HELD
+    assert v.text.startswith("Held short of what is ahead from t = 7.0 s") and "38%" in v.text
+    moving = write_run(tmp_path / "m", n=120, phase=lambda i: "clear" if i < 40 else "evading")
+    assert verdict(load_run(moving)).outcome is Outcome.ENDED, "evading at speed is no hold"

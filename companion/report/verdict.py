@@ -176,6 +176,15 @@ def verdict(run: RunData) -> Verdict:
             f"Held: boxed in ahead and on both sides, since{_at(run, since)[3:] or ' the start'}"
             " (no way it could see).",
         )
+    short = _held_short_since(run)
+    if short is not None and exit_reason in ("duration", "condition"):
+        progress = m.get("progress_fraction")
+        way = f"; {100 * progress:.0f}% of the way to the goal" if progress is not None else ""
+        return Verdict(
+            Outcome.HELD,
+            f"Held short of what is ahead from t = {short:.1f} s to the end, searching"
+            f" sideways for a way it could see{way}.",
+        )
     progress = m.get("progress_fraction")
     way = f"; {100 * progress:.0f}% of the way to the goal" if progress is not None else ""
     truth = "" if run.has_truth else " No truth on a board: this is the companion's view."
@@ -188,3 +197,24 @@ def verdict(run: RunData) -> Verdict:
 def _held_at_end(run: RunData) -> bool:
     guard = run.frames.get("guard")
     return guard is not None and len(guard) > 0 and guard[-1] in HOLD_GUARDS
+
+
+HELD_SHORT_S = 5.0  # this long at the end handling what is ahead, hardly moving: held short
+HELD_SPEED_M_S = 0.25
+
+
+def _held_short_since(run: RunData) -> float | None:
+    """When the flight's last stretch of the frontal stage's non-clear phases began, if it
+    lasted to the end for at least HELD_SHORT_S at a median speed under HELD_SPEED_M_S."""
+    phase, t = run.frames.get("phase"), run.t_s
+    if phase is None or len(t) == 0 or not any(phase):
+        return None
+    clear = np.flatnonzero(phase == "clear")
+    k = int(clear[-1]) + 1 if len(clear) else 0
+    if k >= len(t) or t[-1] - t[k] < HELD_SHORT_S:
+        return None
+    speed = np.hypot(run.column("vn_m_s")[k:], run.column("ve_m_s")[k:])
+    speed = speed[np.isfinite(speed)]
+    if not len(speed) or float(np.median(speed)) >= HELD_SPEED_M_S:
+        return None
+    return float(t[k])
