@@ -4,6 +4,7 @@ package, written beside every ``flight.mcap``: open both in Foxglove)."""
 from __future__ import annotations
 
 MCAP_FILE = "flight.mcap"
+CLOCK_METADATA = "beesight.clock"  # the MCAP metadata record tying the loop clock to Unix time
 LAYOUT_FILE = "foxglove-layout.json"
 TOPIC_IMAGE = "/camera/image"
 TOPIC_FLOW = "/camera/flow"

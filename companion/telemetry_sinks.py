@@ -10,7 +10,12 @@ from pathlib import Path
 import foxglove
 
 from beesight.companion.telemetry import Telemetry
-from beesight.companion.telemetry_layout import LAYOUT_FILE, MCAP_FILE, layout_json
+from beesight.companion.telemetry_layout import (
+    CLOCK_METADATA,
+    LAYOUT_FILE,
+    MCAP_FILE,
+    layout_json,
+)
 from beesight.config.errors import ConfigError
 from beesight.vision.config import RegionsConfig
 
@@ -50,6 +55,8 @@ class TelemetrySinks:
         if mcap_path is not None:
             ctx = foxglove.Context()
             self.writer = foxglove.open_mcap(mcap_path, allow_overwrite=True, context=ctx)
+            # the loop's clock + this = the Unix time of the log times (ties other logs to it)
+            self.writer.write_metadata(CLOCK_METADATA, {"unix_minus_clock_s": repr(offset)})
             self.file = Telemetry(ctx, regions, offset)
             self.sinks.append(self.file)
             (mcap_path.parent / LAYOUT_FILE).write_text(layout_json())

@@ -11,6 +11,7 @@ import shutil
 import cv2
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from beesight.companion.telemetry_layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
 from beesight.sitl.bench.flights import run_batch
@@ -90,6 +91,23 @@ def test_a_processes_report_in_a_browser(tmp_path):
     seen = open_in_browser(out / "report.html")
     check_report(seen, ("Ended", "Reached"))
     assert "processes" not in seen["verdict"]
+    # the SITL's truth tied to the companion's clock, and beside its MCAP on Unix time
+    sitl = json.loads((out / "sitl.json").read_text())
+    frames = (out / "fly" / "frames.csv").read_text().splitlines()
+    traj = (out / "sitl" / "trajectory.csv").read_text().splitlines()
+    t_first_frame = float(frames[1].split(",")[0])
+    assert float(traj[1].split(",")[0]) + sitl["clock_offset_s"] < t_first_frame
+    assert float(traj[-1].split(",")[0]) + sitl["clock_offset_s"] > t_first_frame
+    with (
+        open(out / "sitl" / "truth.mcap", "rb") as fh,
+        open(out / "fly" / "flight.mcap", "rb") as g,
+    ):
+        truth, fly = make_reader(fh).get_summary(), make_reader(g).get_summary()
+    assert {c.topic for c in truth.channels.values()} == {"/sitl/world", "/sitl/truth_tf"}
+    overlap = min(truth.statistics.message_end_time, fly.statistics.message_end_time) - max(
+        truth.statistics.message_start_time, fly.statistics.message_start_time
+    )
+    assert overlap > 10e9, "the two files on one time line"
 
 
 @pytest.fixture(scope="module")

@@ -228,7 +228,8 @@ class LockstepFlight:
             self._next_progress = 0.0
             self.home_ned_m = home = runner.autopilot.home_ned_m
             if mission.telemetry.file is not None:
-                self._truth_log = TruthLog(mission.telemetry.file, self.world, home)
+                sink = mission.telemetry.file
+                self._truth_log = TruthLog(sink.context, sink.ns, self.world, home)
             wall_avoid0 = time.perf_counter()
             stage0 = dataclasses.replace(runner.stage_wall_s)
             if self.script is not None:

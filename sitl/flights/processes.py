@@ -24,7 +24,13 @@ from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.monitor import SitlSummary
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.sim import config_text
-from beesight.sitl.flights.truth_log import write_sitl_json
+from beesight.sitl.flights.truth_log import (
+    TRUTH_MCAP,
+    unix_minus_companion_s,
+    unix_minus_sitl_s,
+    write_sitl_json,
+    write_truth_mcap,
+)
 from beesight.sitl.world.files import load_world
 
 CLI = [sys.executable, "-m", "beesight.companion.cli"]
@@ -185,7 +191,13 @@ def process_metrics(
 
 def write_flight_report(out: Path, world, traj: list[dict], kind: str) -> None:
     """``sitl.json`` (the world; the autopilot's home where the truth began, on the ground;
-    the SITL's clock not tied to the companion's) and ``report.html`` from the run's files."""
-    origin = (traj[0]["north_m"], traj[0]["east_m"]) if traj else None
-    write_sitl_json(out, world, None, origin, kind)
+    the SITL's clock tied to the companion's through their Unix times), ``sitl/truth.mcap``
+    and ``report.html`` from the run's files."""
+    origin = (traj[0]["north_m"], traj[0]["east_m"], traj[0]["down_m"]) if traj else None
+    sitl_unix = unix_minus_sitl_s(out / "sitl")
+    fly_unix = unix_minus_companion_s(out / "fly")
+    offset = None if sitl_unix is None or fly_unix is None else sitl_unix - fly_unix
+    if sitl_unix is not None and origin is not None:
+        write_truth_mcap(out / "sitl" / TRUTH_MCAP, world, traj, sitl_unix, origin)
+    write_sitl_json(out, world, offset, origin and origin[:2], kind)
     write_report(out)

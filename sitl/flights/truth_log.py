@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
+import foxglove
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from foxglove.messages import (
     Color,
@@ -21,13 +23,15 @@ from foxglove.messages import (
     Timestamp,
     Vector3,
 )
+from mcap.reader import make_reader
 
-from beesight.companion.telemetry import Telemetry, flu_vector, flu_yaw_quaternion
-from beesight.companion.telemetry_layout import FRAME_ODOM
+from beesight.companion.telemetry import flu_vector, flu_yaw_quaternion
+from beesight.companion.telemetry_layout import CLOCK_METADATA, FRAME_ODOM, MCAP_FILE
 from beesight.sitl.world.map import _box_corners_en
 from beesight.sitl.world.model import World
 
 SITL_FILE = "sitl.json"
+TRUTH_MCAP = "truth.mcap"  # a process run's, in sitl/
 FRAME_WORLD = "world"
 FRAME_TRUTH = "truth"
 TOPIC_WORLD = "/sitl/world"
@@ -105,10 +109,11 @@ class TruthLog:
     obstacles where they are) and the truth pose; ``world`` in Foxglove's FLU (x north, y
     west, z up), the autopilot's ``odom`` frame at ``origin_ne_m``."""
 
-    def __init__(self, sink: Telemetry, world: World, origin_ned_m) -> None:
-        self.sink, self.world, self.origin = sink, world, origin_ned_m
-        self.scene = SceneUpdateChannel(TOPIC_WORLD, context=sink.context)
-        self.tf = FrameTransformsChannel(TOPIC_TRUTH, context=sink.context)
+    def __init__(self, context, ns: Callable[[float], int], world: World, origin_ned_m) -> None:
+        """``ns``: a time on the clock given to :meth:`on_frame` as log-time nanoseconds."""
+        self.ns, self.world, self.origin = ns, world, origin_ned_m
+        self.scene = SceneUpdateChannel(TOPIC_WORLD, context=context)
+        self.tf = FrameTransformsChannel(TOPIC_TRUTH, context=context)
         self._first = True
 
     def _entities(self, t_s: float, stamp: Timestamp, moving: bool) -> list[SceneEntity]:
@@ -150,7 +155,7 @@ class TruthLog:
     def on_frame(self, clock_s: float, world_t_s: float, state) -> None:
         """``clock_s`` on the companion's clock, ``world_t_s`` the world's time, ``state``
         the truth (:class:`VehicleState`)."""
-        t = self.sink.ns(clock_s)
+        t = self.ns(clock_s)
         stamp = Timestamp(sec=t // 1_000_000_000, nsec=t % 1_000_000_000)
         entities = self._entities(world_t_s, stamp, moving=True)
         if entities:
@@ -178,3 +183,48 @@ class TruthLog:
             )
         self.tf.log(FrameTransforms(transforms=transforms), log_time=t)
         self._first = False
+
+
+class _State:
+    """A trajectory.csv row as the truth state TruthLog reads."""
+
+    def __init__(self, row: dict) -> None:
+        self.position_ned_m = (row["north_m"], row["east_m"], row["down_m"])
+        self.yaw_rad = row["yaw_rad"]
+
+
+def unix_minus_sitl_s(sitl_dir: Path) -> float | None:
+    """Unix time minus the SITL's clock, from its journal's first event (None: no journal)."""
+    try:
+        with open(sitl_dir / "events.jsonl") as fh:
+            first = json.loads(fh.readline())
+        return float(first["unix_s"]) - float(first["t_s"])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def unix_minus_companion_s(fly_dir: Path) -> float | None:
+    """Unix time minus the companion's loop clock, from its flight.mcap's clock metadata."""
+    try:
+        with open(fly_dir / MCAP_FILE, "rb") as fh:
+            for record in make_reader(fh).iter_metadata():
+                if record.name == CLOCK_METADATA:
+                    return float(record.metadata["unix_minus_clock_s"])
+    except (OSError, ValueError, KeyError):
+        return None
+    return None
+
+
+def write_truth_mcap(
+    path: Path, world: World, traj: list[dict], unix_minus_t_s: float, origin_ned_m
+) -> None:
+    """A process run's truth (its trajectory.csv) as an MCAP on Unix time, to open in
+    Foxglove beside the companion's flight.mcap: the world scene and the truth pose."""
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
+    try:
+        log = TruthLog(ctx, lambda t: int((t + unix_minus_t_s) * 1e9), world, origin_ned_m)
+        for row in traj:
+            log.on_frame(row["t_s"], row["t_s"], _State(row))
+    finally:
+        writer.close()
