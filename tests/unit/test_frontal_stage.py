@@ -15,7 +15,7 @@ from beesight.control.frontal import FrontalStage
 from beesight.control.types import Guard
 from beesight.vision.ahead import AheadPoints
 from beesight.vision.translation import CameraVelocity
-from tests.test_controller import FRONTAL_ON, PROFILE_ONLY, flow, seen, wall
+from tests.unit.test_controller import FRONTAL_ON, PROFILE_ONLY, flow, seen, wall
 
 
 def pile(t, forward_m, relative_sigma, speed_m_s=1.0):

@@ -139,7 +139,7 @@ def test_bench_sitl_prints_real_time_factors():
 def test_bench_sitl_against_another_checkout_flies_both_side_by_side():
     """--against a source folder (here this very checkout): both sides fly, alternating, and
     the ratio of the medians is printed."""
-    repo = str(Path(__file__).resolve().parents[1])
+    repo = str(Path(__file__).resolve().parents[2])
     out = beesight(
         "bench", "sitl", "--seconds", "1", "--against", repo, "--rounds", "1", timeout=300
     )

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"^```sh\n(.*?)^```", re.S | re.M)
 # CI ran the installer before the tests, and the test command is this very run
 ALREADY_RUN = ("bash .ci/install && ", "bash .ci/install")

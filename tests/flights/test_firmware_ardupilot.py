@@ -24,7 +24,7 @@ from beesight.sitl.flights.sim import configure
 from beesight.sitl.vehicle.dynamics import QuadDynamics
 from beesight.sitl.world.files import load_world
 
-STANDIN = Path(__file__).with_name("standin_arducopter.py")
+STANDIN = Path(__file__).resolve().parents[1] / "standin_arducopter.py"
 
 
 class Firmware:

@@ -19,9 +19,9 @@ from beesight.sitl.firmware.hil_client import HilPhysicsClient
 from beesight.sitl.firmware.launch import free_px4_instance, px4_command
 from beesight.sitl.firmware.px4_hil import MAG_NED_GAUSS, Px4HilServer, pressure_hpa
 from beesight.sitl.vehicle.dynamics import QuadDynamics
-from tests.test_firmware_ardupilot import _sim_firmware
+from tests.flights.test_firmware_ardupilot import _sim_firmware
 
-STANDIN = Path(__file__).with_name("standin_px4.py")
+STANDIN = Path(__file__).resolve().parents[1] / "standin_px4.py"
 
 
 @pytest.fixture

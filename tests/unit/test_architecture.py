@@ -10,7 +10,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 LAYERS = ("config", "vision", "control", "companion", "sitl")
 MAX_LINES = 400
 
@@ -118,3 +118,14 @@ def test_the_control_stage_and_the_config_load_without_opencv():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
+
+
+def test_unit_tests_need_no_sitl():
+    """``pytest tests/unit`` runs on the plain install: nothing there imports the SITL."""
+    found = [
+        f"{path.relative_to(REPO)}:{line} imports {name}"
+        for path in sorted((REPO / "tests" / "unit").glob("*.py"))
+        for line, name in _imports(path)
+        if name.startswith(("beesight.sitl", "tests.")) and not name.startswith("tests.unit.")
+    ]
+    assert not found, "\n".join(found)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PACKAGES = ("config", "vision", "control", "companion", "sitl")
 
 
@@ -94,3 +94,17 @@ def test_installs_beside_python_control_and_flies_from_the_wheel_alone(venv, tmp
     assert sim.returncode == 2
     assert "pip install 'beesight[sim]'" in sim.stderr and "jsbsim" in sim.stderr
     assert "Traceback" not in sim.stderr
+
+
+def test_the_unit_tests_pass_on_the_plain_install_with_pytest_alone(venv, tmp_path):
+    """``pytest tests/unit``: the quick loop needs no SITL extra (no JSBSim, moderngl,
+    scikit-image, matplotlib), only the board's install and pytest."""
+    py = str(venv / "bin" / "python")
+    _run([py, "-m", "pip", "install", "-q", "pytest"], tmp_path)
+    missing = _run([py, "-c", "import jsbsim"], tmp_path, check=False)
+    assert missing.returncode != 0, "the venv has the plain install only"
+    res = _run(
+        [py, "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/unit"], REPO, check=False
+    )
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    assert " passed" in res.stdout.splitlines()[-1]

@@ -22,7 +22,7 @@ from beesight.sitl.flights.lockstep import build_rig
 from beesight.sitl.flights.sim import configure
 from beesight.sitl.world.files import load_world
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_a_leg_knows_the_side_and_the_distance_to_go():
