@@ -73,8 +73,7 @@ class Mission:
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
         self.events: list[MissionEvent] = []
         self.on_event = on_event
-        # the harness's "the flight is over" (a collision in the SITL); None on a board
-        self.should_stop: Callable[[], bool] | None = None
+        self.should_stop: Callable[[], bool] | None = None  # the SITL's "the flight is over"
         self.listeners: tuple[FrameListener, ...] = ()  # on every avoidance loop it runs
         self.nav = Navigator(self)
         self._loops = 0
@@ -111,21 +110,7 @@ class Mission:
             self.guard = VehicleGuard(
                 self.link, self.cfg.companion.failsafe, limits_from(self.cfg), unfinished
             )
-            t0 = self.clock.now()
-            self.link.wait_heartbeat()
-            self._step("autopilot heartbeat", t0)
-            t0 = self.clock.now()
-            self.link.request_streams(confirm=True)
-            self._step("telemetry streams requested", t0)
-            # our heartbeat and the streams' upkeep from a timer, through every wait
-            self._upkeep = self.clock.every(0.5, self._keep_link)
-            # setpoints stream for as long as the mission lives (PX4: zero velocity whenever
-            # nothing is commanded), whatever the mission is doing or waiting for
-            self.stream = SetpointStream(
-                self.link, self.cfg.companion.setpoint_rate_hz, self.clock, self.guard
-            )
-            self.guard.stream = self.stream
-            self.stream.start()
+            self._start_link()
         except BaseException:
             self.telemetry.close()
             if self._upkeep is not None:
@@ -139,6 +124,22 @@ class Mission:
         self.loop: AvoidanceLoop | None = None
         self._stop = False
         self.last_summary: LoopSummary | None = None
+
+    def _start_link(self) -> None:
+        """The autopilot's heartbeat, its streams, our heartbeat and the streams' upkeep from
+        a timer, and setpoints streaming for as long as the mission lives (PX4: zero velocity
+        whenever nothing is commanded), whatever the mission is doing or waiting for."""
+        t0 = self.clock.now()
+        self.link.wait_heartbeat()
+        self._step("autopilot heartbeat", t0)
+        t0 = self.clock.now()
+        self.link.request_streams(confirm=True)
+        self._step("telemetry streams requested", t0)
+        self._upkeep = self.clock.every(0.5, self._keep_link)
+        rate = self.cfg.companion.setpoint_rate_hz
+        self.stream = SetpointStream(self.link, rate, self.clock, self.guard)
+        self.guard.stream = self.stream
+        self.stream.start()
 
     def _step(self, name: str, t0: float) -> None:
         seconds = self.clock.now() - t0
@@ -319,9 +320,8 @@ class Mission:
 
     # ------------------------------------------------------------------ going somewhere
     def fly_to(self, target, **kwargs) -> LegResult:
-        """Fly to ``target`` with avoidance; see :meth:`Navigator.fly_to` and
-        :mod:`companion.navigation`. Returns a :class:`LegResult` whose ``end`` names why
-        the leg ended (arrived, blocked, timeout, pilot took over, link or camera lost)."""
+        """Fly to ``target`` with avoidance (:meth:`Navigator.fly_to`); the
+        :class:`LegResult`'s ``end`` names why the leg ended."""
         return self.nav.fly_to(target, **kwargs)
 
     def fly_route(self, targets, **kwargs) -> list[LegResult]:

@@ -273,20 +273,7 @@ class FrontalStage:
             if shift is None:
                 shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
             if shift is not None and abs(shift) >= BIN_M / 2:
-                self.phase = Phase.EVADING
-                speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
-                d = 1 if shift > 0 else -1
-                speed = min(speed, self.check.lateral_m_s(d, coming))
-                if held:  # sliding along what it is held short of: part of the search
-                    if self.beside.side_closed(d, cfg.path_half_width_m, SIDE_SAFE_M):
-                        speed = min(speed, cfg.remeasure_speed_m_s)  # something near beside
-                    self.search.slide(d, speed, dt_s)
-                    g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
-                    return self.search.keep_distance_m_s(self.ahead_m, dt_s), d * speed, g
-                # held short later, it re-measures on the way it was going, not back
-                self.search.side, self.search.offset_m = d, 0.0
-                right = math.copysign(speed, shift)
-                return forward, right, Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
+                return self._evade(shift, held, forward, guard, dt_s)
             if shift is not None:  # the path itself reads clear: only looming remains
                 self.phase = Phase.BRAKING
                 return forward, self._keep_off_sides(right_m_s), self._braking(guard)
@@ -306,6 +293,24 @@ class FrontalStage:
             if braking:
                 self.phase = Phase.BRAKING
         return forward, self._keep_off_sides(right_m_s), self._braking(guard) if braking else guard
+
+    def _evade(self, shift: float, held: bool, forward: float, guard: Guard, dt_s: float):
+        """Sidestep toward the gap ``shift`` (m) away: while held short, sliding along what
+        it is held short of (part of the search); else stepping off the track for good."""
+        cfg = self.cfg
+        self.phase = Phase.EVADING
+        speed = min(cfg.evade_speed_m_s, max(cfg.remeasure_speed_m_s, 1.2 * abs(shift)))
+        d = 1 if shift > 0 else -1
+        speed = min(speed, self.check.lateral_m_s(d, self.coming))
+        g = Guard.EVADING_AHEAD if guard is Guard.NORMAL else guard
+        if held:
+            if self.beside.side_closed(d, cfg.path_half_width_m, SIDE_SAFE_M):
+                speed = min(speed, cfg.remeasure_speed_m_s)  # something near beside
+            self.search.slide(d, speed, dt_s)
+            return self.search.keep_distance_m_s(self.ahead_m, dt_s), d * speed, g
+        # held short later, it re-measures on the way it was going, not back
+        self.search.side, self.search.offset_m = d, 0.0
+        return forward, math.copysign(speed, shift), g
 
     def _escape(self, prefer: int) -> tuple[float, float, Guard]:
         """Something coming at the vehicle and no clear way known: step aside at the evade

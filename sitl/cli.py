@@ -156,6 +156,45 @@ def _sitl(args: argparse.Namespace) -> int:
     return 0
 
 
+SIM_FIGURES = (
+    "landed",
+    "collided",
+    "min_clearance_m",
+    "goal_reached",
+    "progress_fraction",
+    "flight_time_s",
+    "mean_speed_m_s",
+    "centring_error_m",
+    "latency_ms_median",
+    "real_time_factor",
+)
+
+
+def _print_sim(cfg, out: Path, metrics: dict, console_companion: bool) -> None:
+    """The flight's figures on the console, and where its report is."""
+    print(
+        f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
+        f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}"
+    )
+    for k in SIM_FIGURES:
+        if k in metrics:
+            print(f"  {k:<20} {metrics[k]}")
+    summary = out / "summary.json"
+    if console_companion and summary.exists():
+        import json
+
+        c = json.loads(summary.read_text())
+        lat, link = c["compute_latency"], c["link"]
+        measured = "" if lat["measured_ms"] is None else f"{lat['measured_ms']:.2f} ms measured, "
+        print(
+            f"  companion            latency {c['latency_ms_median']:.1f} ms (compute "
+            f"{lat['mode']}: {measured}{lat['charged_ms']:.1f} ms charged); link rx "
+            f"{link['rx_packets']} lost {link['rx_lost']}, tx {link['tx_packets']}; states "
+            f"{c['failsafe_frames']}"
+        )
+    print(f"  report: {out / 'report.html'}")
+
+
 def _sim(args: argparse.Namespace) -> int:
     from beesight.sitl.flights.sim import configure, run_sim
 
@@ -205,38 +244,7 @@ def _sim(args: argparse.Namespace) -> int:
             video=args.video,
             script=script,
         )
-    print(
-        f"beesight sim: {cfg.sitl.world} / {cfg.control.model} / {cfg.vision.flow.method} "
-        f"/ seed {cfg.sitl.seed}: {metrics['exit_reason']}"
-    )
-    for k in (
-        "landed",
-        "collided",
-        "min_clearance_m",
-        "goal_reached",
-        "progress_fraction",
-        "flight_time_s",
-        "mean_speed_m_s",
-        "centring_error_m",
-        "latency_ms_median",
-        "real_time_factor",
-    ):
-        if k in metrics:
-            print(f"  {k:<20} {metrics[k]}")
-    summary = out / "summary.json"
-    if not args.processes and summary.exists():
-        import json
-
-        c = json.loads(summary.read_text())
-        lat, link = c["compute_latency"], c["link"]
-        measured = "" if lat["measured_ms"] is None else f"{lat['measured_ms']:.2f} ms measured, "
-        print(
-            f"  companion            latency {c['latency_ms_median']:.1f} ms (compute "
-            f"{lat['mode']}: {measured}{lat['charged_ms']:.1f} ms charged); link rx "
-            f"{link['rx_packets']} lost {link['rx_lost']}, tx {link['tx_packets']}; states "
-            f"{c['failsafe_frames']}"
-        )
-    print(f"  report: {out / 'report.html'}")
+    _print_sim(cfg, out, metrics, console_companion=not args.processes)
     return 0
 
 

@@ -289,6 +289,37 @@ def calibrate_latency_ms(config: str | None, world: str) -> float | None:
         camera.release()
 
 
+def _write_sweep(out: Path, results: list[dict], nominal: bool, wall_s: float) -> None:
+    """The sweep's files (flights.csv, summary.csv and .md, comparison.png, index.html) and
+    its table on the console."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "flights.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, list(results[0]), extrasaction="ignore")
+        w.writeheader()
+        w.writerows(results)
+    rows = summarise(results)
+    with open(out / "summary.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, SUMMARY_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    table = markdown(rows)
+    (out / "summary.md").write_text(table + "\n")
+    _plot(rows, out / "comparison.png")
+    write_comparison(out / "index.html", rows, results, [outcome(r) for r in results])
+    print(table)
+    n_coll = sum(r["collision"] for r in rows)
+    rtf = statistics.mean(r["real_time_factor"] for r in results)
+    print(
+        f"\n{len(results)} flights ({'nominal' if nominal else 'randomized'} conditions), "
+        f"{n_coll} collisions, in {wall_s:.0f} s wall "
+        f"(mean {rtf:.1f}x real time: the machine's, so not in the table)"
+    )
+    print(
+        f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "
+        f"{out / 'comparison.png'}, {out / 'index.html'} (the flights' reports linked)"
+    )
+
+
 def run_batch(
     worlds,
     models,
@@ -343,30 +374,5 @@ def run_batch(
         results = _run_ray(jobs, ray)
     else:
         results = _run_local(jobs, workers or os.cpu_count() or 1, progress)
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "flights.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, list(results[0]), extrasaction="ignore")
-        w.writeheader()
-        w.writerows(results)
-    rows = summarise(results)
-    with open(out / "summary.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, SUMMARY_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    table = markdown(rows)
-    (out / "summary.md").write_text(table + "\n")
-    _plot(rows, out / "comparison.png")
-    write_comparison(out / "index.html", rows, results, [outcome(r) for r in results])
-    print(table)
-    n_coll = sum(r["collision"] for r in rows)
-    rtf = statistics.mean(r["real_time_factor"] for r in results)
-    print(
-        f"\n{len(results)} flights ({'nominal' if nominal else 'randomized'} conditions), "
-        f"{n_coll} collisions, in {time.monotonic() - wall0:.0f} s wall "
-        f"(mean {rtf:.1f}x real time: the machine's, so not in the table)"
-    )
-    print(
-        f"\nsaved: {out / 'flights.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, "
-        f"{out / 'comparison.png'}, {out / 'index.html'} (the flights' reports linked)"
-    )
+    _write_sweep(out, results, nominal, time.monotonic() - wall0)
     return results

@@ -110,6 +110,32 @@ def _companion(case: Case, autopilot: str, connect: str, camera: str, log_dir: P
     return fly_command(connect, camera, log_dir, duration) + ["--fault-hooks", "--land"]
 
 
+def _inject(case: Case, autopilot: str, fly, cam_proxy, stalled: threading.Event, tcp: int):
+    """The case's fault, now; a pilot's or a ground station's mode change returns its Gcs."""
+    gcs = None
+    if case.kind == "signal":
+        fly.send_signal(getattr(signal, case.name.upper()))
+    elif case.kind == "exception":
+        fly.send_signal(signal.SIGUSR1)
+    elif case.kind == "stall":
+        fly.send_signal(signal.SIGUSR2)
+    elif case.kind == "frozen":
+        cam_proxy.frozen = True
+    elif case.kind == "rate3x":
+        fly.send_signal(signal.SIGTERM)  # the stop, at 3x the frame rate all along
+    elif case.kind in ("pilot", "gcs_guided"):
+        gcs = Gcs(tcp)
+        gcs.set_mode(autopilot, "LOITER")
+        if case.kind == "gcs_guided":
+            time.sleep(1.0)
+            gcs.set_mode(autopilot, "OFFBOARD" if autopilot == "px4" else "GUIDED")
+    elif case.kind == "height_stall":
+        stalled.set()
+    elif case.kind == "kill9":
+        fly.kill()
+    return gcs
+
+
 def run_case(case: Case, autopilot: str, tmp: Path) -> dict:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     udp, tcp, cam = free_port(), free_port(socket.SOCK_STREAM), free_port(socket.SOCK_STREAM)
@@ -156,27 +182,8 @@ def run_case(case: Case, autopilot: str, tmp: Path) -> dict:
             return _row(case, autopilot, tmp, None, None, console, fly, "phase never reached")
         time.sleep(max(0.0, seen + DELAY_S[case.phase] - time.time()))
         fault_unix = time.time()
-        if case.kind == "signal":
-            fly.send_signal(getattr(signal, case.name.upper()))
-        elif case.kind == "exception":
-            fly.send_signal(signal.SIGUSR1)
-        elif case.kind == "stall":
-            fly.send_signal(signal.SIGUSR2)
-        elif case.kind == "frozen":
-            cam_proxy.frozen = True
-        elif case.kind == "rate3x":
-            fly.send_signal(signal.SIGTERM)  # the stop, at 3x the frame rate all along
-        elif case.kind in ("pilot", "gcs_guided"):
-            gcs = Gcs(tcp)
-            gcs.set_mode(autopilot, "LOITER")
-            takeover_unix = fault_unix
-            if case.kind == "gcs_guided":
-                time.sleep(1.0)
-                gcs.set_mode(autopilot, "OFFBOARD" if px4 else "GUIDED")
-        elif case.kind == "height_stall":
-            stalled.set()
-        elif case.kind == "kill9":
-            fly.kill()
+        gcs = _inject(case, autopilot, fly, cam_proxy, stalled, tcp)
+        takeover_unix = fault_unix if gcs is not None else None
         time.sleep(OBSERVE_S)
         if fly.poll() is None:
             fly.send_signal(signal.SIGINT)

@@ -201,6 +201,104 @@ def _harness_command(
     ]
 
 
+def _ports(px4: bool) -> tuple[int, int, str, str]:
+    """(SITL instance, the harness's physics port, the companion's MAVLink URL, backend)."""
+    if px4:
+        instance = free_px4_instance()
+        return instance, 4560 + instance, f"udpin:127.0.0.1:{14540 + instance}", "px4-hil"
+    instance = free_instance()
+    url = f"tcp:127.0.0.1:{5760 + 10 * instance}"
+    return instance, 9002 + 10 * instance, url, "ardupilot-json"
+
+
+def _home(ready: str) -> str:
+    """The home the harness's first line gives the firmware (``--home LAT,LON,ALT,YAW``)."""
+    if "--home " not in ready:
+        raise FirmwareFlightError(f"the harness did not say where home is: {ready.strip()!r}")
+    return ready.rsplit("--home ", 1)[-1].strip()
+
+
+def _px4_params(instance: int, firmware_defaults, applied: dict) -> threading.Thread:
+    """PX4's parameters set over MAVLink while the companion connects and waits for PX4's
+    estimator (~45 s); what was applied lands in ``applied``."""
+    params = {}
+    for path in [*(firmware_defaults or []), PX4_PARAMS]:
+        params.update(read_params(path))
+    setter = threading.Thread(
+        target=lambda: applied.update(set_px4_params(instance, params, 30.0)), daemon=True
+    )
+    setter.start()
+    return setter
+
+
+def _end(procs: list[subprocess.Popen]) -> None:
+    """The firmware and the companion stopped (SIGTERM, then kill), then the harness (SIGINT)."""
+    harness, others = procs[0], procs[1:]
+    for p in reversed(others):
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in reversed(others):
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    harness.send_signal(signal.SIGINT)
+    harness.wait(timeout=30)
+
+
+def _check_written(out: Path) -> None:
+    for what, path, log in (
+        ("the harness", out / "sitl" / "sitl_summary.json", None),
+        ("the companion", out / "fly" / "summary.json", out / "fly" / "console.txt"),
+    ):
+        if not path.is_file():
+            tail = log.read_text().strip().splitlines()[-1:] if log and log.is_file() else []
+            fw = (out / "firmware" / "console.txt").read_text().strip().splitlines()[-2:]
+            raise FirmwareFlightError(
+                f"{what} wrote no {path.name} (its last words: {tail}; the firmware's: {fw});"
+                f" see {out}"
+            )
+
+
+def _metrics(out: Path, world, firmware: str, binary: Path, wall_s: float) -> dict:
+    _check_written(out)
+    sitl_summary = SitlSummary.read(out / "sitl" / "sitl_summary.json")
+    fly_summary = LoopSummary.read(out / "fly" / "summary.json")
+    with open(out / "sitl" / "trajectory.csv") as fh:
+        traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
+    final = sitl_summary.final_position_ned_m
+    metrics.update(
+        firmware=firmware,
+        binary=str(binary),
+        landed=bool(final) and -final[2] < 0.15,
+        flight_time_s=sitl_summary.time_s,
+        real_time_factor=round(sitl_summary.time_s / wall_s, 3) if wall_s > 0 else None,
+        physics=sitl_summary.autopilot,
+    )
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_flight_report(out, world, traj, "firmware")
+    return metrics
+
+
+def _fly(procs: list, command: list[str], env: dict, duration_s: float, out: Path) -> None:
+    """``beesight fly`` to the end (landing after), its console in ``fly/console.txt``."""
+    fly = subprocess.Popen(
+        [*command, "--land", "--ready-timeout", f"{READY_TIMEOUT_S:g}"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    procs.append(fly)
+    try:
+        console, _ = fly.communicate(timeout=duration_s + READY_TIMEOUT_S + 120)
+    except subprocess.TimeoutExpired:
+        fly.kill()
+        console, _ = fly.communicate()
+    (out / "fly" / "console.txt").write_text(console)
+
+
 def run_firmware(
     cfg: SimulationConfig,
     binary: str | Path,
@@ -226,14 +324,7 @@ def run_firmware(
     cfg_path.write_text(config_text(cfg))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     px4 = firmware == "px4"
-    if px4:
-        instance = free_px4_instance()
-        sim_port, connect = 4560 + instance, f"udpin:127.0.0.1:{14540 + instance}"
-        backend = "px4-hil"
-    else:
-        instance = free_instance()
-        sim_port, connect = 9002 + 10 * instance, f"tcp:127.0.0.1:{5760 + 10 * instance}"
-        backend = "ardupilot-json"
+    instance, sim_port, connect, backend = _ports(px4)
     camera_port = free_port(socket.SOCK_STREAM)
     started = time.monotonic()
     harness = subprocess.Popen(
@@ -243,97 +334,39 @@ def run_firmware(
         text=True,
     )
     procs: list[subprocess.Popen] = [harness]
-    fw_log = None
     try:
-        ready = harness.stdout.readline()  # the harness listens: its first line
-        home = ready.rsplit("--home ", 1)[-1].strip() if "--home " in ready else "0,0,0,0"
-        fw_log = open(out / "firmware" / "console.txt", "w")  # noqa: SIM115 (closed below)
-        if px4:
-            cmd = px4_command(binary, instance, out / "firmware")
-            fw_env = dict(env, PX4_SYS_AUTOSTART="10016", PX4_SIM_SPEED_FACTOR=f"{speedup:g}")
-        else:
-            defaults = [*(firmware_defaults or []), ARDUCOPTER_PARAMS]
-            cmd = arducopter_command(binary, instance, home, defaults, speedup)
-            fw_env = env
-        fw = subprocess.Popen(
-            cmd, cwd=out / "firmware", env=fw_env, stdout=fw_log, stderr=subprocess.STDOUT
-        )
-        procs.append(fw)
-        setter = None
-        if px4:  # while the companion connects and waits for PX4's estimator (~45 s)
-            params = {}
-            for path in [*(firmware_defaults or []), PX4_PARAMS]:
-                params.update(read_params(path))
+        home = _home(harness.stdout.readline())  # the harness listens: its first line
+        with open(out / "firmware" / "console.txt", "w") as fw_log:
+            if px4:
+                cmd = px4_command(binary, instance, out / "firmware")
+                fw_env = dict(env, PX4_SYS_AUTOSTART="10016", PX4_SIM_SPEED_FACTOR=f"{speedup:g}")
+            else:
+                defaults = [*(firmware_defaults or []), ARDUCOPTER_PARAMS]
+                cmd = arducopter_command(binary, instance, home, defaults, speedup)
+                fw_env = env
+            procs.append(
+                subprocess.Popen(
+                    cmd, cwd=out / "firmware", env=fw_env, stdout=fw_log, stderr=subprocess.STDOUT
+                )
+            )
             applied: dict = {}
-            setter = threading.Thread(
-                target=lambda: applied.update(set_px4_params(instance, params, 30.0)),
-                daemon=True,
-            )
-            setter.start()
-        fly = subprocess.Popen(
-            fly_command(
-                connect,
-                f"http://127.0.0.1:{camera_port}/stream.mjpg",
-                out / "fly",
+            setter = _px4_params(instance, firmware_defaults, applied) if px4 else None
+            camera = f"http://127.0.0.1:{camera_port}/stream.mjpg"
+            takeoff_m = cfg.control.altitude.target_height_m
+            _fly(
+                procs,
+                fly_command(connect, camera, out / "fly", duration_s, cfg_path, takeoff_m),
+                env,
                 duration_s,
-                cfg_path,
-                takeoff_m=cfg.control.altitude.target_height_m,
+                out,
             )
-            + ["--land", "--ready-timeout", f"{READY_TIMEOUT_S:g}"],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        procs.append(fly)
-        try:
-            console, _ = fly.communicate(timeout=duration_s + READY_TIMEOUT_S + 120)
-        except subprocess.TimeoutExpired:
-            fly.kill()
-            console, _ = fly.communicate()
-        (out / "fly" / "console.txt").write_text(console)
-        if setter is not None:
-            setter.join(timeout=35.0)
-            (out / "firmware" / "params_applied.json").write_text(json.dumps(applied, indent=2))
+            if setter is not None:
+                setter.join(timeout=35.0)
+                (out / "firmware" / "params_applied.json").write_text(json.dumps(applied, indent=2))
+            wall_s = time.monotonic() - started
+            _end(procs)
     finally:
-        wall_s = time.monotonic() - started
-        for p in reversed(procs[1:]):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in reversed(procs[1:]):
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        harness.send_signal(signal.SIGINT)
-        harness.wait(timeout=30)
-        if fw_log is not None:
-            fw_log.close()
-    for what, path, log in (
-        ("the harness", out / "sitl" / "sitl_summary.json", None),
-        ("the companion", out / "fly" / "summary.json", out / "fly" / "console.txt"),
-    ):
-        if not path.is_file():
-            tail = log.read_text().strip().splitlines()[-1:] if log and log.is_file() else []
-            fw = (out / "firmware" / "console.txt").read_text().strip().splitlines()[-2:]
-            raise FirmwareFlightError(
-                f"{what} wrote no {path.name} (its last words: {tail}; the firmware's: {fw});"
-                f" see {out}"
-            )
-    sitl_summary = SitlSummary.read(out / "sitl" / "sitl_summary.json")
-    fly_summary = LoopSummary.read(out / "fly" / "summary.json")
-    with open(out / "sitl" / "trajectory.csv") as fh:
-        traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
-    final = sitl_summary.final_position_ned_m
-    metrics.update(
-        firmware=firmware,
-        binary=str(binary),
-        landed=bool(final) and -final[2] < 0.15,
-        flight_time_s=sitl_summary.time_s,
-        real_time_factor=round(sitl_summary.time_s / wall_s, 3) if wall_s > 0 else None,
-        physics=sitl_summary.autopilot,
-    )
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    write_flight_report(out, world, traj, "firmware")
-    return out, metrics
+        if harness.poll() is None:  # an error above: stop everything
+            wall_s = time.monotonic() - started
+            _end(procs)
+    return out, _metrics(out, world, firmware, binary, wall_s)

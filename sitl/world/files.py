@@ -123,9 +123,7 @@ def _material(name: str, r: TableReader, world_dir: Path) -> Material:
     )
 
 
-def parse_world(table: dict, source: str, world_dir: Path | None = None) -> World:
-    top = TableReader(table, "", source, _TOP_KEYS)
-    world_dir = world_dir or Path(source).parent
+def _materials(top: TableReader, table: dict, source: str, world_dir: Path) -> dict:
     materials: dict[str, Material] = {"default": Material("default")}
     if top.has("materials"):
         raw_mats = table["materials"]
@@ -134,96 +132,89 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         for name in mats.table:
             mr = mats.sub(name, {"texture", "color_rgb", "texture_scale_m", "seed", "file"})
             materials[name] = _material(name, mr, world_dir)
+    return materials
 
-    def material_of(r: TableReader, default: str = "default") -> str:
-        m = r.string("material", default)
-        if m not in materials:
-            raise r.error(
-                "material", f"unknown material {m!r}; defined: {', '.join(sorted(materials))}"
-            )
-        return m
 
+def _material_of(materials: dict, r: TableReader, default: str = "default") -> str:
+    m = r.string("material", default)
+    if m not in materials:
+        raise r.error(
+            "material", f"unknown material {m!r}; defined: {', '.join(sorted(materials))}"
+        )
+    return m
+
+
+_COMMON = {"material", "label", "motion", "base_m"}
+_SHAPE_KEYS = {
+    "walls": _COMMON | {"from_ne_m", "to_ne_m", "thickness_m", "height_m"},
+    "boxes": _COMMON | {"center_ne_m", "size_m", "yaw_deg"},
+    "cylinders": _COMMON | {"center_ne_m", "radius_m", "height_m"},
+}
+
+
+def _shape(shape: str, r: TableReader, label: str, materials: dict) -> Box | Cylinder:
+    """One ``[[walls]]``, ``[[boxes]]`` or ``[[cylinders]]`` table."""
+    motion = _motion(r) if r.has("motion") else None
+    label = r.string("label", label)
+    base = r.number("base_m", 0.0, ge=0.0)
+    if shape == "walls":
+        a, b = r.vector("from_ne_m", 2), r.vector("to_ne_m", 2)
+        if a == b:
+            raise r.error("to_ne_m", "a wall needs two different end points")
+        thickness, height = r.number("thickness_m", 0.2, gt=0.0), r.number("height_m", gt=0.0)
+        return wall_box(a, b, thickness, height, _material_of(materials, r), motion, base, label)
+    if shape == "boxes":
+        return Box(
+            r.vector("center_ne_m", 2),
+            r.vector("size_m", 3, gt=0.0),
+            r.number("yaw_deg", 0.0),
+            base,
+            _material_of(materials, r),
+            motion,
+            label,
+        )
+    return Cylinder(
+        r.vector("center_ne_m", 2),
+        r.number("radius_m", gt=0.0),
+        r.number("height_m", gt=0.0),
+        base,
+        _material_of(materials, r),
+        motion,
+        label,
+    )
+
+
+def _shapes(top: TableReader, source: str, materials: dict) -> tuple[list, list]:
     boxes: list[Box] = []
     cylinders: list[Cylinder] = []
-    common = {"material", "label", "motion", "base_m"}
     for shape in SHAPES:
         items = top.raw(shape, [])
         if not isinstance(items, list):
             raise top.error(shape, "must be an array of tables ([[" + shape + "]])")
         for i, item in enumerate(items):
             key = f"{shape}[{i}]"
-            if shape == "walls":
-                r = TableReader(
-                    item, key, source, common | {"from_ne_m", "to_ne_m", "thickness_m", "height_m"}
-                )
-            elif shape == "boxes":
-                r = TableReader(item, key, source, common | {"center_ne_m", "size_m", "yaw_deg"})
-            else:
-                r = TableReader(item, key, source, common | {"center_ne_m", "radius_m", "height_m"})
-            motion = _motion(r) if r.has("motion") else None
-            label = r.string("label", f"{shape}[{i}]")
-            base = r.number("base_m", 0.0, ge=0.0)
-            if shape == "walls":
-                a, b = r.vector("from_ne_m", 2), r.vector("to_ne_m", 2)
-                if a == b:
-                    raise r.error("to_ne_m", "a wall needs two different end points")
-                boxes.append(
-                    wall_box(
-                        a,
-                        b,
-                        r.number("thickness_m", 0.2, gt=0.0),
-                        r.number("height_m", gt=0.0),
-                        material_of(r),
-                        motion,
-                        base,
-                        label,
-                    )
-                )
-            elif shape == "boxes":
-                boxes.append(
-                    Box(
-                        r.vector("center_ne_m", 2),
-                        r.vector("size_m", 3, gt=0.0),
-                        r.number("yaw_deg", 0.0),
-                        base,
-                        material_of(r),
-                        motion,
-                        label,
-                    )
-                )
-            else:
-                cylinders.append(
-                    Cylinder(
-                        r.vector("center_ne_m", 2),
-                        r.number("radius_m", gt=0.0),
-                        r.number("height_m", gt=0.0),
-                        base,
-                        material_of(r),
-                        motion,
-                        label,
-                    )
-                )
+            made = _shape(shape, TableReader(item, key, source, _SHAPE_KEYS[shape]), key, materials)
+            (cylinders if isinstance(made, Cylinder) else boxes).append(made)
+    return boxes, cylinders
 
-    ground_material = "default"
-    if top.has("ground"):
-        ground_material = material_of(top.sub("ground", {"material"}))
-    ceiling_h = ceiling_mat = None
-    if top.has("ceiling"):
-        cr = top.sub("ceiling", {"height_m", "material"})
-        ceiling_h, ceiling_mat = cr.number("height_m", gt=0.0), material_of(cr)
 
+def _lighting(top: TableReader) -> Lighting:
     lighting = Lighting()
-    if top.has("lighting"):
-        lr = top.sub("lighting", {"ambient", "directional", "direction_ned", "sky_rgb"})
-        direction = lr.vector("direction_ned", 3, lighting.direction_ned)
-        if math.hypot(*direction) == 0:
-            raise lr.error("direction_ned", "must not be the zero vector")
-        lighting = Lighting(
-            lr.number("ambient", lighting.ambient, ge=0.0, le=2.0),
-            lr.number("directional", lighting.directional, ge=0.0, le=2.0),
-            direction,
-            tuple(int(c) for c in lr.vector("sky_rgb", 3, lighting.sky_rgb, ge=0.0)),
-        )
+    if not top.has("lighting"):
+        return lighting
+    lr = top.sub("lighting", {"ambient", "directional", "direction_ned", "sky_rgb"})
+    direction = lr.vector("direction_ned", 3, lighting.direction_ned)
+    if math.hypot(*direction) == 0:
+        raise lr.error("direction_ned", "must not be the zero vector")
+    return Lighting(
+        lr.number("ambient", lighting.ambient, ge=0.0, le=2.0),
+        lr.number("directional", lighting.directional, ge=0.0, le=2.0),
+        direction,
+        tuple(int(c) for c in lr.vector("sky_rgb", 3, lighting.sky_rgb, ge=0.0)),
+    )
+
+
+def _start_and_goal(top: TableReader) -> tuple[Start, Goal | None]:
     start = Start()
     if top.has("start"):
         sr = top.sub("start", {"position_ned_m", "yaw_deg"})
@@ -241,10 +232,23 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
             from_ne_m=(start.position_ned_m[0], start.position_ned_m[1]),
             time_limit_s=gr.number("time_limit_s", gt=0.0) if gr.has("time_limit_s") else None,
         )
+    return start, goal
 
-    name = top.string("name")
+
+def parse_world(table: dict, source: str, world_dir: Path | None = None) -> World:
+    top = TableReader(table, "", source, _TOP_KEYS)
+    materials = _materials(top, table, source, world_dir or Path(source).parent)
+    boxes, cylinders = _shapes(top, source, materials)
+    ground_material = "default"
+    if top.has("ground"):
+        ground_material = _material_of(materials, top.sub("ground", {"material"}))
+    ceiling_h = ceiling_mat = None
+    if top.has("ceiling"):
+        cr = top.sub("ceiling", {"height_m", "material"})
+        ceiling_h, ceiling_mat = cr.number("height_m", gt=0.0), _material_of(materials, cr)
+    start, goal = _start_and_goal(top)
     return World(
-        name=name,
+        name=top.string("name"),
         description=top.string("description", ""),
         materials=materials,
         boxes=tuple(boxes),
@@ -252,7 +256,7 @@ def parse_world(table: dict, source: str, world_dir: Path | None = None) -> Worl
         ground_material=ground_material,
         ceiling_height_m=ceiling_h,
         ceiling_material=ceiling_mat,
-        lighting=lighting,
+        lighting=_lighting(top),
         start=start,
         goal=goal,
         source=source,

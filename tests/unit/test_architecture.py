@@ -129,3 +129,22 @@ def test_unit_tests_need_no_sitl():
         if name.startswith(("beesight.sitl", "tests.")) and not name.startswith("tests.unit.")
     ]
     assert not found, "\n".join(found)
+
+
+MAX_FUNCTION_LINES = 80
+# argparse tables: one add_argument after another, declarative, no logic to split
+DECLARATIVE = {"sitl/cli.py:add_commands", "sitl/bench/cli.py:add_bench_commands"}
+
+
+def test_no_function_over_80_lines_outside_declarative_tables():
+    long = []
+    for top in LAYERS:
+        for path in _modules(top):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    continue
+                n = node.end_lineno - node.lineno + 1
+                where = f"{path.relative_to(REPO)}:{node.name}"
+                if n > MAX_FUNCTION_LINES and where not in DECLARATIVE:
+                    long.append(f"{where} ({node.lineno}): {n} lines")
+    assert not long, "\n".join(long)
