@@ -19,13 +19,13 @@ STARTED_S = time.monotonic()  # when the command began (after the interpreter's 
 def _fly(args: argparse.Namespace) -> int:
     import logging
 
-    from beesight.companion.mission import Mission
-    from beesight.companion.script import flight
+    from beesight.companion.mission.api import Mission
+    from beesight.companion.mission.script import flight
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     live = None
     if args.live is not None:
-        from beesight.companion.telemetry_sinks import parse_live
+        from beesight.companion.telemetry.sinks import parse_live
 
         live = parse_live(args.live or None)
     mission = Mission(

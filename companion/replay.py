@@ -6,9 +6,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from beesight.companion.camera import read_video
 from beesight.companion.config import BeesightConfig
-from beesight.companion.flight_log import FLOW_COLUMNS, flow_columns
+from beesight.companion.loop.camera import read_video
+from beesight.companion.loop.flight_log import FLOW_COLUMNS, flow_columns
 from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.vision.pipeline import VisionPipeline
 

@@ -200,7 +200,7 @@ def _sim(args: argparse.Namespace) -> int:
 
     script = None
     if args.mission:
-        from beesight.companion.script import load_script
+        from beesight.companion.mission.script import load_script
 
         script = load_script(args.mission)
         if args.processes:

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from beesight.companion.mavlink import mavutil
+from beesight.companion.mavlink.dialect import mavutil
 from beesight.sitl.flights.ports import free_port
 
 

@@ -2,7 +2,7 @@
 
 import math
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.autopilot.ardupilot import SimAutopilot
 from beesight.sitl.vehicle.simulated import SimVehicle
 

@@ -9,7 +9,7 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from beesight.companion.map_log import replay
+from beesight.companion.loop.map_log import replay
 from beesight.companion.report.data import RunData
 from beesight.companion.report.verdict import Moment, collision
 from beesight.control.obstacle_map import CELL_M, HALF_CELLS

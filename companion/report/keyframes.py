@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from beesight.companion.report.verdict import Moment
-from beesight.companion.telemetry_layout import TOPIC_CONTROL, TOPIC_FLOW, TOPIC_IMAGE
+from beesight.companion.telemetry.layout import TOPIC_CONTROL, TOPIC_FLOW, TOPIC_IMAGE
 
 UPSCALE = 2
 _LINE_LIST, _LINE_LOOP = 4, 2  # foxglove.PointsAnnotationType

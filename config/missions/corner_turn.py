@@ -5,7 +5,7 @@ In the lockstep SITL:  beesight sim --mission corner_turn
 On a vehicle:          python3 corner_turn.py --connect ... --camera ...
 """
 
-from beesight.companion.script import fly_script
+from beesight.companion.mission.script import fly_script
 
 WORLD = "corner"
 

@@ -5,7 +5,7 @@ In the lockstep SITL:  beesight sim --mission corridor_there_and_back
 On a vehicle:          python3 corridor_there_and_back.py --connect ... --camera ...
 """
 
-from beesight.companion.script import fly_script
+from beesight.companion.mission.script import fly_script
 
 WORLD = "straight_corridor"
 

@@ -5,7 +5,7 @@ In the lockstep SITL:  beesight sim --mission maze_route
 On a vehicle:          python3 maze_route.py --connect ... --camera ...
 """
 
-from beesight.companion.script import fly_script
+from beesight.companion.mission.script import fly_script
 
 WORLD = "maze"
 ROUTE = [(6.0, 0.0), (6.0, 6.0), (12.0, 6.0), (12.0, 12.0)]  # cell centres at the turns

@@ -5,7 +5,7 @@ In the lockstep SITL:  beesight sim --mission pillars_route
 On a vehicle:          python3 pillars_route.py --connect ... --camera ...
 """
 
-from beesight.companion.script import fly_script
+from beesight.companion.mission.script import fly_script
 
 WORLD = "pillars"
 ROUTE = [(10.0, 3.0), (20.0, -3.0), (32.0, 0.0)]

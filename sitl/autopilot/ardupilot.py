@@ -9,7 +9,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.autopilot import params
 from beesight.sitl.autopilot.guided_setpoints import decode_position_target, stopping_point
 from beesight.sitl.autopilot.telemetry import encode_message, heartbeat

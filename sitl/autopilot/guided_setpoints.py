@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.vehicle.dynamics import RigidBodyState
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.vision.frames import body_to_world_yaw_only

@@ -23,10 +23,10 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from beesight.companion.mavlink import mavlink, mavutil
-from beesight.companion.signing import SigningClock, enable_signing, load_key
-from beesight.companion.tlog import TlogWriter
-from beesight.companion.transport import MemoryTransport
+from beesight.companion.mavlink.dialect import mavlink, mavutil
+from beesight.companion.mavlink.signing import SigningClock, enable_signing, load_key
+from beesight.companion.mavlink.tlog import TlogWriter
+from beesight.companion.mavlink.transport import MemoryTransport
 from beesight.sitl.autopilot.ardupilot import SimAutopilot
 
 log = logging.getLogger("beesight.sitl.mavlink")

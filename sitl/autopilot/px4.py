@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.autopilot.ardupilot import FORCE_MAGIC, GuidedTarget, SimAutopilot
 from beesight.sitl.autopilot.guided_setpoints import decode_position_target
 from beesight.sitl.autopilot.telemetry import heartbeat_message

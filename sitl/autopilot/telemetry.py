@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 
 if TYPE_CHECKING:
     from beesight.sitl.autopilot.ardupilot import SimAutopilot

@@ -81,7 +81,7 @@ def _bench_flights(args: argparse.Namespace) -> int:
 def _bench_missions(args: argparse.Namespace) -> int:
     import time
 
-    from beesight.companion.script import example_missions
+    from beesight.companion.mission.script import example_missions
     from beesight.sitl.bench.flights import run_batch
     from beesight.sitl.flights.sim import configure
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal
 from beesight.sitl.flights.monitor import SitlSummary
@@ -94,7 +94,7 @@ def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSum
     companion had heard it (disarmed). Zero-velocity stops that reach it before that (the
     stale-frame and late-heartbeat holds, which cannot know of a reboot) are ignored by a
     disarmed ArduCopter and allowed."""
-    from beesight.companion.mavlink import mavutil
+    from beesight.companion.mavlink.dialect import mavutil
 
     heard = next((t for t, _, new in trans if new == "not_armed" and t > fault_t), math.inf)
     late = 0

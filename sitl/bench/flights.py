@@ -103,7 +103,7 @@ def fly_job(job: FlightJob) -> dict:
     """One flight's metrics (runs in a worker process)."""
     import cv2
 
-    from beesight.companion.script import load_script
+    from beesight.companion.mission.script import load_script
     from beesight.sitl.flights.flight import LockstepFlight
     from beesight.sitl.flights.sim import configure, write_flight_folder
     from beesight.sitl.world.files import load_world
@@ -342,7 +342,7 @@ def run_batch(
 
     wall0 = time.monotonic()
     if missions:
-        from beesight.companion.script import load_script
+        from beesight.companion.mission.script import load_script
         from beesight.config.errors import ConfigError
 
         flown = [(load_script(p).world, str(p)) for p in missions]

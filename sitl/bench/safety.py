@@ -32,7 +32,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.bench.safety_peers import Console, Gcs
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal

@@ -12,6 +12,6 @@ def run(m):
 
 
 if __name__ == "__main__":
-    from beesight.companion.script import fly_script
+    from beesight.companion.mission.script import fly_script
 
     raise SystemExit(fly_script(run, __doc__))

@@ -7,7 +7,7 @@ import subprocess
 import threading
 import time
 
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink.dialect import mavlink, mavutil
 
 
 class Console:

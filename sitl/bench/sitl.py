@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beesight.companion.mavlink import mavlink, velocity_target
+from beesight.companion.mavlink.dialect import mavlink, velocity_target
 from beesight.control.types import VelocitySetpoint
 from beesight.sitl.autopilot.ardupilot import COPTER_MODES, SimAutopilot
 from beesight.sitl.config import SimulationConfig

@@ -12,8 +12,8 @@ import math
 import statistics
 from pathlib import Path
 
-from beesight.companion.flight_log import rss_mb
-from beesight.companion.script import MissionScript
+from beesight.companion.loop.flight_log import rss_mb
+from beesight.companion.mission.script import MissionScript
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.sim import configure
 from beesight.sitl.world.files import load_world

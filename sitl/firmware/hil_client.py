@@ -12,7 +12,7 @@ import math
 import socket
 import time
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.config.errors import BeesightError
 from beesight.sitl.firmware.px4_hil import ARMED, HOME_ALT_M, STATE_MSG_ID
 from beesight.sitl.vehicle.dynamics import RigidBodyState, local_of

@@ -29,8 +29,8 @@ import threading
 import time
 from pathlib import Path
 
-from beesight.companion.loop_stats import LoopSummary
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.loop.stats import LoopSummary
+from beesight.companion.mavlink.dialect import mavlink, mavutil
 from beesight.config.errors import BeesightError, ConfigError
 from beesight.config.schema import CONFIG_DIR
 from beesight.sitl.config import SimulationConfig

@@ -42,7 +42,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.vehicle.dynamics import QuadDynamics, RigidBodyState, lat_lon_of
 from beesight.vision.frames import rotation_world_from_body
 

@@ -22,9 +22,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from beesight.companion.avoidance import ExitReason, FrameEvent
+from beesight.companion.loop.avoidance import ExitReason, FrameEvent
 from beesight.companion.mission import Mission
-from beesight.companion.script import MissionScript
+from beesight.companion.mission.script import MissionScript
 from beesight.config.errors import BeesightError
 from beesight.control.types import Guard
 from beesight.sitl.config import SimulationConfig

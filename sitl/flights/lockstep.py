@@ -24,9 +24,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from beesight.companion.link import MavlinkLink
-from beesight.companion.tlog import TLOG_EPOCH_US
-from beesight.companion.transport import memory_pipe
+from beesight.companion.mavlink.link import MavlinkLink
+from beesight.companion.mavlink.tlog import TLOG_EPOCH_US
+from beesight.companion.mavlink.transport import memory_pipe
 from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.runner import SitlRunner

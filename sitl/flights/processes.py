@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from beesight.companion.loop_stats import LoopSummary
+from beesight.companion.loop.stats import LoopSummary
 from beesight.companion.report import write_report
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.monitor import SitlSummary

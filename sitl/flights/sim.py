@@ -8,8 +8,8 @@ import json
 import time
 from pathlib import Path
 
+from beesight.companion.mission.script import MissionScript
 from beesight.companion.report import write_report
-from beesight.companion.script import MissionScript
 from beesight.sitl.config import SimulationConfig, load_sim_config
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.records import write_run_folder

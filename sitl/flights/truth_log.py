@@ -25,8 +25,8 @@ from foxglove.messages import (
 )
 from mcap.reader import make_reader
 
-from beesight.companion.telemetry import flu_vector, flu_yaw_quaternion
-from beesight.companion.telemetry_layout import CLOCK_METADATA, FRAME_ODOM, MCAP_FILE
+from beesight.companion.telemetry.layout import CLOCK_METADATA, FRAME_ODOM, MCAP_FILE
+from beesight.companion.telemetry.messages import flu_vector, flu_yaw_quaternion
 from beesight.sitl.world.map import _box_corners_en
 from beesight.sitl.world.model import World
 

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from beesight.companion.camera import OpenCvCamera, read_video
+from beesight.companion.loop.camera import OpenCvCamera, read_video
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.render.mjpeg import MjpegServer
 from beesight.sitl.render.synthetic import photo_texture, to_bgr
@@ -250,7 +250,7 @@ def test_a_flight_over_a_serial_link_on_a_pty(tmp_path):
 
 
 def test_what_a_device_refuses_is_reported():
-    from beesight.companion.camera import DeviceRequest, fourcc_text, refused_settings
+    from beesight.companion.loop.camera import DeviceRequest, fourcc_text, refused_settings
 
     asked = DeviceRequest(320, 200, 10.0, "MJPG")
     assert refused_settings(asked, asked) == []
@@ -270,7 +270,7 @@ def _two_frames_then_a_burst(burst_fraction=None):
     import dataclasses
 
     from beesight.companion import frame_timing
-    from beesight.companion.avoidance import AvoidanceLoop
+    from beesight.companion.loop.avoidance import AvoidanceLoop
     from beesight.sitl.flights.sim import configure
     from tests.sitl_helpers import hovering
 

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from beesight.companion.camera import read_video
 from beesight.companion.config import load_config
+from beesight.companion.loop.camera import read_video
 from beesight.config.errors import ConfigError, FrameError
 from beesight.sitl.render.renderer import Renderer
 from beesight.sitl.render.synthetic import DistortingLens

@@ -120,7 +120,7 @@ def test_sitl_command_runs_and_writes_a_tlog(tmp_path):
         check=True,
     )
     assert "ended (duration) at t=5.0 s" in res.stdout
-    from beesight.companion.mavlink import mavutil
+    from beesight.companion.mavlink.dialect import mavutil
 
     log = mavutil.mavlink_connection(str(tmp_path / "sitl.tlog"))
     first = log.recv_match(type="HEARTBEAT")
@@ -198,7 +198,7 @@ def test_sim_writes_a_run_folder_with_report(tmp_path):
     html = (out / "report.html").read_text()
     assert "id=verdict" in html and "closest approach to anything" in html
     assert "min_clearance_m" not in html, "labels, not raw keys"
-    from beesight.companion.mavlink import mavutil
+    from beesight.companion.mavlink.dialect import mavutil
 
     log = mavutil.mavlink_connection(str(out / "sim.tlog"))
     kinds = set()
@@ -246,7 +246,7 @@ def test_sim_processes_flies_as_deployed(tmp_path):
 def test_body_velocity_uses_the_full_attitude():
     import numpy as np
 
-    from beesight.companion.autopilot_state import AutopilotState
+    from beesight.companion.mavlink.autopilot_state import AutopilotState
     from beesight.vision.frames import rotation_world_from_body
 
     st = AutopilotState(

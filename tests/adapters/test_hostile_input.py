@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.config.errors import BeesightError
 from beesight.config.schema import from_table
 from beesight.sitl.autopilot.ardupilot import SimAutopilot
@@ -223,7 +223,7 @@ def test_bad_frames_mid_stream(bad):
 
 
 def test_companion_link_ignores_foreign_ids_and_survives_garbage():
-    from beesight.companion.link import MavlinkLink
+    from beesight.companion.mavlink.link import MavlinkLink
     from beesight.companion.settings import LinkConfig
     from beesight.sitl.flights.ports import free_port
 

@@ -7,11 +7,11 @@ import time
 
 import pytest
 
-from beesight.companion.link import LinkError, MavlinkLink
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink.dialect import mavlink, mavutil
+from beesight.companion.mavlink.link import LinkError, MavlinkLink
+from beesight.companion.mavlink.signing import SigningClock, load_key
+from beesight.companion.mavlink.transport import memory_pipe
 from beesight.companion.settings import LinkConfig
-from beesight.companion.signing import SigningClock, load_key
-from beesight.companion.transport import memory_pipe
 from beesight.config.errors import ConfigError
 from beesight.sitl.config import load_sim_config
 from beesight.sitl.flights.ports import free_port

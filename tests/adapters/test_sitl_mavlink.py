@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink.dialect import mavlink, mavutil
 from beesight.sitl.config import load_sim_config
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.runner import SitlRunner

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.sitl.vehicle.simulated import SimVehicle, Wind
 from tests.sitl_helpers import POS_ONLY, VEL_ONLY, InProcessSitl

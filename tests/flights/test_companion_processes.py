@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink.dialect import mavlink, mavutil
 from beesight.sitl.render.mjpeg import MjpegServer
 from beesight.sitl.render.synthetic import photo_texture, to_bgr
 from tests.process_helpers import Sitl, fly, read_tlog, wait_for_line
@@ -208,7 +208,7 @@ def test_sigterm_sends_zero_velocity_before_exit(tmp_path):
     "source", ["/dev/video9", "file:/nonexistent.mp4", "http://127.0.0.1:9/stream.mjpg", "what"]
 )
 def test_a_camera_that_fails_to_open_is_an_error(source):
-    from beesight.companion.camera import CameraError, open_camera
+    from beesight.companion.loop.camera import CameraError, open_camera
 
     with pytest.raises(CameraError):
         open_camera(source)

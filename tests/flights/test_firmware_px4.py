@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.firmware.hil_client import HilPhysicsClient
 from beesight.sitl.firmware.launch import free_px4_instance, px4_command
 from beesight.sitl.firmware.px4_hil import MAG_NED_GAUSS, Px4HilServer, pressure_hpa

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from beesight.companion.course import GlobalTarget, Leg, Target, heading_error_rad
 from beesight.companion.mission import Mission
-from beesight.companion.navigation import EventKind, LegEnd
-from beesight.companion.script import example_missions, load_script
+from beesight.companion.mission.course import GlobalTarget, Leg, Target, heading_error_rad
+from beesight.companion.mission.navigation import EventKind, LegEnd
+from beesight.companion.mission.script import example_missions, load_script
 from beesight.config.errors import ConfigError
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.lockstep import build_rig

@@ -7,9 +7,9 @@ import time
 
 import pytest
 
-from beesight.companion.avoidance import AvoidanceLoop
-from beesight.companion.link import MavlinkLink
-from beesight.companion.mavlink import mavutil
+from beesight.companion.loop.avoidance import AvoidanceLoop
+from beesight.companion.mavlink.dialect import mavutil
+from beesight.companion.mavlink.link import MavlinkLink
 from beesight.companion.mission import Mission
 from beesight.companion.settings import LinkConfig
 from beesight.sitl.flights.flight import LockstepFlight

@@ -6,11 +6,11 @@ import math
 
 import pytest
 
-from beesight.companion.link import MavlinkLink
-from beesight.companion.mavlink import mavlink, velocity_target
+from beesight.companion.mavlink.dialect import mavlink, velocity_target
+from beesight.companion.mavlink.link import MavlinkLink
+from beesight.companion.mavlink.transport import memory_pipe
 from beesight.companion.mission import Mission
 from beesight.companion.settings import LinkConfig
-from beesight.companion.transport import memory_pipe
 from beesight.control.types import VelocitySetpoint
 from beesight.sitl.autopilot.px4 import LOITER, OFFBOARD, POSCTL, SimPx4Autopilot, mode_name
 from beesight.sitl.flights.lockstep import build_rig
@@ -194,7 +194,7 @@ class _ManualClock:
 
 
 def _stream_for(autopilot: int, armed: bool, mode: int):
-    from beesight.companion.stream import SetpointStream
+    from beesight.companion.loop.stream import SetpointStream
 
     clock = _ManualClock()
     a, b = memory_pipe(lambda t, ready: None)

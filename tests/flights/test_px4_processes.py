@@ -5,7 +5,7 @@ import socket
 import threading
 import time
 
-from beesight.companion.mavlink import mavlink, mavutil
+from beesight.companion.mavlink.dialect import mavlink, mavutil
 from beesight.sitl.autopilot.px4 import mode_name
 from beesight.sitl.flights.ports import free_port
 from tests.process_helpers import beesight, pipe_bytes, read_tlog, wait_for_line

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from beesight.companion.telemetry_layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
+from beesight.companion.telemetry.layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
 from beesight.sitl.bench.flights import run_batch
 from beesight.sitl.bench.foxglove_client import receive
 from beesight.sitl.flights.ports import free_port

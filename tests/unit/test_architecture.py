@@ -148,3 +148,47 @@ def test_no_function_over_80_lines_outside_declarative_tables():
                 if n > MAX_FUNCTION_LINES and where not in DECLARATIVE:
                     long.append(f"{where} ({node.lineno}): {n} lines")
     assert not long, "\n".join(long)
+
+
+# companion's sub-packages, each importing only those before it (cli and replay: anything)
+COMPANION_ROLES = ("base", "mavlink", "loop", "telemetry", "mission", "report")
+COMPANION_BASE = ("clock", "settings", "config", "__init__")
+
+
+def _role(path: Path) -> str:
+    rel = path.relative_to(REPO / "companion")
+    if len(rel.parts) > 1:
+        return rel.parts[0]
+    return "base" if rel.stem in COMPANION_BASE else "commands"
+
+
+def test_the_companions_roles_depend_one_way():
+    """mavlink (the adapter) < loop < telemetry < mission < report; the base modules (clock,
+    settings, config) import none of them; the commands (cli, replay) may use them all."""
+    wrong = []
+    for path in _modules("companion"):
+        role = _role(path)
+        if role == "commands":
+            continue
+        allowed = set(COMPANION_ROLES[: COMPANION_ROLES.index(role) + 1])
+        for line, name in _imports(path):
+            parts = name.split(".")
+            if parts[:2] != ["beesight", "companion"] or len(parts) < 3:
+                continue
+            target = parts[2] if parts[2] in COMPANION_ROLES else "base"
+            if parts[2] in ("cli", "replay"):
+                target = "commands"
+            if target not in allowed:
+                wrong.append(f"{path.relative_to(REPO)}:{line} ({role}) imports {name}")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_only_the_mavlink_adapter_calls_pymavlink():
+    found = [
+        f"{path.relative_to(REPO)}:{line} imports {name}"
+        for path in _modules("companion")
+        if _role(path) != "mavlink"
+        for line, name in _imports(path)
+        if name.split(".")[0] == "pymavlink"
+    ]
+    assert not found, "\n".join(found)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from beesight.companion.failsafe import Action, Inputs, Reason, assess
+from beesight.companion.loop.failsafe import Action, Inputs, Reason, assess
 from beesight.companion.settings import FailsafeConfig
 
 CFG = FailsafeConfig()
@@ -62,7 +62,7 @@ def test_a_takeover_and_a_handover_are_silent_and_an_unengaged_vehicle_too():
 
 
 def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
-    from beesight.companion.autopilot_state import AutopilotState
+    from beesight.companion.mavlink.autopilot_state import AutopilotState
     from beesight.vision.types import BodyRates
 
     st = AutopilotState()
@@ -85,7 +85,7 @@ def test_derotation_gets_the_mean_rates_over_the_frame_interval_by_boot_time():
 def test_the_flow_gets_the_mean_velocity_over_the_frame_interval_by_boot_time():
     """Braking from 1 m/s at 1 m/s^2: the velocity a frame's flow measures is the mean over
     its interval, not the latest estimate (0.1 m/s lower, which read everything ~10% near)."""
-    from beesight.companion.autopilot_state import AutopilotState
+    from beesight.companion.mavlink.autopilot_state import AutopilotState
 
     st = AutopilotState()
     for k in range(11):  # LOCAL_POSITION_NED at 20 Hz, braking north at 1 m/s^2
@@ -102,7 +102,7 @@ def test_the_flow_gets_the_mean_velocity_over_the_frame_interval_by_boot_time():
 
 
 def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
-    from beesight.companion.autopilot_state import AutopilotState, BootTime
+    from beesight.companion.mavlink.autopilot_state import AutopilotState, BootTime
     from beesight.vision.types import BodyRates
 
     st = AutopilotState()
@@ -119,7 +119,7 @@ def test_a_reboot_restarts_the_rate_history_and_the_boot_clock():
 
 def test_the_interval_mean_is_the_integral_of_the_linear_interpolation():
     """Reference: numpy's interpolation integrated on a fine grid (held beyond the ends)."""
-    from beesight.companion.autopilot_state import mean_over_interval
+    from beesight.companion.mavlink.autopilot_state import mean_over_interval
 
     rng = np.random.default_rng(4)
     for _ in range(200):

@@ -8,16 +8,16 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from beesight.companion.autopilot_state import ARDUCOPTER_MODES, Autopilot, AutopilotState
-from beesight.companion.frame_timing import FrameTiming, FrozenDetector, capture_time_s
-from beesight.companion.guard import (
+from beesight.companion.loop.frame_timing import FrameTiming, FrozenDetector, capture_time_s
+from beesight.companion.loop.guard import (
     PilotTookOver,
     SetpointLimits,
     StopRequested,
     VehicleGuard,
 )
-from beesight.companion.preflight import assess_failsafes
-from beesight.companion.run_dir import open_run_dir
+from beesight.companion.mavlink.autopilot_state import ARDUCOPTER_MODES, Autopilot, AutopilotState
+from beesight.companion.mission.preflight import assess_failsafes
+from beesight.companion.mission.run_dir import open_run_dir
 from beesight.companion.settings import FailsafeConfig
 from beesight.control.types import VelocitySetpoint
 

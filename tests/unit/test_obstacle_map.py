@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from beesight.companion.map_log import MapLog, replay
+from beesight.companion.loop.map_log import MapLog, replay
 from beesight.control.config import FrontalConfig
 from beesight.control.map_check import MapCheck
 from beesight.control.obstacle_map import CELL_M, HALF_CELLS, ObstacleMap

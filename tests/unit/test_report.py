@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from beesight.companion.flight_log import FRAME_COLUMNS
+from beesight.companion.loop.flight_log import FRAME_COLUMNS
 from beesight.companion.report.data import ReportError, load_run
 from beesight.companion.report.page import render
 from beesight.companion.report.verdict import Outcome, moments, verdict

@@ -22,11 +22,17 @@ import math
 from collections.abc import Callable
 from dataclasses import replace
 
-from beesight.companion.avoidance import ExitReason, FrameEvent
-from beesight.companion.course import GlobalTarget, Leg, Target, heading_error_rad
-from beesight.companion.failsafe import Reason
-from beesight.companion.guard import Phase
-from beesight.companion.outcomes import END_EVENTS, EventKind, LegEnd, LegResult, MissionEvent
+from beesight.companion.loop.avoidance import ExitReason, FrameEvent
+from beesight.companion.loop.failsafe import Reason
+from beesight.companion.loop.guard import Phase
+from beesight.companion.mission.course import GlobalTarget, Leg, Target, heading_error_rad
+from beesight.companion.mission.outcomes import (
+    END_EVENTS,
+    EventKind,
+    LegEnd,
+    LegResult,
+    MissionEvent,
+)
 from beesight.control.types import ControlDecision, Course, Guard, VelocitySetpoint
 
 YAW_RATE_MAX_RAD_S = math.radians(30.0)  # ArduCopter's default ATC_RATE_Y_MAX is far above
@@ -165,7 +171,7 @@ class Navigator:
         if isinstance(spec, GlobalTarget):
             fix = self.m.link.state.global_fix
             if fix is None:
-                from beesight.companion.mission import MissionError
+                from beesight.companion.mission.api import MissionError
 
                 raise MissionError("fly_to a latitude/longitude: no GLOBAL_POSITION_INT yet")
             return spec.local(fix[0], fix[1], fix[2])

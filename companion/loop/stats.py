@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from beesight.companion.flight_log import rss_mb
+from beesight.companion.loop.flight_log import rss_mb
 
 STATS_FRAMES = 10_000
 """Per-frame figures kept: a long flight's statistics cover its newest frames."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from beesight.companion.course import Target
+from beesight.companion.mission.course import Target
 
 
 class LegEnd(enum.Enum):

@@ -26,7 +26,7 @@ from typing import Protocol
 import cv2
 
 from beesight.companion.clock import Clock, MonotonicClock
-from beesight.companion.frame_timing import capture_time_s
+from beesight.companion.loop.frame_timing import capture_time_s
 from beesight.config.errors import BeesightError
 from beesight.vision.types import Frame
 

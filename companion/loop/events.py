@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beesight.companion.failsafe import Reason
+from beesight.companion.loop.failsafe import Reason
 from beesight.control.types import ControlDecision, VelocitySetpoint
 from beesight.vision.types import FlowField, RegionFlow
 

@@ -77,7 +77,7 @@ def flight(m, say: Callable[[str], None]):
     ends, ``m.close(why)`` runs the stop path. A stop request (a signal) or the pilot's
     takeover ends it cleanly, said through ``say``; any other exception goes on, its name in
     the stop path's reason. The ``with`` block sets ``why`` of the yielded object."""
-    from beesight.companion.guard import PilotTookOver, StopRequested
+    from beesight.companion.loop.guard import PilotTookOver, StopRequested
 
     end = _End()
     try:
@@ -94,7 +94,7 @@ def flight(m, say: Callable[[str], None]):
 
 def fly_script(run: Callable, description: str = "") -> int:
     """A script's ``__main__`` on a board: the preamble, ``run(m)``, land."""
-    from beesight.companion.mission import Mission
+    from beesight.companion.mission.api import Mission
 
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--connect", default="udpout:127.0.0.1:14550")

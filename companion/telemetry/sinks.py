@@ -9,13 +9,13 @@ from pathlib import Path
 
 import foxglove
 
-from beesight.companion.telemetry import Telemetry
-from beesight.companion.telemetry_layout import (
+from beesight.companion.telemetry.layout import (
     CLOCK_METADATA,
     LAYOUT_FILE,
     MCAP_FILE,
     layout_json,
 )
+from beesight.companion.telemetry.messages import Telemetry
 from beesight.config.errors import ConfigError
 from beesight.vision.config import RegionsConfig
 

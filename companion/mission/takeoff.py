@@ -5,8 +5,8 @@ stop path runs on the way out. ``m`` is the :class:`companion.mission.Mission`."
 
 from __future__ import annotations
 
-from beesight.companion.guard import Phase, PilotTookOver
-from beesight.companion.mavlink import mavlink
+from beesight.companion.loop.guard import Phase, PilotTookOver
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.control.types import VelocitySetpoint
 
 PX4_CLIMB_MIN_M_S = 0.3
@@ -15,7 +15,7 @@ TAKEOFF_HEIGHT_MAX_AGE_S = 0.4  # take-off: height data older than this (8 of 20
 
 
 def _error(text: str):
-    from beesight.companion.mission import MissionError
+    from beesight.companion.mission.api import MissionError
 
     return MissionError(text)
 

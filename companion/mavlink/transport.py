@@ -18,7 +18,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
-from beesight.companion.mavlink import mavutil
+from beesight.companion.mavlink.dialect import mavutil
 
 
 class Transport(Protocol):

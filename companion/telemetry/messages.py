@@ -35,8 +35,8 @@ from foxglove.messages import (
     Vector3,
 )
 
-from beesight.companion.loop_events import FrameEvent
-from beesight.companion.telemetry_layout import (
+from beesight.companion.loop.events import FrameEvent
+from beesight.companion.telemetry.layout import (
     FRAME_BODY,
     FRAME_ODOM,
     TOPIC_CONTROL,

@@ -14,19 +14,19 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
-from beesight.companion.autopilot_state import Autopilot, AutopilotState
-from beesight.companion.camera import Camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig
-from beesight.companion.failsafe import Action, Assessment, Inputs, Reason, assess
-from beesight.companion.flight_log import TIMING_COLUMNS, FrameLog, VideoRecorder, frame_row
-from beesight.companion.frame_timing import FrameTiming, FrozenDetector
-from beesight.companion.guard import StopRequested, VehicleGuard, limits_from
-from beesight.companion.link import MavlinkLink
-from beesight.companion.loop_events import ExitReason, FrameEvent, FrameListener
-from beesight.companion.loop_stats import LoopStats, LoopSummary
-from beesight.companion.map_log import MapLog
-from beesight.companion.stream import SetpointStream
+from beesight.companion.loop.camera import Camera
+from beesight.companion.loop.events import ExitReason, FrameEvent, FrameListener
+from beesight.companion.loop.failsafe import Action, Assessment, Inputs, Reason, assess
+from beesight.companion.loop.flight_log import TIMING_COLUMNS, FrameLog, VideoRecorder, frame_row
+from beesight.companion.loop.frame_timing import FrameTiming, FrozenDetector
+from beesight.companion.loop.guard import StopRequested, VehicleGuard, limits_from
+from beesight.companion.loop.map_log import MapLog
+from beesight.companion.loop.stats import LoopStats, LoopSummary
+from beesight.companion.loop.stream import SetpointStream
+from beesight.companion.mavlink.autopilot_state import Autopilot, AutopilotState
+from beesight.companion.mavlink.link import MavlinkLink
 from beesight.config.errors import BeesightError, FrameSizeChangedError
 from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.control.types import ControlDecision, Course, Pose, VelocitySetpoint

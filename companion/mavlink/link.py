@@ -21,7 +21,8 @@ import threading
 from collections import Counter
 from pathlib import Path
 
-from beesight.companion.autopilot_state import (
+from beesight.companion.clock import Clock, MonotonicClock
+from beesight.companion.mavlink.autopilot_state import (
     ARDUCOPTER_MODES,
     PX4_AUTO_SUB,
     PX4_MAIN_MODES,
@@ -29,13 +30,12 @@ from beesight.companion.autopilot_state import (
     AutopilotState,
     BootTime,
 )
-from beesight.companion.clock import Clock, MonotonicClock
-from beesight.companion.link_streams import StreamUpkeep
-from beesight.companion.mavlink import mavlink, velocity_target
+from beesight.companion.mavlink.dialect import mavlink, velocity_target
+from beesight.companion.mavlink.link_streams import StreamUpkeep
+from beesight.companion.mavlink.signing import LinkSigning
+from beesight.companion.mavlink.tlog import TlogWriter
+from beesight.companion.mavlink.transport import Transport, open_transport_retrying
 from beesight.companion.settings import LinkConfig
-from beesight.companion.signing import LinkSigning
-from beesight.companion.tlog import TlogWriter
-from beesight.companion.transport import Transport, open_transport_retrying
 from beesight.config.errors import BeesightError
 from beesight.control.types import VelocitySetpoint
 

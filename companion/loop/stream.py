@@ -23,10 +23,10 @@ import logging
 import math
 import threading
 
-from beesight.companion.autopilot_state import Autopilot
 from beesight.companion.clock import Clock, Timer
-from beesight.companion.guard import VehicleGuard
-from beesight.companion.link import MavlinkLink
+from beesight.companion.loop.guard import VehicleGuard
+from beesight.companion.mavlink.autopilot_state import Autopilot
+from beesight.companion.mavlink.link import MavlinkLink
 from beesight.control.types import VelocitySetpoint
 
 COMMAND_TTL_PERIODS = 1.5

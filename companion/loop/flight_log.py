@@ -99,7 +99,7 @@ def rss_mb() -> float:
 
 
 def frame_row(event) -> dict:
-    """The frames.csv row of one :class:`~beesight.companion.avoidance.FrameEvent`."""
+    """The frames.csv row of one :class:`~beesight.companion.loop.avoidance.FrameEvent`."""
     return {
         "time_s": event.sent_s,
         "frame": event.index,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import logging
 
-from beesight.companion.mavlink import mavlink
+from beesight.companion.mavlink.dialect import mavlink
 from beesight.config.errors import BeesightError
 
 log = logging.getLogger("beesight.link")

@@ -1,6 +1,6 @@
 """A small mission-scripting API around the companion process.
 
-    from beesight.companion.mission import Mission
+    from beesight.companion.mission.api import Mission
 
     with Mission("udpout:127.0.0.1:14550", camera="http://127.0.0.1:8080/stream.mjpg") as m:
         m.wait_ready()
@@ -19,29 +19,29 @@ import logging
 from collections.abc import Callable
 from pathlib import Path
 
-from beesight.companion.autopilot_state import Autopilot
-from beesight.companion.avoidance import AvoidanceLoop, ExitReason, FrameListener
-from beesight.companion.camera import Camera, DeviceRequest, open_camera
 from beesight.companion.clock import Clock, MonotonicClock
 from beesight.companion.config import BeesightConfig, load_config
-from beesight.companion.guard import (
+from beesight.companion.loop.avoidance import AvoidanceLoop, ExitReason, FrameListener
+from beesight.companion.loop.camera import Camera, DeviceRequest, open_camera
+from beesight.companion.loop.guard import (
     Phase,
     PilotTookOver,
     StopRequested,
     VehicleGuard,
     limits_from,
 )
-from beesight.companion.link import LinkError, MavlinkLink
-from beesight.companion.loop_stats import LoopSummary
-from beesight.companion.mavlink import mavlink
-from beesight.companion.navigation import Callback, Navigator
-from beesight.companion.outcomes import LegResult, MissionEvent
-from beesight.companion.preflight import check_failsafes
-from beesight.companion.run_dir import log_to, open_run_dir, remove_log
-from beesight.companion.signals import StopSignals
-from beesight.companion.stream import SetpointStream
-from beesight.companion.takeoff import take_off
-from beesight.companion.telemetry_sinks import TelemetrySinks
+from beesight.companion.loop.signals import StopSignals
+from beesight.companion.loop.stats import LoopSummary
+from beesight.companion.loop.stream import SetpointStream
+from beesight.companion.mavlink.autopilot_state import Autopilot
+from beesight.companion.mavlink.dialect import mavlink
+from beesight.companion.mavlink.link import LinkError, MavlinkLink
+from beesight.companion.mission.navigation import Callback, Navigator
+from beesight.companion.mission.outcomes import LegResult, MissionEvent
+from beesight.companion.mission.preflight import check_failsafes
+from beesight.companion.mission.run_dir import log_to, open_run_dir, remove_log
+from beesight.companion.mission.takeoff import take_off
+from beesight.companion.telemetry.sinks import TelemetrySinks
 from beesight.config.errors import BeesightError
 
 log = logging.getLogger("beesight.mission")

@@ -29,8 +29,8 @@ import math
 import threading
 from dataclasses import dataclass
 
-from beesight.companion.autopilot_state import Autopilot, AutopilotState
-from beesight.companion.failsafe import DEGRADED_STOPS_S
+from beesight.companion.loop.failsafe import DEGRADED_STOPS_S
+from beesight.companion.mavlink.autopilot_state import Autopilot, AutopilotState
 from beesight.config.errors import BeesightError
 from beesight.control.types import VelocitySetpoint
 
