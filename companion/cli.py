@@ -51,10 +51,7 @@ def _fly(args: argparse.Namespace) -> int:
             )
             mission.preflight(strict=args.strict)
             if args.takeoff is not None:
-                mission.wait_ready(args.ready_timeout)
-                mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
-                mission.arm()
-                mission.takeoff(args.takeoff)
+                mission.engage(args.takeoff, args.ready_timeout)
             reason = mission.avoid(
                 seconds=args.duration, record=Path(args.record) if args.record else None
             )

@@ -97,6 +97,11 @@ class Autopilot(enum.Enum):
     PX4 = "px4"
     OTHER = "other"
 
+    @property
+    def engaged_mode(self) -> str:
+        """The mode in which the companion commands: ArduPilot's GUIDED, PX4's OFFBOARD."""
+        return "OFFBOARD" if self is Autopilot.PX4 else "GUIDED"
+
 
 @dataclass
 class AutopilotState:
@@ -207,7 +212,7 @@ class AutopilotState:
     @property
     def engaged_mode(self) -> bool:
         """In the mode where the companion may command: GUIDED or OFFBOARD."""
-        return self.mode in ("GUIDED", "OFFBOARD")
+        return self.mode in (Autopilot.ARDUPILOT.engaged_mode, Autopilot.PX4.engaged_mode)
 
 
 def mode_name(kind: Autopilot, custom_mode: int) -> str:

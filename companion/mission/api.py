@@ -1,12 +1,9 @@
 """A small mission-scripting API around the companion process.
 
-    from beesight.companion.mission.api import Mission
+    from beesight.companion.mission import Mission
 
     with Mission("udpout:127.0.0.1:14550", camera="http://127.0.0.1:8080/stream.mjpg") as m:
-        m.wait_ready()
-        m.set_mode("GUIDED")
-        m.arm()
-        m.takeoff(1.5)
+        m.engage(1.5)  # a position estimate, GUIDED / OFFBOARD, armed, at 1.5 m
         m.avoid(seconds=20)
         m.land()
 
@@ -40,7 +37,7 @@ from beesight.companion.mission.navigation import Callback, Navigator
 from beesight.companion.mission.outcomes import LegResult, MissionEvent
 from beesight.companion.mission.preflight import check_failsafes
 from beesight.companion.mission.run_dir import log_to, open_run_dir, remove_log
-from beesight.companion.mission.takeoff import take_off
+from beesight.companion.mission.takeoff import land, take_off
 from beesight.companion.telemetry.sinks import TelemetrySinks
 from beesight.config.errors import BeesightError
 
@@ -247,6 +244,14 @@ class Mission:
         self._wait("armed", lambda: self.state.armed, 5.0)
         self.nav.home_ne_m = self.nav.ne_m()
 
+    def engage(self, height_m: float, ready_timeout_s: float = 60.0) -> None:
+        """The start-up: a position estimate, the engaged mode (GUIDED / OFFBOARD), armed,
+        climbed to ``height_m``."""
+        self.wait_ready(ready_timeout_s)
+        self.set_mode(self.state.kind.engaged_mode)
+        self.arm()
+        self.takeoff(height_m)
+
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
         """Climb to ``height_m``, watched all the way (:func:`companion.takeoff.take_off`)."""
         take_off(self, height_m, timeout_s)
@@ -344,21 +349,8 @@ class Mission:
         return self._stop
 
     def land(self, wait: bool = True, timeout_s: float = 60.0) -> None:
-        """ArduPilot: MAV_CMD_NAV_LAND. PX4: AUTO.LAND (DO_SET_MODE 4/6). Only while the
-        vehicle is ours: after a takeover (ArduCopter takes NAV_LAND from any mode) it raises
-        PilotTookOver and sends nothing."""
-        self.guard.require("land")
-        with self.guard.phase_of(Phase.LAND):
-            if self.is_px4:
-                self.stream.set(None)
-                self.set_mode("LAND")
-            else:
-                self.guard.release("landing")
-                result = self.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
-                if result != mavlink.MAV_RESULT_ACCEPTED:
-                    raise MissionError(f"land: refused (MAV_RESULT {result})")
-            if wait:
-                self._wait("landed and disarmed", lambda: not self.state.armed, timeout_s)
+        """Land, only while the vehicle is ours (:func:`companion.mission.takeoff.land`)."""
+        land(self, wait, timeout_s)
 
     def close(self, reason: str = "close") -> None:
         """The end of every mission, however it ended: the stop path (zero velocity, then the

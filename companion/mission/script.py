@@ -115,10 +115,7 @@ def fly_script(run: Callable, description: str = "") -> int:
     m.guard.on_phase(m.guard.phase)
     with flight(m, lambda text: print(f"mission: {text}", flush=True)) as end:
         m.preflight(strict=args.strict)
-        m.wait_ready()
-        m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
-        m.arm()
-        m.takeoff(args.height)
+        m.engage(args.height)
         result = run(m)
         print(f"mission: {result}", flush=True)
         if m.guard.ours() and m.guard.stop_reason is None:

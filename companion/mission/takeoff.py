@@ -1,7 +1,7 @@
-"""Take-off, watched all the way, for both autopilots: height data older than 0.4 s, a
-lost link, a mode change (the vehicle no longer ours) or a climb past the target by
-``[companion.failsafe] takeoff_height_margin_m`` abort with MissionError, and the mission's
-stop path runs on the way out. ``m`` is the :class:`companion.mission.Mission`."""
+"""Take-off and landing. The take-off is watched all the way, for both autopilots: height
+data older than 0.4 s, a lost link, a mode change (the vehicle no longer ours) or a climb past
+the target by ``[companion.failsafe] takeoff_height_margin_m`` abort with MissionError, and
+the mission's stop path runs on the way out. ``m`` is the :class:`Mission`."""
 
 from __future__ import annotations
 
@@ -83,3 +83,21 @@ def px4_climb(m, height_m: float, timeout_s: float) -> None:
         )
     finally:
         m.stream.set(None)  # hold: zero velocity in OFFBOARD
+
+
+def land(m, wait: bool = True, timeout_s: float = 60.0) -> None:
+    """ArduPilot: MAV_CMD_NAV_LAND. PX4: AUTO.LAND (DO_SET_MODE 4/6). Only while the vehicle
+    is ours: after a takeover (ArduCopter takes NAV_LAND from any mode) it raises
+    PilotTookOver and sends nothing."""
+    m.guard.require("land")
+    with m.guard.phase_of(Phase.LAND):
+        if m.is_px4:
+            m.stream.set(None)
+            m.set_mode("LAND")
+        else:
+            m.guard.release("landing")
+            result = m.link.command_ack(mavlink.MAV_CMD_NAV_LAND)
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                raise _error(f"land: refused (MAV_RESULT {result})")
+        if wait:
+            m._wait("landed and disarmed", lambda: not m.state.armed, timeout_s)

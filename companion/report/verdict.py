@@ -154,6 +154,8 @@ def verdict(run: RunData) -> Verdict:
         return Verdict(Outcome.COLLIDED, f"Collided with {with_ or 'an obstacle'}{when}{place}.")
     if run.mission is not None:
         legs = run.mission.get("legs", [])
+        if not legs and m.get("exit_reason") == "mission_complete":
+            return Verdict(Outcome.MISSION, "Mission complete: its script ran to the end.")
         ok = sum(1 for leg in legs if leg.get("end") in ("arrived", "turned", "held"))
         if legs and ok == len(legs):
             return Verdict(Outcome.MISSION, f"Mission complete: all {ok} legs done.")

@@ -1,41 +1,24 @@
-"""Example mission: avoid obstacles until the vehicle has flown a given distance north of
-where it took off (a condition on the vehicle's own position), then hold and land.
+"""Example mission: avoid obstacles until the vehicle has flown 25 m north of where it took
+off (a condition on the vehicle's own position), then hold (the script's end lands).
 
-    beesight sitl --world pillars &
-    python3 until_goal.py --distance 25
+In the lockstep SITL:  beesight sim --mission until_goal
+On a vehicle:          python3 until_goal.py --connect ... --camera ...
 """
 
-import argparse
-from pathlib import Path
+from beesight.companion.mission.script import fly_script
 
-from beesight.companion.mission import Mission
+WORLD = "pillars"
+DISTANCE_M = 25.0
+TIMEOUT_S = 90.0
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--connect", default="udpout:127.0.0.1:14550")
-    p.add_argument("--camera", default="http://127.0.0.1:8080/stream.mjpg")
-    p.add_argument("--distance", type=float, default=25.0, help="metres north to fly")
-    p.add_argument("--timeout", type=float, default=90.0, help="give up after, s")
-    p.add_argument("--log-dir")
-    args = p.parse_args()
-    with Mission(
-        args.connect, camera=args.camera, log_dir=Path(args.log_dir) if args.log_dir else None
-    ) as m:
-        m.wait_ready()
-        m.set_mode("OFFBOARD" if m.is_px4 else "GUIDED")
-        m.arm()
-        m.takeoff(1.5)
-        start_north = m.link.state.position_ned_m[0]
-        reason = m.avoid(
-            seconds=args.timeout,
-            until=lambda: m.link.state.position_ned_m[0] - start_north >= args.distance,
-        )
-        print(f"avoidance ended: {reason.value}")
-        if m.guard.ours():  # never after a takeover or a signal (the stop path ran instead)
-            m.land()
-    return 0
+def run(m):
+    start_north = m.state.position_ned_m[0]
+    return m.avoid(
+        seconds=TIMEOUT_S,
+        until=lambda: m.state.position_ned_m[0] - start_north >= DISTANCE_M,
+    )
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(fly_script(run, __doc__.splitlines()[0]))

@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from beesight.companion.mavlink.autopilot_state import Autopilot
 from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.bench.safety_peers import Console, Gcs
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
@@ -128,7 +129,7 @@ def _inject(case: Case, autopilot: str, fly, cam_proxy, stalled: threading.Event
         gcs.set_mode(autopilot, "LOITER")
         if case.kind == "gcs_guided":
             time.sleep(1.0)
-            gcs.set_mode(autopilot, "OFFBOARD" if autopilot == "px4" else "GUIDED")
+            gcs.set_mode(autopilot, Autopilot(autopilot).engaged_mode)
     elif case.kind == "height_stall":
         stalled.set()
     elif case.kind == "kill9":

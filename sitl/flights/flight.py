@@ -217,10 +217,7 @@ class LockstepFlight:
                 write_logs=self.out is not None,
             )
             try:
-                mission.wait_ready()
-                mission.set_mode("OFFBOARD" if mission.is_px4 else "GUIDED")
-                mission.arm()
-                mission.takeoff(self.takeoff_m)
+                mission.engage(self.takeoff_m)
             except BeesightError as exc:
                 log.warning("take-off failed: %s", exc)
                 return self._finish(FlightEnd.TAKEOFF_FAILED, None, wall0, wall0)
@@ -272,7 +269,7 @@ class LockstepFlight:
         legs = mission.nav.legs
         if runner.end is FlightEnd.COLLISION:
             end = FlightEnd.COLLISION
-        elif legs and all(leg.ok for leg in legs):
+        elif all(leg.ok for leg in legs) and mission.guard.stop_reason is None:  # none: avoid
             end = FlightEnd.MISSION_COMPLETE
         else:
             end = FlightEnd.MISSION_INCOMPLETE

@@ -285,20 +285,16 @@ def test_example_mission_flies_against_the_sitl(tmp_path):
                 f"udpout:127.0.0.1:{sitl.udp}",
                 "--camera",
                 sitl.camera_url,
-                "--distance",
-                "6",
-                "--timeout",
-                "40",
                 "--log-dir",
                 str(tmp_path / "mission"),
             ],
             capture_output=True,
             text=True,
-            timeout=120,
+            timeout=240,
         )
     finally:
         summary = sitl.stop()
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "avoidance ended: condition" in res.stdout
+    assert "mission: ExitReason.CONDITION" in res.stdout, "25 m north: the script's condition"
     assert summary["collisions"] == []
-    assert summary["final_position_ned_m"][0] > 5.5
+    assert summary["final_position_ned_m"][0] > 24.0

@@ -74,6 +74,9 @@ def test_each_example_mission_arrives_at_every_target(name, autopilot):
     r = _fly(script, seed=1, autopilot=autopilot)
     legs = r.mission.legs
     assert not r.metrics.collided, r.metrics.collision_with
+    if name in ("corridor_avoidance", "until_goal"):  # avoidance only: no targets, no legs
+        assert not legs and r.metrics.exit_reason == "mission_complete", r.metrics.exit_reason
+        return
     assert len(legs) == len(r.mission.targets) >= 2
     assert all(leg.end is LegEnd.ARRIVED for leg in legs), [leg.end for leg in legs]
     assert r.metrics.exit_reason == "mission_complete"
