@@ -269,7 +269,7 @@ def _two_frames_then_a_burst(burst_fraction=None):
     period apart). The loop's flow for the second frame."""
     import dataclasses
 
-    from beesight.companion import frame_timing
+    from beesight.companion.loop import frame_timing
     from beesight.companion.loop.avoidance import AvoidanceLoop
     from beesight.sitl.flights.sim import configure
     from tests.sitl_helpers import hovering

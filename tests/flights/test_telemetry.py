@@ -16,7 +16,7 @@ from mcap.decoder import DecoderFactory as McapDecoderFactory
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from beesight.companion import telemetry_layout as tm
+from beesight.companion.telemetry import layout as tm
 from beesight.sitl.flights.sim import configure, run_sim
 from beesight.sitl.flights.truth_log import TOPIC_TRUTH, TOPIC_WORLD
 
