@@ -26,6 +26,9 @@ TRAJECTORY_COLUMNS = (
 FLUSH_EVERY = 10  # trajectory rows: a kill loses at most a second of it
 
 
+EVENTS_FILE = "events.jsonl"
+
+
 def trajectory_row(sample, t0_s: float = 0.0) -> list[str]:
     return [
         f"{sample.t_s - t0_s:.2f}",
@@ -46,7 +49,7 @@ class FlightJournal:
         self._rows = csv.writer(self._traj)
         self._rows.writerow(TRAJECTORY_COLUMNS)
         self._traj.flush()
-        self._events = open(folder / "events.jsonl", "a")  # noqa: SIM115
+        self._events = open(folder / EVENTS_FILE, "a")  # noqa: SIM115
         self._pending = 0
 
     def sample(self, sample) -> None:
@@ -89,11 +92,17 @@ def read_journal(folder: Path) -> Journal:
                     j.trajectory.append({k: float(row[k]) for k in TRAJECTORY_COLUMNS})
                 except (TypeError, ValueError):
                     continue
-    events = folder / "events.jsonl"
-    if events.exists():
-        for line in events.read_text().splitlines():
+    j.events = read_events(folder / EVENTS_FILE)
+    return j
+
+
+def read_events(path: Path) -> list[dict]:
+    """``events.jsonl``'s records so far (a torn last line, being written, is skipped)."""
+    out = []
+    if path.exists():
+        for line in path.read_text().splitlines():
             try:
-                j.events.append(json.loads(line))
+                out.append(json.loads(line))
             except json.JSONDecodeError:
                 continue
-    return j
+    return out

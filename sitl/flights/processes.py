@@ -21,6 +21,8 @@ import numpy as np
 from beesight.companion.loop.stats import LoopSummary
 from beesight.companion.report import write_report
 from beesight.sitl.config import SimulationConfig
+from beesight.sitl.flights.journal import EVENTS_FILE as JOURNAL_EVENTS
+from beesight.sitl.flights.journal import read_events
 from beesight.sitl.flights.monitor import SitlSummary
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.sim import config_text
@@ -131,7 +133,12 @@ def run_processes(
         )
         # at the goal the SITL takes over (LOITER), as a safety pilot would at the end of the
         # range; the companion sees it and stops commanding, then is asked to end (SIGINT)
-        watcher = threading.Thread(target=_end_at_goal, args=(sitl, fly), daemon=True)
+        threading.Thread(
+            target=_drain, args=(sitl, out / "sitl" / "console.txt"), daemon=True
+        ).start()
+        watcher = threading.Thread(
+            target=_end_at_goal, args=(out / "sitl" / JOURNAL_EVENTS, sitl, fly), daemon=True
+        )
         watcher.start()
         try:
             console, _ = fly.communicate(timeout=duration_s + 180)
@@ -152,11 +159,28 @@ def run_processes(
     return out, metrics
 
 
-def _end_at_goal(sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
-    for line in sitl.stdout:
-        if "goal reached" in line and fly.poll() is None:
-            time.sleep(1.5)  # the companion sees the mode change (next heartbeat) and stops
-            fly.send_signal(signal.SIGINT)
+def _drain(proc: subprocess.Popen, path: Path) -> None:
+    """A process's console, to a file as it comes (its pipe never fills)."""
+    with open(path, "a") as fh:
+        for line in proc.stdout:
+            fh.write(line)
+            fh.flush()
+
+
+def _end_at_goal(events: Path, sitl: subprocess.Popen, fly: subprocess.Popen) -> None:
+    """At the goal, the SITL's journal event (``{"event": "goal"}``), the SITL has taken
+    over (LOITER); the companion sees it within a heartbeat and stops; then it is asked to end
+    (SIGINT)."""
+    seen = 0
+    while fly.poll() is None and sitl.poll() is None:
+        for record in read_events(events)[seen:]:
+            seen += 1
+            if record.get("event") == "goal":
+                time.sleep(1.5)
+                if fly.poll() is None:
+                    fly.send_signal(signal.SIGINT)
+                return
+        time.sleep(0.2)
 
 
 def process_metrics(
