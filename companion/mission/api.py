@@ -63,14 +63,16 @@ class Mission:
         clock: Clock | None = None,
         on_event: Callback | None = None,
         live: tuple[str, int] | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> None:
         """``on_event``: called with each :class:`MissionEvent` (engaged, held, blocked,
         arrived, pilot took over, ...) as it happens; all are kept in ``events``. ``live``:
-        (host, port) of a Foxglove WebSocket server to serve the telemetry on."""
+        (host, port) of a Foxglove WebSocket server to serve the telemetry on.
+        ``should_stop``: the harness's "the flight is over" (a collision in the SITL)."""
         self.cfg = config if isinstance(config, BeesightConfig) else load_config(config)
         self.events: list[MissionEvent] = []
         self.on_event = on_event
-        self.should_stop: Callable[[], bool] | None = None  # the SITL's "the flight is over"
+        self.should_stop = should_stop
         self.listeners: tuple[FrameListener, ...] = ()  # on every avoidance loop it runs
         self.nav = Navigator(self)
         self._loops = 0
@@ -122,6 +124,12 @@ class Mission:
         self._stop = False
         self.last_summary: LoopSummary | None = None
 
+    def emit(self, event: MissionEvent) -> None:
+        """Record ``event`` and tell the script's ``on_event``."""
+        self.events.append(event)
+        if self.on_event is not None:
+            self.on_event(event)
+
     def _start_link(self) -> None:
         """The autopilot's heartbeat, its streams, our heartbeat and the streams' upkeep from
         a timer, and setpoints streaming for as long as the mission lives (PX4: zero velocity
@@ -152,7 +160,7 @@ class Mission:
     def state(self):
         return self.link.state
 
-    def _wait(
+    def wait_for(
         self,
         what: str,
         cond: Callable[[], bool],
@@ -187,7 +195,7 @@ class Mission:
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Until the autopilot reports a position estimate (LOCAL_POSITION_NED)."""
-        self._wait("autopilot ready (position estimate)", self.link.position_ok, timeout_s)
+        self.wait_for("autopilot ready (position estimate)", self.link.position_ok, timeout_s)
 
     @property
     def is_px4(self) -> bool:
@@ -217,7 +225,7 @@ class Mission:
         if engaging:
             self.guard.engage_by_command()
         self.link.request_heartbeat()
-        self._wait(f"mode {name}", lambda: self.state.mode == name, timeout_s)
+        self.wait_for(f"mode {name}", lambda: self.state.mode == name, timeout_s)
 
     def _await_offboard_signal(self) -> None:
         """PX4 enters OFFBOARD only once setpoints have streamed (> 2 Hz) for more than a
@@ -225,7 +233,7 @@ class Mission:
         so this waits only right after start-up."""
         remaining = OFFBOARD_PRESTREAM_S - self.stream.streaming_s
         if remaining > 0:
-            self._wait("setpoint stream", lambda: False, remaining, raise_on_timeout=False)
+            self.wait_for("setpoint stream", lambda: False, remaining, raise_on_timeout=False)
 
     def arm(self, timeout_s: float = 10.0) -> None:
         self.guard.check()
@@ -239,10 +247,10 @@ class Mission:
                     f"arm: refused (MAV_RESULT {result}); last messages: "
                     f"{self.state.statustexts[-3:]}"
                 )
-            self._wait("arm again", lambda: False, 0.5, raise_on_timeout=False)
+            self.wait_for("arm again", lambda: False, 0.5, raise_on_timeout=False)
         self.link.request_heartbeat()
-        self._wait("armed", lambda: self.state.armed, 5.0)
-        self.nav.home_ne_m = self.nav.ne_m()
+        self.wait_for("armed", lambda: self.state.armed, 5.0)
+        self.nav.mark_home()
 
     def engage(self, height_m: float, ready_timeout_s: float = 60.0) -> None:
         """The start-up: a position estimate, the engaged mode (GUIDED / OFFBOARD), armed,

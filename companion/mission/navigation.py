@@ -1,26 +1,20 @@
 """Missions that go somewhere: fly to a target with avoidance, turn between legs, routes,
-home, hold, and the events a script can follow. Used through :class:`companion.mission.Mission`
-(``m.fly_to(...)``, ``m.turn_to(...)``, ...), which owns the link, camera and stream.
+home, hold, and the events a script can follow (``m.fly_to(...)``, ``m.turn_to(...)``).
 
-How a leg flies. ``fly_to`` first turns to face the target (a yaw-rate setpoint, hovering in
-place), then runs the avoidance loop with the leg's line as its course: the paper's sidestep
-with the heading held stays as it is, and the frontal stage pulls the vehicle back toward the
-line when the way is clear (at most ``[control.frontal] return_speed_m_s``, never toward a side
-read near, closed or blind), while the forward speed slows into the target. A leg ends with a
-named reason (:class:`LegEnd`).
-
-Blocked (boxed in for ``blocked_s``), ``when_blocked="hold"`` ends the leg ``blocked`` (the
-script decides); ``"turn"`` looks both ways (a quarter turn each side, and at each a slow
-sidestep whose parallax measures how far the way is free), turns toward the more open side,
-flies a detour of ``detour_m`` along it, and then goes on toward the target, at most
-``max_turns`` times.
-"""
+A leg first turns to face the target (hovering), then runs the avoidance loop with the leg's
+line as its course: the frontal stage pulls the vehicle back to the line when the way is
+clear (never toward a side read near, closed or blind), and the forward speed slows into
+the target. It ends with a named reason (:class:`LegEnd`). Blocked for ``blocked_s``,
+``when_blocked="hold"`` ends it ``blocked``; ``"turn"`` looks both ways (a quarter turn and
+a slow parallax sidestep each side), turns to the more open side, flies a ``detour_m``
+detour and goes on, at most ``max_turns`` times."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from beesight.companion.loop.avoidance import ExitReason, FrameEvent
 from beesight.companion.loop.failsafe import Reason
@@ -34,6 +28,9 @@ from beesight.companion.mission.outcomes import (
     MissionEvent,
 )
 from beesight.control.types import ControlDecision, Course, Guard, VelocitySetpoint
+
+if TYPE_CHECKING:
+    from beesight.companion.mission.host import MissionHost
 
 YAW_RATE_MAX_RAD_S = math.radians(30.0)  # ArduCopter's default ATC_RATE_Y_MAX is far above
 YAW_GAIN_PER_S = 1.5  # yaw rate per radian of heading error
@@ -145,9 +142,9 @@ class _Look:
 
 
 class Navigator:
-    """The verbs; ``m`` is the mission (link, camera, stream, clock, config)."""
+    """The verbs; ``m`` is the mission, through :class:`MissionHost`."""
 
-    def __init__(self, mission) -> None:
+    def __init__(self, mission: MissionHost) -> None:
         self.m = mission
         self.home_ne_m: tuple[float, float] | None = None
         self._deadline = math.inf
@@ -155,15 +152,17 @@ class Navigator:
         self.legs: list[LegResult] = []  # and how each ended
 
     # ------------------------------------------------------------------ helpers
+    def mark_home(self) -> None:
+        """Home is where the vehicle is now (the mission calls it as it arms)."""
+        self.home_ne_m = self.ne_m()
+
     def ne_m(self) -> tuple[float, float]:
         p = self.m.link.state.position_ned_m
         return (p[0], p[1])
 
     def emit(self, kind: EventKind, detail: str = "") -> None:
         ev = MissionEvent(kind, self.m.clock.now(), self.ne_m(), detail)
-        self.m.events.append(ev)
-        if self.m.on_event is not None:
-            self.m.on_event(ev)
+        self.m.emit(ev)
 
     def target(self, spec, radius_m: float) -> Target:
         if isinstance(spec, Target):
@@ -218,7 +217,7 @@ class Navigator:
                 rate = yaw_rate_rad_s()
                 self.m.stream.set(VelocitySetpoint(0.0, 0.0, 0.0, rate, self.m.clock.now()))
 
-        self.m._wait(
+        self.m.wait_for(
             what, lambda: bool(stopped) or done(), timeout_s, raise_on_timeout=False, every=command
         )
         return stopped[0] if stopped else None

@@ -83,7 +83,7 @@ def read_failsafes(mission, timeout_s: float = 3.0) -> dict[str, float | None]:
         for n in names:
             if n not in link.params:
                 link.request_param(n)
-        mission._wait("parameters", lambda: all(n in link.params for n in names), 0.5, False)
+        mission.wait_for("parameters", lambda: all(n in link.params for n in names), 0.5, False)
     return {
         n: decoded(link.state.kind, *link.params[n]) if n in link.params else None for n in names
     }

@@ -34,7 +34,7 @@ def take_off(m, height_m: float, timeout_s: float = 30.0) -> None:
         result = m.link.command_ack(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, height_m)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise _error(f"takeoff: refused (MAV_RESULT {result})")
-        m._wait(
+        m.wait_for(
             f"takeoff to {height_m:g} m",
             lambda: (m.state.height_m or 0.0) >= height_m - 0.15,
             timeout_s,
@@ -75,7 +75,7 @@ def px4_climb(m, height_m: float, timeout_s: float) -> None:
         m.stream.set(VelocitySetpoint(0.0, 0.0, -up, 0.0, m.clock.now()))
 
     try:
-        m._wait(
+        m.wait_for(
             f"takeoff to {height_m:g} m",
             lambda: (m.state.height_m or 0.0) >= height_m - 0.15,
             timeout_s,
@@ -100,4 +100,4 @@ def land(m, wait: bool = True, timeout_s: float = 60.0) -> None:
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 raise _error(f"land: refused (MAV_RESULT {result})")
         if wait:
-            m._wait("landed and disarmed", lambda: not m.state.armed, timeout_s)
+            m.wait_for("landed and disarmed", lambda: not m.state.armed, timeout_s)

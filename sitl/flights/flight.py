@@ -91,6 +91,7 @@ class LockstepFlight:
         self._snapshot: FlowSnapshot | None = None
         self._writer = None
         self._truth_log: TruthLog | None = None
+        self._script_deadline_s = math.inf  # a mission script's end (its duration)
         self.home_ned_m = (0.0, 0.0, 0.0)  # the autopilot's local origin in the world
         self._next_progress = 0.0
         self._bar: tqdm | None = None  # the progress bar, once the flight is under way
@@ -215,6 +216,7 @@ class LockstepFlight:
                 log_dir=self.out,
                 print_status=False,
                 write_logs=self.out is not None,
+                should_stop=self._script_over,
             )
             try:
                 mission.engage(self.takeoff_m)
@@ -255,12 +257,16 @@ class LockstepFlight:
             if self._bar is not None:
                 self._bar.close()
 
+    def _script_over(self) -> bool:
+        """A mission script's flight is over: a collision, or its time is up."""
+        runner = self.runner
+        return runner.end is FlightEnd.COLLISION or runner.time_s >= self._script_deadline_s
+
     def _fly_script(self, mission: Mission, clock, wall_avoid0: float, wall0: float, stage0):
         runner = self.runner
         runner.stop_at_goal = False  # a mission decides where it ends
-        deadline = clock.now() + self.duration_s
+        self._script_deadline_s = clock.now() + self.duration_s
         mission.listeners = (self._on_frame,)
-        mission.should_stop = lambda: runner.end is FlightEnd.COLLISION or clock.now() >= deadline
         try:
             self.script.run(mission)
         except BeesightError as exc:

@@ -5,6 +5,7 @@ the SITL's sub-packages, modules a reader can hold in their head, and a light co
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from collections import defaultdict
@@ -190,5 +191,19 @@ def test_only_the_mavlink_adapter_calls_pymavlink():
         if _role(path) != "mavlink"
         for line, name in _imports(path)
         if name.split(".")[0] == "pymavlink"
+    ]
+    assert not found, "\n".join(found)
+
+
+def test_the_missions_parts_use_no_private_state_of_the_mission():
+    """Navigation, take-off and pre-flight talk to the mission through MissionHost's names:
+    nothing private (``m._wait``), and nothing of theirs is set from outside."""
+    private = re.compile(r"\b(?:self\.m|m|mission)\._[a-z]\w*")
+    found = [
+        f"{path.relative_to(REPO)}:{k}: {line.strip()}"
+        for path in sorted((REPO / "companion" / "mission").glob("*.py"))
+        if path.name != "api.py"
+        for k, line in enumerate(path.read_text().splitlines(), 1)
+        if private.search(line)
     ]
     assert not found, "\n".join(found)
