@@ -1,39 +1,12 @@
-"""The frontal stage: never fly into what is ahead (beesight's addition to the paper).
+"""The frontal stage: never fly into what is ahead (beesight's addition to the paper, whose
+fuzzy models have no rule for a surface at the focus of expansion).
 
-The paper's fuzzy models read three flow magnitudes; a pillar, a post or a wall straight ahead
-barely changes them (it sits at the focus of expansion), and none of the three models has a
-rule for it. This stage keeps a short memory of the surface points the vision stage measures
-ahead (:mod:`vision.ahead`: looming while flying forward, parallax while sidestepping), moved
-with the vehicle's own motion, and reads from it a depth profile: for each lateral offset,
-the nearest surface ahead. Then, after the fuzzy model:
-
-- **brake**: forward speed capped so that reacting (``reaction_time_s``) and braking
-  (``braking_m_s2``) stops ``stop_distance_m`` short of the nearest surface in the path (the
-  lateral band the vehicle sweeps, ``path_half_width_m`` each side);
-- **evade**: a surface in the path nearer than ``evade_distance_m`` is sidestepped, toward the
-  nearest lateral offset whose path is clear (so away from the side where what is ahead
-  concentrates), never into a surface beside the vehicle;
-- **re-measure**: held short with no clear way known, the vehicle slides along what it is
-  held short of, on the way it was evading, else toward the more open side; its parallax
-  measures what is ahead again, and it goes on when a way opens. Held, a side is closed only
-  by what a sideways move would touch (``SIDE_HELD_M``); where something is near beside
-  (``SIDE_SAFE_M``) it slides at ``remeasure_speed_m_s``, else toward a way that reads
-  clear at the evade speed; nearer than the stop distance it eases back to it. Only when it
-  has searched ``remeasure_max_m`` each side (or a side is closed) is it ``blocked`` (boxed
-  in: ahead and both sides); boxed in before it could move at all, it first backs off
-  ``REAPPROACH_M`` and approaches again.
-- **head-on**: something expanding in the centre of the image faster than
-  ``looming_evade_s`` to contact (a moving obstacle, which a static-world depth misreads) is
-  sidestepped the same way; with no side free, the vehicle backs away along the way it came
-  (``retreat_speed_m_s``, at most ``retreat_max_m``): the only move the paper's forward-only
-  robot lacks against "a car coming toward the robot".
-- **moving things**: something moving across the image centre holds the vehicle until it has
-  passed; something moving on one side is stepped away from; and a vehicle boxed in by
-  something that moved forgets what it measured (a static-world depth of a moving thing is
-  wrong) once nothing has moved for ``MOVED_QUIET_S``, and measures again at a creep.
-
-Stateful, I/O-free; the heading is held throughout (the paper's sidestep).
-"""
+It keeps the surface points measured ahead (:mod:`vision.ahead`), moved with the vehicle, as
+a depth profile, and after the fuzzy model it brakes short of the path's nearest surface,
+evades toward a clear offset, re-measures by parallax while held, steps aside from (or backs
+away from) what comes at it, and waits for what crosses. Each move is bounded by the obstacle
+map (:mod:`control.map_check`). Stateful, I/O-free; the heading is held throughout. The
+rules and their settings: the docs' "Control, the frontal stage and the map" page."""
 
 from __future__ import annotations
 
