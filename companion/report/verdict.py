@@ -93,7 +93,8 @@ def collision(run: RunData) -> tuple[float | None, str, tuple[float, float] | No
         t = None if off is None else m["collision_t_s"] + off
         where = m.get("collision_ne_m")
         return t, m.get("collision_with", ""), None if where is None else tuple(where)
-    first = (m.get("collisions") or [{}])[0]  # a process run's, on the SITL's clock
+    listed = m.get("collisions")  # a process run's from before one metrics record
+    first = listed[0] if isinstance(listed, list) and listed else {}
     pos = first.get("position_ned_m")
     t = None if off is None or first.get("t_s") is None else first["t_s"] + off
     return t, first.get("with", ""), None if pos is None else (pos[0], pos[1])

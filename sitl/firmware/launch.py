@@ -212,7 +212,7 @@ def _ports(px4: bool) -> tuple[int, int, str, str]:
 
 
 def _home(ready: str) -> str:
-    """The home the harness's first line gives the firmware (``--home LAT,LON,ALT,YAW``)."""
+    """The home the harness's first line gives ArduCopter (``--home LAT,LON,ALT,YAW``)."""
     if "--home " not in ready:
         raise FirmwareFlightError(f"the harness did not say where home is: {ready.strip()!r}")
     return ready.rsplit("--home ", 1)[-1].strip()
@@ -266,16 +266,17 @@ def _metrics(out: Path, world, firmware: str, binary: Path, wall_s: float) -> di
     fly_summary = LoopSummary.read(out / "fly" / "summary.json")
     with open(out / "sitl" / "trajectory.csv") as fh:
         traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
     final = sitl_summary.final_position_ned_m
-    metrics.update(
+    metrics = process_metrics(
+        world,
+        sitl_summary,
+        fly_summary,
+        traj,
         firmware=firmware,
-        binary=str(binary),
         landed=bool(final) and -final[2] < 0.15,
         flight_time_s=sitl_summary.time_s,
         real_time_factor=round(sitl_summary.time_s / wall_s, 3) if wall_s > 0 else None,
-        physics=sitl_summary.autopilot,
-    )
+    ).as_dict()
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     write_flight_report(out, world, traj, "firmware")
     return metrics
@@ -335,7 +336,8 @@ def run_firmware(
     )
     procs: list[subprocess.Popen] = [harness]
     try:
-        home = _home(harness.stdout.readline())  # the harness listens: its first line
+        ready = harness.stdout.readline()  # the harness listens: its first line
+        home = None if px4 else _home(ready)  # PX4 takes its home from the simulator
         with open(out / "firmware" / "console.txt", "w") as fw_log:
             if px4:
                 cmd = px4_command(binary, instance, out / "firmware")

@@ -22,22 +22,34 @@ def free_distance_m(
 
 @dataclass(frozen=True)
 class FlightMetrics:
+    """One flight's figures, whatever flew it (lockstep, processes, real firmware): the
+    SITL's truth and, where the companion ran as its own process, its own figures. A figure
+    a kind of flight cannot give is None. ``collision_t_s`` is on the truth's clock (from the
+    start of avoidance in lockstep, of the SITL in a process run)."""
+
     exit_reason: str
     collided: bool
     collision_t_s: float | None
     collision_with: str
     collision_ne_m: tuple[float, float] | None
-    min_clearance_m: float
+    min_clearance_m: float | None
     goal_reached: bool
-    progress_fraction: float
-    flight_time_s: float
-    path_length_m: float
+    progress_fraction: float | None
+    flight_time_s: float | None
+    path_length_m: float | None
     mean_speed_m_s: float
     max_speed_m_s: float
     centring_error_m: float | None
-    lateral_effort_m_s: float
-    needless_sidesteps: int
-    real_time_factor: float
+    lateral_effort_m_s: float | None
+    needless_sidesteps: int | None
+    real_time_factor: float | None
+    collisions: int = 0  # how many (the first is described above)
+    companion_exit_reason: str | None = None  # a process run: why the companion's loop ended
+    latency_ms_median: float | None = None
+    latency_ms_p99: float | None = None
+    companion_rss_mb_peak: float | None = None
+    firmware: str | None = None  # real firmware in the loop: which, and whether it landed
+    landed: bool | None = None
 
     def as_dict(self) -> dict:
         d = asdict(self)

@@ -23,6 +23,7 @@ from beesight.companion.report import write_report
 from beesight.sitl.config import SimulationConfig
 from beesight.sitl.flights.journal import EVENTS_FILE as JOURNAL_EVENTS
 from beesight.sitl.flights.journal import read_events
+from beesight.sitl.flights.metrics import FlightMetrics
 from beesight.sitl.flights.monitor import SitlSummary
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.flights.sim import config_text
@@ -153,7 +154,7 @@ def run_processes(
     fly_summary = LoopSummary.read(out / "fly" / "summary.json")
     with open(out / "sitl" / "trajectory.csv") as fh:
         traj = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    metrics = process_metrics(world, sitl_summary, fly_summary, traj)
+    metrics = process_metrics(world, sitl_summary, fly_summary, traj).as_dict()
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     write_flight_report(out, world, traj, "processes")
     return out, metrics
@@ -184,8 +185,10 @@ def _end_at_goal(events: Path, sitl: subprocess.Popen, fly: subprocess.Popen) ->
 
 
 def process_metrics(
-    world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: list[dict]
-) -> dict:
+    world, sitl_summary: SitlSummary, fly_summary: LoopSummary, traj: list[dict], **extra
+) -> FlightMetrics:
+    """A process run's figures from the SITL's summary and trajectory and the companion's
+    summary (``extra``: the firmware's fields, or a real-time factor)."""
     airborne = [r for r in traj if -r["down_m"] > 0.3]
     speed = [math.hypot(r["vn_m_s"], r["ve_m_s"]) for r in airborne]
     progress = None
@@ -196,21 +199,36 @@ def process_metrics(
         d1 = g.remaining_m((airborne[-1]["north_m"], airborne[-1]["east_m"]))
         goal_reached = sitl_summary.goal_reached_s is not None
         progress = 1.0 if goal_reached else max(0.0, 1.0 - d1 / d0)
-    return {
-        "exit_reason": "goal_reached" if goal_reached else fly_summary.exit_reason,
-        "companion_exit_reason": fly_summary.exit_reason,
-        "collided": bool(sitl_summary.collisions),
-        "collisions": sitl_summary.collisions,
-        "min_clearance_m": sitl_summary.min_clearance_m,
-        "goal_reached": goal_reached,
-        "progress_fraction": progress,
-        "mean_speed_m_s": float(np.mean(speed)) if speed else 0.0,
-        "max_speed_m_s": float(np.max(speed)) if speed else 0.0,
-        "latency_ms_median": fly_summary.latency_ms_median,
-        "latency_ms_p99": fly_summary.latency_ms_p99,
-        "companion_rss_mb_peak": fly_summary.rss_mb_peak,
-        "real_time_factor": 1.0,
-    }
+    first = sitl_summary.collisions[0] if sitl_summary.collisions else None
+    path = sum(
+        math.hypot(b["north_m"] - a["north_m"], b["east_m"] - a["east_m"])
+        for a, b in zip(airborne, airborne[1:], strict=False)
+    )
+    return FlightMetrics(
+        exit_reason="goal_reached" if goal_reached else (fly_summary.exit_reason or ""),
+        collided=first is not None,
+        collision_t_s=None if first is None else first["t_s"],
+        collision_with="" if first is None else first["with"],
+        collision_ne_m=None if first is None else tuple(first["position_ned_m"][:2]),
+        min_clearance_m=sitl_summary.min_clearance_m,
+        goal_reached=goal_reached,
+        progress_fraction=progress,
+        flight_time_s=extra.pop("flight_time_s", None)
+        or ((airborne[-1]["t_s"] - airborne[0]["t_s"]) if airborne else 0.0),
+        path_length_m=path,
+        mean_speed_m_s=float(np.mean(speed)) if speed else 0.0,
+        max_speed_m_s=float(np.max(speed)) if speed else 0.0,
+        centring_error_m=None,
+        lateral_effort_m_s=None,
+        needless_sidesteps=None,
+        real_time_factor=extra.pop("real_time_factor", 1.0),
+        collisions=len(sitl_summary.collisions),
+        companion_exit_reason=fly_summary.exit_reason,
+        latency_ms_median=fly_summary.latency_ms_median,
+        latency_ms_p99=fly_summary.latency_ms_p99,
+        companion_rss_mb_peak=fly_summary.rss_mb_peak,
+        **extra,
+    )
 
 
 def write_flight_report(out: Path, world, traj: list[dict], kind: str) -> None:

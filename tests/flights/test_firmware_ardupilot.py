@@ -124,7 +124,9 @@ def _sim_firmware(
     metrics = json.loads((out / "metrics.json").read_text())
     assert (out / "report.html").is_file() and (out / "sitl.json").is_file()
     assert (out / "fly" / "frames.csv").is_file() and (out / "sitl" / "trajectory.csv").is_file()
-    return metrics
+    # the simulated physics' own counters (the harness's summary)
+    summary = json.loads((out / "sitl" / "sitl_summary.json").read_text())
+    return metrics | {"physics": summary["autopilot"]}
 
 
 def test_the_stand_in_firmware_flies_a_whole_avoidance_flight_through_the_camera(tmp_path):

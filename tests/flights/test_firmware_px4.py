@@ -97,7 +97,7 @@ def test_the_stand_in_px4_flies_a_whole_avoidance_flight_through_the_camera(tmp_
     """``beesight sim --firmware px4 --binary tests/standin_px4.py``: harness (simulator on
     TCP 4560 + N), PX4 stand-in and companion (OFFBOARD over UDP 14540 + N) as processes."""
     m = _sim_firmware(tmp_path, str(STANDIN), "straight_corridor", 15.0, "px4")
-    assert not m["collided"], m["collisions"]
+    assert not m["collided"], m["collision_with"]
     assert m["landed"] and m["companion_exit_reason"] == "duration"
     assert m["max_speed_m_s"] > 0.5
     hil = m["physics"]
@@ -116,6 +116,6 @@ def test_a_real_px4_sitl_avoids_through_the_camera(tmp_path, world):
             " px4_sitl_default) to fly the real firmware in the loop"
         )
     m = _sim_firmware(tmp_path, binary, world, 20.0, "px4")
-    assert not m["collided"], m["collisions"]
+    assert not m["collided"], m["collision_with"]
     assert m["landed"]
     assert m["max_speed_m_s"] > 0.3

@@ -54,7 +54,7 @@ def test_the_process_runner_detects_a_collision_too(tmp_path):
     subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=240)
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["collided"] is True, metrics
-    assert [c["with"] for c in metrics["collisions"]][:1] == ["far_wall"], metrics
+    assert metrics["collision_with"] == "far_wall" and metrics["collisions"] >= 1, metrics
     events = [json.loads(line) for line in (out / "sitl" / "events.jsonl").read_text().splitlines()]
     assert any(e["event"] == "collision" and e["label"] == "far_wall" for e in events)
 
