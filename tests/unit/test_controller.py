@@ -207,7 +207,7 @@ def wall(distance_m, half_width_m=4.0):
 
 FRONTAL_ON = FrontalConfig(enabled=True)
 # the stage's own rules, in synthetic scenes that show only their surfaces: nothing beside the
-# vehicle is ever seen, so the map (tests/test_obstacle_map.py) would close every side
+# vehicle is ever seen, so the map (tests/unit/test_obstacle_map.py) would close every side
 PROFILE_ONLY = FrontalConfig(enabled=True, map_enabled=False)
 
 
