@@ -22,7 +22,7 @@ BOARD_LATENCY_MS = 20.0
 
 def fly(world_name, model, duration_s=40.0, start_east_m=None, seed=0, frontal=False):
     """The paper's models (``frontal=False``: the frontal stage off, as the paper flew them;
-    tests/flights/test_frontal.py flies them with it), at the board's latency, in the world as written
+    test_frontal.py flies them with it), at the board's latency, in the world as written
     (``--nominal``: these characterise the models; the benchmark draws conditions)."""
     cfg = configure(None, world_name, model, None, seed, nominal=True)
     sitl = dataclasses.replace(
