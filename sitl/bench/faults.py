@@ -10,6 +10,7 @@ cell must fail (the companion killed mid-sidestep), so the table shows it can sa
 from __future__ import annotations
 
 import csv
+import enum
 import itertools
 import math
 import os
@@ -311,7 +312,7 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
         "killed_mid_sidestep": watch.seen.is_set() if watch is not None else None,
     }
     row["failures"] = failures(fault, row)
-    row["verdict"] = verdict(fault, row["failures"])
+    row["verdict"] = verdict(fault, row["failures"]).value
     return row
 
 
@@ -340,10 +341,23 @@ def failures(fault: Fault, row: dict) -> list[str]:
     return out
 
 
-def verdict(fault: Fault, found: list[str]) -> str:
+class Verdict(enum.Enum):
+    """A cell's verdict: as the fault expects (``expected``), or not."""
+
+    PASS = "pass"
+    FAIL = "FAIL"
+    FAIL_EXPECTED = "FAIL (expected)"
+    PASS_UNEXPECTED = "pass (UNEXPECTED: must fail)"
+
+    @property
+    def expected(self) -> bool:
+        return self in (Verdict.PASS, Verdict.FAIL_EXPECTED)
+
+
+def verdict(fault: Fault, found: list[str]) -> Verdict:
     if fault.expect_fail:
-        return "FAIL (expected)" if found else "pass (UNEXPECTED: must fail)"
-    return "FAIL" if found else "pass"
+        return Verdict.FAIL_EXPECTED if found else Verdict.PASS_UNEXPECTED
+    return Verdict.FAIL if found else Verdict.PASS
 
 
 def run(
@@ -384,7 +398,7 @@ def run(
             w.writeheader()
             w.writerows(rows)
         print(f"saved {out / 'faults.csv'}")
-    unexpected = [r for r in rows if r["verdict"] not in ("pass", "FAIL (expected)")]
+    unexpected = [r for r in rows if not Verdict(r["verdict"]).expected]
     print(
         f"{len(rows) - len(unexpected)} of {len(rows)} cells as expected"
         + (

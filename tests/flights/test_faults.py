@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from beesight.sitl.bench.faults import FAULTS, Track, failures, run_cell, verdict
+from beesight.sitl.bench.faults import FAULTS, Track, Verdict, failures, run_cell, verdict
 from beesight.sitl.faults import LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import FlightJournal, read_journal
 from beesight.sitl.flights.ports import free_port
@@ -100,7 +100,8 @@ def test_a_collision_is_journalled_as_it_happens(tmp_path):
     row = {"collided": True, "collisions": ["pillar 4@3.2s"], "exit": "ok", "flown_m": 9.0}
     row |= {"time_to_safe_s": 0.3, "recovered": True, "setpoints_after_restart": None}
     fault = next(f for f in FAULTS if f.name == "link_outage_4s")
-    assert failures(fault, row) == ["collided pillar 4@3.2s"] and verdict(fault, ["x"]) == "FAIL"
+    assert failures(fault, row) == ["collided pillar 4@3.2s"]
+    assert verdict(fault, ["x"]) is Verdict.FAIL
 
 
 @pytest.mark.parametrize("name", ["link_outage_4s", "black_frames_3s"])
@@ -132,5 +133,5 @@ def test_the_matrix_can_say_no(tmp_path):
     fault = next(f for f in FAULTS if f.name == "companion_killed")
     row = run_cell(fault, "pillars", 24.0, tmp_path)
     assert row["killed_mid_sidestep"] is True, row
-    assert row["verdict"] == "FAIL (expected)", row
+    assert Verdict(row["verdict"]) is Verdict.FAIL_EXPECTED, row
     assert row["uncommanded_m"] > 1.0 and 2.5 <= row["time_to_safe_s"] <= 4.5, row
