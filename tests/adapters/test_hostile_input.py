@@ -1,6 +1,5 @@
 """Hostile input: fuzzed MAVLink receive paths, config and world loaders, bad frames."""
 
-import contextlib
 import socket
 import time
 
@@ -136,8 +135,10 @@ def test_udp_endpoint_parses_a_flood_of_garbage():
 def test_config_loader_raises_only_its_own_errors(table):
     if not isinstance(table, dict):
         table = {"flow": table}
-    with contextlib.suppress(BeesightError):
+    try:
         from_table(VisionConfig, table, source="fuzz.toml", base=VisionConfig())
+    except BeesightError as exc:  # refused: by name, the file and what in it
+        assert "fuzz.toml" in str(exc), str(exc)
 
 
 @settings(max_examples=150, deadline=None)
@@ -197,8 +198,10 @@ def test_config_loader_raises_only_its_own_errors(table):
 def test_world_loader_raises_only_its_own_errors(table):
     from beesight.sitl.world.files import parse_world
 
-    with contextlib.suppress(BeesightError):
+    try:
         parse_world(table, "fuzz_world.toml")
+    except BeesightError as exc:  # refused: by name, the file and what in it
+        assert "fuzz_world.toml" in str(exc), str(exc)
 
 
 @pytest.mark.parametrize(
