@@ -1,16 +1,11 @@
-"""``beesight bench faults``: each fault, in a few worlds, with the SITL and the companion as
-separate processes and the fault injected by a real proxy between them.
-
-Per cell: collided (from the SITL's journal, which survives the SITL being killed), max speed
-while degraded, time from the fault's onset to the companion's safe state, whether it
-recovered (re-engaged) after a transient fault, and a verdict: what went wrong, or pass. One
-cell must fail (the companion killed mid-sidestep), so the table shows it can say no.
-"""
+"""``beesight bench faults``: each fault, in a few worlds, the SITL and the companion as
+processes and the fault injected by a real proxy between them. Per cell: collided (from the
+SITL's journal), max speed while degraded, time to the safe state, recovered, a verdict.
+One cell must fail (the companion killed mid-sidestep), so the table shows it can say no."""
 
 from __future__ import annotations
 
 import csv
-import enum
 import itertools
 import math
 import os
@@ -26,6 +21,7 @@ from datetime import datetime
 from pathlib import Path
 
 from beesight.companion.mavlink.dialect import mavlink
+from beesight.sitl.bench.fault_verdict import Verdict, verdict
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal
 from beesight.sitl.flights.monitor import SitlSummary
@@ -105,10 +101,9 @@ def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSum
     return late + (rebooted.autopilot.get("rx_moving_setpoint", 0) if rebooted else 0)
 
 
+# the limit on a fault's time to the safe state: a late heartbeat holds after 1.5 s and is
+# lost at 3 s; a bad camera holds at the next frame (0.1 s) or the stale-frame hold (0.3 s)
 SAFE_WITHIN_S = {"link": 3.5, "camera": 0.5, "autopilot_restart": 3.5}
-"""The verdict's limit on the time from a fault to the companion's safe state: a late
-heartbeat holds after ``link_degraded_s`` (1.5 s) and is lost at 3 s; a bad camera holds at
-the next frame (0.1 s) or the stale-frame hold (0.3 s)."""
 SIDESTEP_M_S = 0.25  # a setpoint this far sideways is "mid-sidestep"
 KILL_WAIT_S = 10.0  # after the onset, kill the companion anyway if it never sidestepped
 UNCOMMANDED_LIMIT_M = 0.5  # flown with no companion alive: over this the cell fails
@@ -339,25 +334,6 @@ def failures(fault: Fault, row: dict) -> list[str]:
     if row["setpoints_after_restart"]:
         out.append(f"{row['setpoints_after_restart']} setpoints after the restart")
     return out
-
-
-class Verdict(enum.Enum):
-    """A cell's verdict: as the fault expects (``expected``), or not."""
-
-    PASS = "pass"
-    FAIL = "FAIL"
-    FAIL_EXPECTED = "FAIL (expected)"
-    PASS_UNEXPECTED = "pass (UNEXPECTED: must fail)"
-
-    @property
-    def expected(self) -> bool:
-        return self in (Verdict.PASS, Verdict.FAIL_EXPECTED)
-
-
-def verdict(fault: Fault, found: list[str]) -> Verdict:
-    if fault.expect_fail:
-        return Verdict.FAIL_EXPECTED if found else Verdict.PASS_UNEXPECTED
-    return Verdict.FAIL if found else Verdict.PASS
 
 
 def run(
