@@ -36,6 +36,7 @@ from foxglove.messages import (
 )
 
 from beesight.companion.loop.events import FrameEvent
+from beesight.companion.loop.flight_log import flow_columns, vehicle_columns
 from beesight.companion.telemetry.layout import (
     FRAME_BODY,
     FRAME_ODOM,
@@ -227,17 +228,7 @@ class Telemetry:
     def _series(self, event: FrameEvent, t: int) -> None:
         rf, d, sp = event.region_flow, event.decision, event.setpoint
         if rf is not None:
-            self.ch.regions.log(
-                {
-                    "left": rf.left.scaled,
-                    "middle": rf.middle.scaled,
-                    "right": rf.right.scaled,
-                    "conf_left": rf.left.confidence,
-                    "conf_middle": rf.middle.confidence,
-                    "conf_right": rf.right.confidence,
-                },
-                log_time=t,
-            )
+            self.ch.regions.log(flow_columns(rf), log_time=t)  # frames.csv's columns
         fz = d.fuzzy
         self.ch.control.log(
             {
@@ -263,13 +254,9 @@ class Telemetry:
                 log_time=t,
             )
         if event.position_ned_m is not None and event.velocity_ned_m_s is not None:
-            (n, e, down), (vn, ve, vd) = event.position_ned_m, event.velocity_ned_m_s
+            n, e, down = event.position_ned_m
             yaw = event.yaw_rad or 0.0
-            self.ch.vehicle.log(
-                {"north_m": n, "east_m": e, "down_m": down, "vn_m_s": vn, "ve_m_s": ve}
-                | {"vd_m_s": vd, "yaw_rad": yaw},
-                log_time=t,
-            )
+            self.ch.vehicle.log(vehicle_columns(event), log_time=t)  # frames.csv's columns
             self.ch.tf.log(
                 FrameTransforms(
                     transforms=[
