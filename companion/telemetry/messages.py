@@ -109,6 +109,14 @@ def flu_vector(position_ned_m) -> Vector3:
     return Vector3(x=x, y=y, z=z)
 
 
+def _polyline(stamp: Timestamp, kind, xy, color: Color) -> PointsAnnotation:
+    """Image points ``xy`` (px) drawn as ``kind`` (a line list, a closed loop) in ``color``."""
+    points = [Point2(x=x, y=y) for x, y in xy]
+    return PointsAnnotation(
+        timestamp=stamp, type=kind, points=points, outline_color=color, thickness=1.0
+    )
+
+
 class Telemetry:
     """A frame listener writing every processed frame to one foxglove Context.
 
@@ -179,37 +187,13 @@ class Telemetry:
                 sel = finite & (field.valid[idx] == valid)
                 seg = np.stack([p[sel], q[sel]], axis=1).reshape(-1, 2).tolist()
                 if seg:
-                    points.append(
-                        PointsAnnotation(
-                            timestamp=stamp,
-                            type=PointsAnnotationType.LineList,
-                            points=[Point2(x=x, y=y) for x, y in seg],
-                            outline_color=color,
-                            thickness=1.0,
-                        )
-                    )
+                    points.append(_polyline(stamp, PointsAnnotationType.LineList, seg, color))
         y0, y1 = self.regions.rows[0] * h, self.regions.rows[1] * h - 1
         edges = [e * k for e in column_bounds(int(w / k), self.regions.split_fractions)]
         box = [(0.0, y0), (w - 1, y0), (w - 1, y1), (0.0, y1)]
-        lines = [((x, y0), (x, y1)) for x in edges[1:-1]]
-        points.append(
-            PointsAnnotation(
-                timestamp=stamp,
-                type=PointsAnnotationType.LineLoop,
-                points=[Point2(x=x, y=y) for x, y in box],
-                outline_color=_YELLOW,
-                thickness=1.0,
-            )
-        )
-        points.append(
-            PointsAnnotation(
-                timestamp=stamp,
-                type=PointsAnnotationType.LineList,
-                points=[Point2(x=float(x), y=float(y)) for seg in lines for x, y in seg],
-                outline_color=_YELLOW,
-                thickness=1.0,
-            )
-        )
+        lines = [(float(x), float(y)) for x in edges[1:-1] for y in (y0, y1)]
+        points.append(_polyline(stamp, PointsAnnotationType.LineLoop, box, _YELLOW))
+        points.append(_polyline(stamp, PointsAnnotationType.LineList, lines, _YELLOW))
         texts = []
         rf = event.region_flow
         if rf is not None:
