@@ -9,18 +9,8 @@ import os
 from collections import defaultdict
 from pathlib import Path
 
-COLOURS = {
-    "collision": "#d50000",
-    "success": "#2e7d32",
-    "held_blocked": "#f9a825",
-    "timeout": "#90a4ae",
-}
-WORDS = {
-    "collision": "collided",
-    "success": "reached the goal",
-    "held_blocked": "held (boxed in)",
-    "timeout": "time up",
-}
+from beesight.sitl.bench.outcomes import FlightOutcome
+
 CSS = """body{font-family:system-ui,sans-serif;margin:1em 2em;color:#222}
 table{border-collapse:collapse} td,th{border-bottom:1px solid #e4e4e4;padding:4px 8px;
 font-size:13px;text-align:left;vertical-align:top} .bar{display:flex;width:220px;height:16px;
@@ -42,23 +32,24 @@ def _column(r: dict) -> str:
 def _bar(row: dict) -> str:
     n = row["flights"]
     spans = "".join(
-        f'<span title="{row[o]} {WORDS[o]}" style="width:{100 * row[o] / n:.1f}%;'
-        f'background:{COLOURS[o]}"></span>'
-        for o in COLOURS
-        if row[o]
+        f'<span title="{row[o.value]} {o.words}" style="width:{100 * row[o.value] / n:.1f}%;'
+        f'background:{o.colour}"></span>'
+        for o in FlightOutcome
+        if row[o.value]
     )
-    counts = ", ".join(f"{row[o]} {WORDS[o]}" for o in COLOURS if row[o])
+    counts = ", ".join(f"{row[o.value]} {o.words}" for o in FlightOutcome if row[o.value])
     return (
         f"<div class=bar>{spans}</div><div class=sub>{counts}; success {row['success_rate']:.0%}"
         f" (95% CI {row['success_95ci']})</div>"
     )
 
 
-def write_comparison(path: Path, rows: list[dict], results: list[dict], outcomes: list[str]):
-    """``rows``: the summary (one per autopilot, world, model, flow); ``results`` and their
-    ``outcomes``: each flight, with its ``report`` path (empty: no report written)."""
+def write_comparison(path: Path, rows: list[dict], results: list[dict]):
+    """``rows``: the summary (one per autopilot, world, model, flow); ``results``: each
+    flight, with its ``outcome`` and ``report`` path (empty: no report written)."""
     flights = defaultdict(list)
-    for r, o in zip(results, outcomes, strict=True):
+    for r in results:
+        o = FlightOutcome(r["outcome"])
         key = (r.get("autopilot", "ardupilot"), r["world"], r["model"], r["flow"])
         flights[key].append((r, o))
     columns = list(dict.fromkeys(_column(r) for r in rows))
@@ -75,11 +66,11 @@ def write_comparison(path: Path, rows: list[dict], results: list[dict], outcomes
             key = (row["autopilot"], row["world"], row["model"], row["flow"])
             seeds = []
             for r, o in sorted(flights[key], key=lambda x: x[0]["seed"]):
-                label = f"seed {r['seed']}: {WORDS[o]}"
+                label = f"seed {r['seed']}: {o.words}"
                 if r.get("report"):
                     href = html.escape(os.path.relpath(r["report"], path.parent))
                     seeds.append(
-                        f'<a href="{href}" title="{label}" style="background:{COLOURS[o]}">'
+                        f'<a href="{href}" title="{label}" style="background:{o.colour}">'
                         f"{r['seed']}</a>"
                     )
             cells.append(f"<td>{_bar(row)}<div class=seeds>{''.join(seeds)}</div></td>")
@@ -88,9 +79,9 @@ def write_comparison(path: Path, rows: list[dict], results: list[dict], outcomes
     hits = sum(r["collision"] for r in rows)
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     legend = " ".join(
-        f'<span style="color:{c}">&#9632;</span> {WORDS[o]}' for o, c in COLOURS.items()
+        f'<span style="color:{o.colour}">&#9632;</span> {o.words}' for o in FlightOutcome
     )
-    colour = COLOURS["collision"] if hits else "#222"
+    colour = FlightOutcome.COLLISION.colour if hits else "#222"
     path.write_text(
         f"""<!doctype html><html lang=en><head><meta charset="utf-8">
 <title>beesight bench flights</title><style>{CSS}</style></head><body>

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from beesight.config.errors import BeesightError
 from beesight.sitl.bench.comparison import write_comparison
+from beesight.sitl.bench.outcomes import FlightOutcome, classify
 
 SUMMARY_COLUMNS = (
     "autopilot",
@@ -40,31 +41,8 @@ SUMMARY_COLUMNS = (
     "mean_speed_m_s",
     "centring_error_m",
 )
-OUTCOMES = ("success", "held_blocked", "timeout", "collision")
-"""Each flight ends in exactly one: a collision (whatever else), the goal reached, held or
-blocked (blocked short of what is ahead, or held still all flight because it could not see),
-or the time up (or the companion ended) without the goal."""
-
-
+OUTCOMES = tuple(FlightOutcome)  # the summary's count columns, in order of severity
 PLOTLY_JS = "plotly.min.js"  # one copy for the sweep's reports, beside its index.html
-HELD_MEAN_SPEED_M_S = 0.05  # a flight that timed out at this mean speed held still throughout
-
-
-def outcome(r: dict) -> str:
-    """A mission flight succeeds when every leg arrived; a plain one at the world's goal."""
-    if r["collided"]:
-        return "collision"
-    if r.get("mission"):
-        if r["exit_reason"] == "mission_complete":
-            return "success"
-        return "held_blocked" if r.get("last_leg") == "blocked" else "timeout"
-    if r["goal_reached"]:
-        return "success"
-    if r["exit_reason"] == "blocked":
-        return "held_blocked"
-    if r["exit_reason"] == "timeout" and float(r["mean_speed_m_s"]) < HELD_MEAN_SPEED_M_S:
-        return "held_blocked"  # it could not see and held (a blank or dark world)
-    return "timeout"
 
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -144,6 +122,7 @@ def fly_job(job: FlightJob) -> dict:
         "latency_ms": result.companion["compute_latency"]["charged_ms"],
         **result.metrics.as_dict(),
         **extra,
+        "outcome": classify(result.metrics, result.mission).value,
         "report": report,
     }
 
@@ -183,10 +162,10 @@ def summarise(results: list[dict]) -> list[dict]:
     rows = []
     for (autopilot, world, model, flow), rs in sorted(groups.items()):
         centring = [r["centring_error_m"] for r in rs if r["centring_error_m"] is not None]
-        counts = {o: 0 for o in OUTCOMES}
+        counts = {o.value: 0 for o in OUTCOMES}
         for r in rs:
-            counts[outcome(r)] += 1
-        lo, hi = wilson(counts["success"], len(rs))
+            counts[r["outcome"]] += 1
+        lo, hi = wilson(counts[FlightOutcome.SUCCESS.value], len(rs))
         rows.append(
             {
                 "autopilot": autopilot,
@@ -213,14 +192,6 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-COLOURS = {
-    "success": "#2e7d32",
-    "held_blocked": "#f9a825",
-    "timeout": "#90a4ae",
-    "collision": "#d50000",
-}
-
-
 def _plot(rows: list[dict], path: Path) -> None:
     """Per row, the flights' outcomes as stacked bars (collisions in red, first), and the mean
     speed: the first thing the picture says is whether anything was hit."""
@@ -240,14 +211,13 @@ def _plot(rows: list[dict], path: Path) -> None:
     )
     y = list(range(len(rows)))[::-1]
     left = [0.0] * len(rows)
-    for o in ("collision", "success", "held_blocked", "timeout"):
-        share = [r[o] / r["flights"] for r in rows]
-        axes[0].barh(y, share, 0.8, left=left, color=COLOURS[o], label=o.replace("_", "/"))
+    for o in OUTCOMES:
+        share = [r[o.value] / r["flights"] for r in rows]
+        axes[0].barh(y, share, 0.8, left=left, color=o.colour, label=o.words)
         for yi, li, si, r in zip(y, left, share, rows, strict=True):
-            if r[o]:
-                axes[0].text(
-                    li + si / 2, yi, str(r[o]), ha="center", va="center", fontsize=6, color="white"
-                )
+            if r[o.value]:
+                n = str(r[o.value])
+                axes[0].text(li + si / 2, yi, n, ha="center", va="center", fontsize=6, color="w")
         left = [a + b for a, b in zip(left, share, strict=True)]
     axes[0].set_yticks(y, labels, fontsize=7)
     axes[0].set_xlim(0, 1)
@@ -261,7 +231,7 @@ def _plot(rows: list[dict], path: Path) -> None:
     total = sum(r["collision"] for r in rows)
     fig.suptitle(
         f"{sum(r['flights'] for r in rows)} flights, {total} collision{'s' * (total != 1)}",
-        color=COLOURS["collision"] if total else "black",
+        color=FlightOutcome.COLLISION.colour if total else "black",
     )
     fig.tight_layout()
     fig.savefig(path)
@@ -305,7 +275,7 @@ def _write_sweep(out: Path, results: list[dict], nominal: bool, wall_s: float) -
     table = markdown(rows)
     (out / "summary.md").write_text(table + "\n")
     _plot(rows, out / "comparison.png")
-    write_comparison(out / "index.html", rows, results, [outcome(r) for r in results])
+    write_comparison(out / "index.html", rows, results)
     print(table)
     n_coll = sum(r["collision"] for r in rows)
     rtf = statistics.mean(r["real_time_factor"] for r in results)

@@ -1,9 +1,16 @@
 """Batch comparisons: every combination flown under identical conditions."""
 
 import csv
+from dataclasses import fields
 from pathlib import Path
 
+import pytest
+
+from beesight.companion.mission.outcomes import LegEnd, LegResult
 from beesight.sitl.bench.flights import FlightJob, fly_job, markdown, run_batch, summarise, wilson
+from beesight.sitl.bench.outcomes import FlightOutcome, classify
+from beesight.sitl.flights.metrics import FlightMetrics
+from beesight.sitl.flights.records import MissionRecord
 
 
 def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp_path):
@@ -37,26 +44,39 @@ def test_batch_runs_every_combination_in_parallel_and_matches_single_flights(tmp
         assert f'href="{Path(r["report"]).relative_to(tmp_path)}"' in page
 
 
+def _metrics(**kw) -> FlightMetrics:
+    base = dict.fromkeys(f.name for f in fields(FlightMetrics))
+    base |= {"exit_reason": "timeout", "collided": False, "goal_reached": False}
+    base |= {"collision_with": "", "mean_speed_m_s": 1.0, "max_speed_m_s": 1.0}
+    return FlightMetrics(**(base | kw))
+
+
+def test_each_flight_gets_one_outcome_from_its_typed_records():
+    flights = [
+        _metrics(goal_reached=True, exit_reason="goal_reached"),
+        _metrics(collided=True, exit_reason="collision"),
+        _metrics(goal_reached=True, collided=True, exit_reason="collision"),  # hit first
+        _metrics(exit_reason="blocked"),
+        _metrics(),
+        _metrics(mean_speed_m_s=0.001),  # held still all flight: it could not see
+    ]
+    got = [classify(m) for m in flights]
+    Fo = FlightOutcome
+    held = Fo.HELD_BLOCKED
+    assert got == [Fo.SUCCESS, Fo.COLLISION, Fo.COLLISION, held, Fo.TIMEOUT, held]
+    leg = LegResult(LegEnd.BLOCKED, None, (0.0, 0.0), 1.0)
+    mission = MissionRecord("m.py", [], [leg], [], False)
+    assert classify(_metrics(exit_reason="mission_incomplete"), mission) is Fo.HELD_BLOCKED
+    assert classify(_metrics(exit_reason="mission_complete"), mission) is Fo.SUCCESS
+    with pytest.raises(ValueError):  # an end no flight has is refused, not counted as one
+        classify(_metrics(exit_reason="goal reached"))
+
+
 def test_summary_counts_each_outcome_with_a_wilson_interval():
-    base = {
-        "world": "w",
-        "model": "m",
-        "flow": "f",
-        "mean_speed_m_s": 1.0,
-        "centring_error_m": None,
-        "real_time_factor": 10.0,
-        "exit_reason": "timeout",
-    }
-    rows = summarise(
-        [
-            dict(base, goal_reached=True, collided=False, exit_reason="goal_reached"),
-            dict(base, goal_reached=False, collided=True, exit_reason="collision"),
-            dict(base, goal_reached=True, collided=True, exit_reason="collision"),  # hit first
-            dict(base, goal_reached=False, collided=False, exit_reason="blocked"),
-            dict(base, goal_reached=False, collided=False),
-            dict(base, goal_reached=False, collided=False, mean_speed_m_s=0.001),  # held, blind
-        ]
-    )
+    base = {"world": "w", "model": "m", "flow": "f", "mean_speed_m_s": 1.0}
+    base |= {"centring_error_m": None, "real_time_factor": 10.0}
+    counts = {"success": 1, "collision": 2, "held_blocked": 2, "timeout": 1}
+    rows = summarise([dict(base, outcome=o) for o, n in counts.items() for _ in range(n)])
     r = rows[0]
     assert (r["success"], r["collision"], r["held_blocked"], r["timeout"]) == (1, 2, 2, 1)
     assert r["success_rate"] == 0.167 and r["success_95ci"] == "0.03-0.56"
