@@ -19,10 +19,10 @@ from beesight.companion.config import BeesightConfig
 from beesight.companion.loop.camera import Camera
 from beesight.companion.loop.events import ExitReason, FrameEvent, FrameListener
 from beesight.companion.loop.failsafe import Action, Assessment, Inputs, Reason, assess
-from beesight.companion.loop.flight_log import TIMING_COLUMNS, FrameLog, VideoRecorder, frame_row
+from beesight.companion.loop.flight_log import VideoRecorder
 from beesight.companion.loop.frame_timing import FrameTiming, FrozenDetector
 from beesight.companion.loop.guard import StopRequested, VehicleGuard, limits_from
-from beesight.companion.loop.map_log import MapLog
+from beesight.companion.loop.run_logs import RunLogs
 from beesight.companion.loop.stats import LoopStats, LoopSummary
 from beesight.companion.loop.stream import SetpointStream
 from beesight.companion.mavlink.autopilot_state import Autopilot, AutopilotState
@@ -86,14 +86,9 @@ class AvoidanceLoop:
         self._stream_sent0 = self.stream.sent
         self.listeners = list(listeners)
         self.course = course
-        self.frame_log = FrameLog(log_dir / "frames.csv", append=append_logs) if log_dir else None
-        self.timing_log = log_dir and FrameLog(log_dir / "timing.csv", TIMING_COLUMNS, append_logs)
         frontal = getattr(self.controller, "frontal", None)
-        self.map_log = log_dir and frontal and MapLog(log_dir / "map.npz", frontal, append_logs)
-        if self.map_log:
-            self.listeners.append(self.map_log.on_frame)
+        self.logs = RunLogs(log_dir, frontal, append_logs) if log_dir is not None else None
         self._prev_frame_boot_s: float | None = None  # autopilot time of the previous frame
-        self.log_dir = log_dir
         self.decision: ControlDecision | None = None
         self.last_flow = None
         self.assessment = Assessment(Reason.NO_FRAME_YET, Action.SILENT)
@@ -237,6 +232,8 @@ class AvoidanceLoop:
                 a.reason.value,
                 a.action.value,
             )
+            if self.logs is not None:
+                self.logs.states.change(now, self.assessment, a)
             if a.reason in (
                 Reason.CAMERA_LOST,
                 Reason.STALE_FRAME,
@@ -308,9 +305,8 @@ class AvoidanceLoop:
             yaw_rad=st.yaw_rad,
             phase=f.phase.value if (f := getattr(self.controller, "frontal", None)) else "",
         )
-        if self.frame_log is not None:
-            self.frame_log.row(frame_row(event))
-            self.timing_log.row({"frame": event.index, "process_ms": event.process_ms})
+        if self.logs is not None:
+            self.logs.frame(event)
         for listener in self.listeners:
             listener(event)
         self.stats.stages.lap("logs_s", wall0)
@@ -376,20 +372,15 @@ class AvoidanceLoop:
                 self.stream.stop()
         finally:
             log.info("avoidance ended: %s", reason.value)
-            self._write_summary(reason)
-            for log_file in (self.frame_log, self.timing_log, self.map_log, self.recorder):
-                if log_file is not None:
-                    log_file.close()
+            if self.logs is not None:
+                self.logs.close(replace(self.summary(reason), stop=self.guard.stop_reason))
+            if self.recorder is not None:
+                self.recorder.close()
 
     def summary(self, reason: ExitReason | None = None) -> LoopSummary:
         return self.stats.summary(
             reason.value if reason else None, self.setpoints_sent, self.link.figures()
         )
-
-    def _write_summary(self, reason: ExitReason) -> None:
-        if self.log_dir is not None:
-            summary = replace(self.summary(reason), stop=self.guard.stop_reason)
-            summary.write(self.log_dir / "summary.json")
 
     def _status(self) -> None:
         self.stats.sample_memory()

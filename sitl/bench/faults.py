@@ -9,7 +9,6 @@ import csv
 import itertools
 import math
 import os
-import re
 import signal
 import socket
 import subprocess
@@ -17,9 +16,10 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass
-from datetime import datetime
 from pathlib import Path
 
+from beesight.companion.loop.failsafe import Reason
+from beesight.companion.loop.run_logs import STATES_FILE, read_states
 from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.bench.fault_verdict import Verdict, verdict
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
@@ -71,18 +71,15 @@ FAULTS = (
     Fault("autopilot_restart", transient=False),  # SIGKILL, reboot: disarmed on ground
     Fault("companion_killed", link=LinkFaults(), transient=False, expect_fail=True),
 )
-DEGRADED = ("stale_frame", "link_degraded", "link_lost", "camera_lost")
-_STATE = re.compile(r"^(\S+ \S+) \S+ beesight.companion: state (\S+) -> (\S+)")
+DEGRADED = (Reason.STALE_FRAME, Reason.LINK_DEGRADED, Reason.LINK_LOST, Reason.CAMERA_LOST)
 
 
-def _transitions(log_path: Path) -> list[tuple[float, str, str]]:
-    out = []
-    for line in log_path.read_text().splitlines():
-        m = _STATE.match(line)
-        if m:
-            t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
-            out.append((t, m.group(2), m.group(3)))
-    return out
+def _transitions(run_dir: Path) -> list[tuple[float, Reason, Reason]]:
+    """The companion's failsafe state changes (its ``states.jsonl``): (Unix s, from, to)."""
+    path = run_dir / STATES_FILE
+    if not path.exists():
+        return []
+    return [(r["unix_s"], Reason(r["from"]), Reason(r["to"])) for r in read_states(path)]
 
 
 def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSummary | None) -> int:
@@ -93,7 +90,7 @@ def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSum
     disarmed ArduCopter and allowed."""
     from beesight.companion.mavlink.dialect import mavutil
 
-    heard = next((t for t, _, new in trans if new == "not_armed" and t > fault_t), math.inf)
+    heard = next((t for t, _, new in trans if new is Reason.NOT_ARMED and t > fault_t), math.inf)
     late = 0
     log = mavutil.mavlink_connection(str(tlog))
     while (m := log.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
@@ -252,8 +249,7 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
     """The cell's row from the records (the SITL's journals, the companion's logs): what
     happened to the vehicle, however its processes ended."""
     track = Track.read(folders)
-    log = tmp / "fly" / "companion.log"
-    trans = _transitions(log) if log.exists() else []
+    trans = _transitions(tmp / "fly")
     safe = recovered = after_restart = None
     rates_after_restart: dict = {}
     uncommanded_m = None
@@ -261,11 +257,11 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
     if fault.name == "companion_killed":
         uncommanded_m, safe = track.uncommanded(fault_unix)
     elif fault_unix is not None:
-        # the failsafe's states (companion.log, wall clock), from the fault on ...
+        # the failsafe's states (states.jsonl, Unix time), from the fault on ...
         safe = next(
             (t - fault_unix for t, _, new in trans if new in DEGRADED and t >= fault_unix), None
         )
-        recovered = any(new == "engaged" and t > fault_unix + window for t, _, new in trans)
+        recovered = any(new is Reason.ENGAGED and t > fault_unix + window for t, _, new in trans)
         # ... and the control stage's low-confidence guard (frames.csv, monotonic clock)
         frames_csv = tmp / "fly" / "frames.csv"
         guards = []  # (seconds after the fault, guard)
@@ -299,6 +295,8 @@ def _judge(fault, world, fly, tmp, folders, fault_unix, started, watch) -> dict:
         "max_speed_degraded_m_s": round(max(degraded), 3) if degraded else None,
         "time_to_safe_s": round(safe, 2) if safe is not None else None,
         "recovered": recovered if fault.transient and fault_unix is not None else None,
+        # the failsafe states the companion went through from the fault on
+        "states": [new.value for t, _, new in trans if fault_unix and t >= fault_unix],
         "exit": "ok" if fly.returncode == 0 else f"rc {fly.returncode}",
         "setpoints_after_restart": after_restart,
         # the companion asked the rebooted autopilot for its streams again

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from beesight.companion.loop.camera import OpenCvCamera, read_video
+from beesight.companion.loop.run_logs import STATES_FILE, read_states
 from beesight.sitl.flights.ports import free_port
 from beesight.sitl.render.mjpeg import MjpegServer
 from beesight.sitl.render.synthetic import photo_texture, to_bgr
@@ -170,18 +171,19 @@ def test_a_short_camera_outage_holds_and_resumes_a_long_one_hands_over(tmp_path)
         time.sleep(2.0)
         camera.cut(1.5)  # shorter than camera_lost_s (2 s): hold, reconnect, go on
         time.sleep(4.0)
-        log = (log_dir / "companion.log").read_text()
-        assert "stale_frame" in log and "camera_lost" not in log, log[-1500:]
-        assert (
-            log.rstrip().endswith("(send_setpoint)") or "-> engaged" in log.split("stale_frame")[-1]
-        ), "engaged again after the reconnection"
         camera.cut(5.0)  # longer: the camera-lost action (BRAKE) and exit
         out, _ = proc.communicate(timeout=60)
     finally:
         sitl.stop()
     assert "ended (camera_lost)" in out, out[-2000:]
-    log = (log_dir / "companion.log").read_text()
-    assert "reconnected" in log and "stale_frame -> camera_lost" in log
+    assert "reconnected" in (log_dir / "companion.log").read_text()
+    states = read_states(log_dir / STATES_FILE)  # the failsafe's changes, typed
+    changes = [(r["from"], r["to"]) for r in states]
+    short = changes.index(("engaged", "stale_frame"))
+    assert ("stale_frame", "engaged") in changes[short:], "held, then engaged again"
+    assert changes[-1] == ("stale_frame", "camera_lost"), changes
+    assert states[-1]["action"] == "switch_mode"
+    assert [r["t_s"] for r in states] == sorted(r["t_s"] for r in states)
 
 
 def test_compiled_surfaces_are_cached_on_disk_by_model_content(tmp_path):

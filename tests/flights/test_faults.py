@@ -114,6 +114,9 @@ def test_fault_cells_end_safe_and_recover(tmp_path, name):
     assert row["time_to_safe_s"] <= limit, row
     assert row["recovered"] is True, row
     assert row["verdict"] == "pass", row
+    if name.startswith("link"):  # the failsafe's own states, from its typed journal
+        states = row["states"]
+        assert states[:2] == ["link_degraded", "link_lost"] and states[-1] == "engaged", row
 
 
 def test_autopilot_restart_is_never_commanded_while_disarmed(tmp_path):
