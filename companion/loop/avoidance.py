@@ -25,8 +25,9 @@ from beesight.companion.loop.guard import StopRequested, VehicleGuard, limits_fr
 from beesight.companion.loop.run_logs import RunLogs
 from beesight.companion.loop.stats import LoopStats, LoopSummary
 from beesight.companion.loop.stream import SetpointStream
-from beesight.companion.mavlink.autopilot_state import Autopilot, AutopilotState
+from beesight.companion.mavlink.autopilot_state import AutopilotState
 from beesight.companion.mavlink.link import MavlinkLink
+from beesight.companion.mavlink.modes import Autopilot
 from beesight.config.errors import BeesightError, FrameSizeChangedError
 from beesight.control.controller import AvoidanceController, build_evaluator
 from beesight.control.types import ControlDecision, Course, Pose, VelocitySetpoint

@@ -30,7 +30,8 @@ import threading
 from dataclasses import dataclass
 
 from beesight.companion.loop.failsafe import DEGRADED_STOPS_S
-from beesight.companion.mavlink.autopilot_state import Autopilot, AutopilotState
+from beesight.companion.mavlink.autopilot_state import AutopilotState
+from beesight.companion.mavlink.modes import Autopilot, Mode
 from beesight.config.errors import BeesightError
 from beesight.control.types import VelocitySetpoint
 
@@ -303,14 +304,14 @@ class VehicleGuard:
             self.link.poll(block_s=min(0.05, end - clock.now()))
             self.stream.set(VelocitySetpoint.stop(clock.now()))  # the timer sends at rate
 
-    def hand_over_modes(self) -> tuple[str, ...]:
-        if self.state.kind is Autopilot.PX4:
-            mode = self.cfg.stop_mode_px4
-            return () if mode == "NONE" else (mode,)
-        mode = self.cfg.stop_mode_ardupilot
-        if mode == "NONE":
+    def hand_over_modes(self) -> tuple[Mode, ...]:
+        """The stop path's modes in turn (``stop_mode_*``; NONE: none, hold at zero)."""
+        px4 = self.state.kind is Autopilot.PX4
+        name = self.cfg.stop_mode_px4 if px4 else self.cfg.stop_mode_ardupilot
+        if name == "NONE":
             return ()
-        return ("BRAKE", "LOITER") if mode == "BRAKE" else (mode,)
+        mode = Mode(name)
+        return (Mode.BRAKE, Mode.LOITER) if mode is Mode.BRAKE else (mode,)
 
     def _hand_over(self, reason: str, clock) -> None:
         modes = self.hand_over_modes()
@@ -320,7 +321,7 @@ class VehicleGuard:
         for i, mode in enumerate(modes):
             if not self.state.armed or (i == 0 and not self.ours()):
                 return
-            if mode == "LOITER" and i > 0:
+            if mode is Mode.LOITER and i > 0:
                 self._await_stopped(clock, BRAKE_SETTLE_S)
             if i == 0:
                 self.handed_over = True

@@ -25,8 +25,8 @@ import threading
 
 from beesight.companion.clock import Clock, Timer
 from beesight.companion.loop.guard import VehicleGuard
-from beesight.companion.mavlink.autopilot_state import Autopilot
 from beesight.companion.mavlink.link import MavlinkLink
+from beesight.companion.mavlink.modes import Autopilot
 from beesight.control.types import VelocitySetpoint
 
 COMMAND_TTL_PERIODS = 1.5

@@ -11,36 +11,14 @@ between two frames.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from beesight.companion.mavlink.modes import ENGAGED_MODES, Autopilot, mode_name
 from beesight.vision.frames import rotation_world_from_body
 from beesight.vision.types import BodyRates
 
-ARDUCOPTER_MODES = {
-    "STABILIZE": 0,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "LAND": 9,
-    "POSHOLD": 16,
-    "BRAKE": 17,
-}
-# PX4's custom_mode: main mode << 16 | sub mode << 24 (px4_custom_mode.h)
-PX4_MAIN_MODES = {
-    "MANUAL": 1,
-    "ALTCTL": 2,
-    "POSCTL": 3,
-    "AUTO": 4,
-    "ACRO": 5,
-    "OFFBOARD": 6,
-    "STABILIZED": 7,
-}
-PX4_AUTO_SUB = {"TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
 RATE_HISTORY = 400  # ATTITUDE samples kept: 8 s at 50 Hz
 BOOT_DRIFT_PER_S = 1e-4  # how fast the boot-time offset may grow (clock drift, 100 ppm)
 
@@ -90,17 +68,6 @@ def _lerp(a, b, t: float, fallback) -> tuple[float, float, float]:
         return p[1], p[2], p[3]
     w = (t - a[0]) / (b[0] - a[0])
     return a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3])
-
-
-class Autopilot(enum.Enum):
-    ARDUPILOT = "ardupilot"
-    PX4 = "px4"
-    OTHER = "other"
-
-    @property
-    def engaged_mode(self) -> str:
-        """The mode in which the companion commands: ArduPilot's GUIDED, PX4's OFFBOARD."""
-        return "OFFBOARD" if self is Autopilot.PX4 else "GUIDED"
 
 
 @dataclass
@@ -212,26 +179,7 @@ class AutopilotState:
     @property
     def engaged_mode(self) -> bool:
         """In the mode where the companion may command: GUIDED or OFFBOARD."""
-        return self.mode in (Autopilot.ARDUPILOT.engaged_mode, Autopilot.PX4.engaged_mode)
-
-
-def mode_name(kind: Autopilot, custom_mode: int) -> str:
-    if kind is Autopilot.ARDUPILOT:
-        for name, number in ARDUCOPTER_MODES.items():
-            if number == custom_mode:
-                return name
-        return f"MODE{custom_mode}"
-    if kind is Autopilot.PX4:
-        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        for name, number in PX4_MAIN_MODES.items():
-            if number == main and name != "AUTO":
-                return name
-        if main == PX4_MAIN_MODES["AUTO"]:
-            for name, number in PX4_AUTO_SUB.items():
-                if number == sub:
-                    return name
-        return f"PX4_{main}_{sub}"
-    return f"MODE{custom_mode}"
+        return self.mode in ENGAGED_MODES
 
 
 class BootTime:

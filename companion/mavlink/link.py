@@ -22,16 +22,10 @@ from collections import Counter
 from pathlib import Path
 
 from beesight.companion.clock import Clock, MonotonicClock
-from beesight.companion.mavlink.autopilot_state import (
-    ARDUCOPTER_MODES,
-    PX4_AUTO_SUB,
-    PX4_MAIN_MODES,
-    Autopilot,
-    AutopilotState,
-    BootTime,
-)
+from beesight.companion.mavlink.autopilot_state import AutopilotState, BootTime
 from beesight.companion.mavlink.dialect import mavlink, velocity_target
 from beesight.companion.mavlink.link_streams import StreamUpkeep
+from beesight.companion.mavlink.modes import Autopilot, mode_numbers
 from beesight.companion.mavlink.signing import LinkSigning
 from beesight.companion.mavlink.tlog import TlogWriter
 from beesight.companion.mavlink.transport import Transport, open_transport_retrying
@@ -214,14 +208,9 @@ class MavlinkLink(StreamUpkeep):
 
     def mode_command(self, name: str) -> tuple[int, ...]:
         """MAV_CMD_DO_SET_MODE parameters for a mode name on this autopilot."""
-        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self.state.kind is Autopilot.PX4:
-            if name in PX4_MAIN_MODES:
-                return (flag, PX4_MAIN_MODES[name], 0)
-            if name in PX4_AUTO_SUB:
-                return (flag, PX4_MAIN_MODES["AUTO"], PX4_AUTO_SUB[name])
-        elif name in ARDUCOPTER_MODES:
-            return (flag, ARDUCOPTER_MODES[name])
+        numbers = mode_numbers(self.state.kind, name)
+        if numbers is not None:
+            return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *numbers)
         raise LinkError(f"mode {name!r} is unknown for {self.state.kind.value}")
 
     def set_mode(self, name: str, wait: bool = True) -> int | None:

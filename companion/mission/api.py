@@ -30,9 +30,9 @@ from beesight.companion.loop.guard import (
 from beesight.companion.loop.signals import StopSignals
 from beesight.companion.loop.stats import LoopSummary
 from beesight.companion.loop.stream import SetpointStream
-from beesight.companion.mavlink.autopilot_state import Autopilot
 from beesight.companion.mavlink.dialect import mavlink
 from beesight.companion.mavlink.link import LinkError, MavlinkLink
+from beesight.companion.mavlink.modes import ENGAGED_MODES, Autopilot, Mode
 from beesight.companion.mission.navigation import Callback, Navigator
 from beesight.companion.mission.outcomes import LegResult, MissionEvent
 from beesight.companion.mission.preflight import check_failsafes
@@ -208,14 +208,14 @@ class Mission:
         self.guard.check()
         if self.guard.took_over:
             raise PilotTookOver(f"set mode {name}: the pilot took over (mode {self.state.mode})")
-        engaging = name in ("GUIDED", "OFFBOARD")
+        engaging = name in ENGAGED_MODES
         unfinished = self.run_dir is not None and self.run_dir.previous_unfinished
         if engaging and unfinished and self.state.armed:
             raise MissionError(
                 f"set mode {name}: the previous run did not finish and the vehicle is"
                 " armed: waiting for the pilot to engage"
             )
-        if name == "OFFBOARD" and self.is_px4:
+        if name == Mode.OFFBOARD and self.is_px4:
             self._await_offboard_signal()
         if not engaging:
             self.guard.release(f"the mission set {name}")

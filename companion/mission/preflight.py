@@ -15,8 +15,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from beesight.companion.mavlink.autopilot_state import Autopilot
 from beesight.companion.mavlink.dialect import mavlink
+from beesight.companion.mavlink.modes import Autopilot
 
 PX4_SAFE_LOSS_ACTIONS = {3: "Return", 4: "Land", 5: "Hold"}
 PARAMS = {

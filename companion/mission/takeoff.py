@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from beesight.companion.loop.guard import Phase, PilotTookOver
 from beesight.companion.mavlink.dialect import mavlink
+from beesight.companion.mavlink.modes import Mode
 from beesight.control.types import VelocitySetpoint
 
 PX4_CLIMB_MIN_M_S = 0.3
@@ -62,7 +63,7 @@ def climb_check(m, height_m: float) -> None:
 
 
 def px4_climb(m, height_m: float, timeout_s: float) -> None:
-    if m.state.mode != "OFFBOARD" or not m.state.armed:
+    if m.state.mode != Mode.OFFBOARD or not m.state.armed:
         raise _error(
             f"takeoff on PX4 climbs in OFFBOARD: arm and set OFFBOARD first "
             f"(mode {m.state.mode}, {'armed' if m.state.armed else 'disarmed'})"
@@ -93,7 +94,7 @@ def land(m, wait: bool = True, timeout_s: float = 60.0) -> None:
     with m.guard.phase_of(Phase.LAND):
         if m.is_px4:
             m.stream.set(None)
-            m.set_mode("LAND")
+            m.set_mode(Mode.LAND)
         else:
             m.guard.release("landing")
             result = m.link.command_ack(mavlink.MAV_CMD_NAV_LAND)

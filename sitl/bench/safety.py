@@ -32,8 +32,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from beesight.companion.mavlink.autopilot_state import Autopilot
 from beesight.companion.mavlink.dialect import mavlink
+from beesight.companion.mavlink.modes import ENGAGED_MODES, Autopilot, Mode
 from beesight.sitl.bench.safety_peers import Console, Gcs
 from beesight.sitl.faults import CameraFaultProxy, CameraFaults, LinkFaults, UdpFaultProxy
 from beesight.sitl.flights.journal import read_journal
@@ -53,7 +53,6 @@ MODE_COMMANDS = {
     mavlink.MAV_CMD_NAV_TAKEOFF,
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
 }
-ENGAGED_MODES = ("GUIDED", "OFFBOARD")
 KNOW_WITHIN_S = 0.15  # a 10 Hz heartbeat's period and loopback latency
 SAFETY_MISSION = Path(__file__).with_name("safety_mission.py")
 
@@ -126,7 +125,7 @@ def _inject(case: Case, autopilot: str, fly, cam_proxy, stalled: threading.Event
         fly.send_signal(signal.SIGTERM)  # the stop, at 3x the frame rate all along
     elif case.kind in ("pilot", "gcs_guided"):
         gcs = Gcs(tcp)
-        gcs.set_mode(autopilot, "LOITER")
+        gcs.set_mode(autopilot, Mode.LOITER)
         if case.kind == "gcs_guided":
             time.sleep(1.0)
             gcs.set_mode(autopilot, Autopilot(autopilot).engaged_mode)

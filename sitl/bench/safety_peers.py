@@ -8,6 +8,7 @@ import threading
 import time
 
 from beesight.companion.mavlink.dialect import mavlink, mavutil
+from beesight.companion.mavlink.modes import Autopilot, Mode, mode_numbers
 
 
 class Console:
@@ -55,12 +56,9 @@ class Gcs:
             f"tcp:127.0.0.1:{port}", source_system=255, source_component=190
         )
 
-    def set_mode(self, autopilot: str, mode: str) -> None:
-        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if autopilot == "px4":
-            params = (flag, 4, 3) if mode == "LOITER" else (flag, 6, 0)  # AUTO.LOITER, OFFBOARD
-        else:
-            params = (flag, {"LOITER": 5, "GUIDED": 4}[mode], 0)
+    def set_mode(self, autopilot: str, mode: Mode) -> None:
+        numbers = (*mode_numbers(Autopilot(autopilot), mode), 0)[:2]
+        params = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *numbers)
         for _ in range(3):
             self.conn.mav.command_long_send(
                 1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, *params, 0, 0, 0, 0

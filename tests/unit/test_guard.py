@@ -15,7 +15,15 @@ from beesight.companion.loop.guard import (
     StopRequested,
     VehicleGuard,
 )
-from beesight.companion.mavlink.autopilot_state import ARDUCOPTER_MODES, Autopilot, AutopilotState
+from beesight.companion.mavlink.autopilot_state import AutopilotState
+from beesight.companion.mavlink.modes import (
+    ARDUCOPTER_MODES,
+    ENGAGED_MODES,
+    Autopilot,
+    Mode,
+    mode_name,
+    mode_numbers,
+)
 from beesight.companion.mission.preflight import assess_failsafes
 from beesight.companion.mission.run_dir import open_run_dir
 from beesight.companion.settings import FailsafeConfig
@@ -273,3 +281,19 @@ def test_run_folders_are_never_overwritten_and_an_unfinished_one_is_reported(tmp
 
 def test_mode_names_are_known():
     assert {"BRAKE", "LOITER", "GUIDED"} <= set(ARDUCOPTER_MODES)
+
+
+@pytest.mark.parametrize("kind", [Autopilot.ARDUPILOT, Autopilot.PX4])
+def test_each_mode_name_goes_to_its_numbers_and_back(kind):
+    """One table per autopilot: what a heartbeat says is what DO_SET_MODE sends."""
+    for mode in Mode:
+        numbers = mode_numbers(kind, mode)
+        if numbers is None or mode is Mode.AUTO:
+            continue
+        main, sub = (*numbers, 0)[:2]
+        custom = main if kind is Autopilot.ARDUPILOT else main << 16 | sub << 24
+        assert mode_name(kind, custom) is mode
+    assert mode_numbers(Autopilot.PX4, Mode.LOITER) == (4, 3)  # AUTO.LOITER, PX4's Hold
+    assert mode_numbers(Autopilot.PX4, Mode.BRAKE) is None  # an ArduCopter mode only
+    assert mode_numbers(Autopilot.ARDUPILOT, "OFFBOARD") is None
+    assert Autopilot.PX4.engaged_mode == "OFFBOARD" and Mode.GUIDED in ENGAGED_MODES
