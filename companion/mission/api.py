@@ -30,25 +30,18 @@ from beesight.companion.loop.guard import (
 from beesight.companion.loop.signals import StopSignals
 from beesight.companion.loop.stats import LoopSummary
 from beesight.companion.loop.stream import SetpointStream
-from beesight.companion.mavlink.dialect import mavlink
 from beesight.companion.mavlink.link import LinkError, MavlinkLink
-from beesight.companion.mavlink.modes import ENGAGED_MODES, Autopilot, Mode
+from beesight.companion.mavlink.modes import Autopilot
+from beesight.companion.mission.errors import MissionError
 from beesight.companion.mission.navigation import Callback, Navigator
 from beesight.companion.mission.outcomes import LegResult, MissionEvent
 from beesight.companion.mission.preflight import check_failsafes
 from beesight.companion.mission.run_dir import log_to, open_run_dir, remove_log
+from beesight.companion.mission.startup import arm, set_mode
 from beesight.companion.mission.takeoff import land, take_off
 from beesight.companion.telemetry.sinks import TelemetrySinks
-from beesight.config.errors import BeesightError
 
 log = logging.getLogger("beesight.mission")
-
-
-OFFBOARD_PRESTREAM_S = 1.5  # PX4 wants > 1 s of stream before OFFBOARD (20 Hz x 1.5 s works)
-
-
-class MissionError(BeesightError):
-    """A mission step did not complete."""
 
 
 class Mission:
@@ -202,54 +195,14 @@ class Mission:
         return self.state.kind is Autopilot.PX4
 
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
-        """Switch the autopilot's mode. The engaged mode (GUIDED / OFFBOARD) engages the
-        companion; any other mode is the companion giving the vehicle away (it is not ours
-        afterwards). Refused once the pilot took over."""
-        self.guard.check()
-        if self.guard.took_over:
-            raise PilotTookOver(f"set mode {name}: the pilot took over (mode {self.state.mode})")
-        engaging = name in ENGAGED_MODES
-        unfinished = self.run_dir is not None and self.run_dir.previous_unfinished
-        if engaging and unfinished and self.state.armed:
-            raise MissionError(
-                f"set mode {name}: the previous run did not finish and the vehicle is"
-                " armed: waiting for the pilot to engage"
-            )
-        if name == Mode.OFFBOARD and self.is_px4:
-            self._await_offboard_signal()
-        if not engaging:
-            self.guard.release(f"the mission set {name}")
-        result = self.link.set_mode(name)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise MissionError(f"set mode {name}: refused (MAV_RESULT {result})")
-        if engaging:
-            self.guard.engage_by_command()
-        self.link.request_heartbeat()
-        self.wait_for(f"mode {name}", lambda: self.state.mode == name, timeout_s)
-
-    def _await_offboard_signal(self) -> None:
-        """PX4 enters OFFBOARD only once setpoints have streamed (> 2 Hz) for more than a
-        second (docs: flight_modes/offboard); the mission's stream has run since it began,
-        so this waits only right after start-up."""
-        remaining = OFFBOARD_PRESTREAM_S - self.stream.streaming_s
-        if remaining > 0:
-            self.wait_for("setpoint stream", lambda: False, remaining, raise_on_timeout=False)
+        """Switch the autopilot's mode (:func:`companion.mission.startup.set_mode`)."""
+        set_mode(
+            self, name, self.run_dir is not None and self.run_dir.previous_unfinished, timeout_s
+        )
 
     def arm(self, timeout_s: float = 10.0) -> None:
-        self.guard.check()
-        deadline = self.clock.now() + timeout_s
-        while True:
-            result = self.link.command_ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            if result == mavlink.MAV_RESULT_ACCEPTED:
-                break
-            if self.clock.now() > deadline:
-                raise MissionError(
-                    f"arm: refused (MAV_RESULT {result}); last messages: "
-                    f"{self.state.statustexts[-3:]}"
-                )
-            self.wait_for("arm again", lambda: False, 0.5, raise_on_timeout=False)
-        self.link.request_heartbeat()
-        self.wait_for("armed", lambda: self.state.armed, 5.0)
+        """Arm, retrying while refused, and mark home (:func:`companion.mission.startup.arm`)."""
+        arm(self, timeout_s)
         self.nav.mark_home()
 
     def engage(self, height_m: float, ready_timeout_s: float = 60.0) -> None:

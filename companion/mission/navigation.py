@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from beesight.companion.loop.avoidance import ExitReason, FrameEvent
-from beesight.companion.loop.failsafe import Reason
+from beesight.companion.loop.avoidance import ExitReason
 from beesight.companion.loop.guard import Phase
 from beesight.companion.mission.course import GlobalTarget, Leg, Target, heading_error_rad
+from beesight.companion.mission.leg_watch import LOOK_S, LegWatch, Look
 from beesight.companion.mission.outcomes import (
     END_EVENTS,
     EventKind,
@@ -27,7 +26,7 @@ from beesight.companion.mission.outcomes import (
     LegResult,
     MissionEvent,
 )
-from beesight.control.types import ControlDecision, Course, Guard, VelocitySetpoint
+from beesight.control.types import Course, VelocitySetpoint
 
 if TYPE_CHECKING:
     from beesight.companion.mission.host import MissionHost
@@ -35,7 +34,6 @@ if TYPE_CHECKING:
 YAW_RATE_MAX_RAD_S = math.radians(30.0)  # ArduCopter's default ATC_RATE_Y_MAX is far above
 YAW_GAIN_PER_S = 1.5  # yaw rate per radian of heading error
 YAW_TOLERANCE_RAD = math.radians(3.0)
-LOOK_S = 2.4  # a look: a slow sidestep right, then back left, this long in all
 MIN_OPEN_M = 1.5  # a look that finds the way free for less than this is no way
 
 
@@ -48,97 +46,6 @@ LOOP_ENDS = {
     ExitReason.PILOT_TOOK_OVER: LegEnd.PILOT_TOOK_OVER,
     ExitReason.EXCEPTION: LegEnd.STOPPED,
 }
-
-
-class _LegWatch:
-    """A listener on the leg's loop: how the leg stands, frame by frame, and its events."""
-
-    def __init__(self, nav: Navigator, leg: Leg, blocked_s: float) -> None:
-        self.nav, self.leg, self.blocked_s = nav, leg, blocked_s
-        self.end: LegEnd | None = None
-        self.passed = False  # level with the target, beside it: to face it again from here
-        self.engaged = False
-        self._blocked_since: float | None = None
-        self._held = False
-
-    def on_frame(self, ev: FrameEvent) -> None:
-        g = ev.decision.guard
-        if ev.reason is Reason.ENGAGED and not self.engaged:
-            self.engaged = True
-            self.nav.emit(EventKind.ENGAGED, ev.reason.value)
-        held = g in (Guard.REMEASURING, Guard.BLOCKED_AHEAD) or (
-            g is Guard.BRAKING_AHEAD and ev.decision.setpoint.forward_m_s == 0.0
-        )
-        if held and not self._held:
-            self.nav.emit(EventKind.HELD, g.value)
-        self._held = held
-        if g is Guard.BLOCKED_AHEAD:
-            if self._blocked_since is None:
-                self._blocked_since = ev.capture_s
-        else:
-            self._blocked_since = None
-        if self._blocked_since is not None and ev.capture_s - self._blocked_since >= (
-            self.blocked_s
-        ):
-            self.end = self.end or LegEnd.BLOCKED
-
-    def ended(self) -> bool:
-        m = self.nav.m
-        if self.end is None and m.should_stop is not None and m.should_stop():
-            self.end = LegEnd.STOPPED
-        here = self.nav.ne_m()
-        if self.end is None and self.leg.arrived(here):
-            self.end = LegEnd.ARRIVED
-        if self.end is None and self.leg.along_to_go_m(here) <= 0.0:
-            self.passed = True
-        loop = m.loop
-        if self.end is None and loop is not None:
-            r = loop.assessment.reason
-            if self.engaged and r in (Reason.NOT_GUIDED, Reason.NOT_ARMED, Reason.PILOT_TOOK_OVER):
-                self.end = LegEnd.PILOT_TOOK_OVER
-            elif r is Reason.LINK_LOST:
-                self.end = LegEnd.LINK_LOST
-        return self.end is not None or self.passed
-
-
-class _Look:
-    """The control stage during a look: the configured controller observes (its frontal
-    stage measures what is ahead by the parallax of the sidestep), while the command is a
-    slow sidestep right and then back left, never into a side closed beside the vehicle."""
-
-    def __init__(self, inner, speed_m_s: float, t0_s: float) -> None:
-        self.inner, self.speed_m_s, self.t0_s = inner, speed_m_s, t0_s
-        self.middle: list[float] = []
-
-    @property
-    def frontal(self):
-        return self.inner.frontal
-
-    def reset(self) -> None:
-        self.inner.reset()
-
-    def step(self, rf, timestamp_s, height_m=None, course: Course | None = None, pose=None):
-        d = self.inner.step(rf, timestamp_s, height_m, pose=pose)
-        if rf is not None:
-            self.middle.append(rf.middle.scaled)
-        right = self.speed_m_s if timestamp_s - self.t0_s < LOOK_S / 2 else -self.speed_m_s
-        frontal = self.inner.frontal
-        if self.inner.cfg.frontal.enabled:
-            if frontal.beside.side_closed(
-                1 if right > 0 else -1, self.inner.cfg.frontal.path_half_width_m
-            ):
-                right = 0.0
-            _, right, _ = frontal.check.bound(0.0, right, d.guard)  # the map's say
-        sp = replace(d.setpoint, forward_m_s=0.0, right_m_s=right, yaw_rate_rad_s=0.0)
-        return ControlDecision(sp, d.fuzzy, d.guard)
-
-    def open_m(self) -> float:
-        """How far the way ahead reads free (the frontal stage's nearest surface in the path;
-        without it, a proxy from the middle region's flow: lower is farther)."""
-        if self.inner.cfg.frontal.enabled:
-            return self.inner.frontal.ahead_m
-        mean = sum(self.middle) / len(self.middle) if self.middle else 10.0
-        return 10.0 - mean
 
 
 class Navigator:
@@ -170,7 +77,7 @@ class Navigator:
         if isinstance(spec, GlobalTarget):
             fix = self.m.link.state.global_fix
             if fix is None:
-                from beesight.companion.mission.api import MissionError
+                from beesight.companion.mission.errors import MissionError
 
                 raise MissionError("fly_to a latitude/longitude: no GLOBAL_POSITION_INT yet")
             return spec.local(fix[0], fix[1], fix[2])
@@ -268,7 +175,7 @@ class Navigator:
     def _fly(self, leg: Leg, seconds: float, blocked_s: float, controller=None) -> LegEnd | None:
         """How the leg ended; None: it came level with the target without reaching it (a
         sidestep took it aside), so the target is to be faced again from there."""
-        watch = _LegWatch(self, leg, blocked_s)
+        watch = LegWatch(self, leg, blocked_s)
         self.emit(EventKind.LEG_STARTED, leg.target.label)
 
         def course(st) -> Course:
@@ -289,7 +196,7 @@ class Navigator:
         from beesight.control.controller import AvoidanceController, build_evaluator
 
         cfg = self.m.cfg.control
-        look = _Look(
+        look = Look(
             AvoidanceController(cfg, build_evaluator(cfg)),
             cfg.frontal.remeasure_speed_m_s,
             self.m.clock.now(),

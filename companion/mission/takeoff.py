@@ -16,7 +16,7 @@ TAKEOFF_HEIGHT_MAX_AGE_S = 0.4  # take-off: height data older than this (8 of 20
 
 
 def _error(text: str):
-    from beesight.companion.mission.api import MissionError
+    from beesight.companion.mission.errors import MissionError
 
     return MissionError(text)
 
