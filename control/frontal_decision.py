@@ -26,7 +26,7 @@ MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this 
 Command = tuple[float, float, Guard]  # forward m/s, right m/s, and the guard that explains it
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Situation:
     """One frame's inputs to the decision and what follows from them: ``in_path``, something
     within the evade distance in the swept path; ``coming``, something looms; ``cap_m_s``,
