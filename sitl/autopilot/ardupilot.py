@@ -11,54 +11,23 @@ from dataclasses import dataclass
 
 from beesight.companion.mavlink.dialect import mavlink
 from beesight.sitl.autopilot import params
+from beesight.sitl.autopilot.copter_tables import (
+    ARMABLE_MODES,
+    COPTER_MODES,
+    DEFAULT_INTERVALS_S,
+    MODE_NAMES,
+    STREAMS,
+    SUPPORTED_MODES,
+)
 from beesight.sitl.autopilot.guided_setpoints import decode_position_target, stopping_point
 from beesight.sitl.autopilot.telemetry import encode_message, heartbeat
 from beesight.sitl.vehicle.flight_controller import FlightTarget
 from beesight.sitl.vehicle.simulated import IDLE, SimVehicle
 
-COPTER_MODES = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "CIRCLE": 7,
-    "LAND": 9,
-    "DRIFT": 11,
-    "SPORT": 13,
-    "FLIP": 14,
-    "AUTOTUNE": 15,
-    "POSHOLD": 16,
-    "BRAKE": 17,
-}
-MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
-SUPPORTED_MODES = {0, 2, 4, 5, 6, 9, 16, 17}
-ARMABLE_MODES = {0, 2, 4, 5, 16}
-HOLD_MODES = {0, 2, 5, 16, 17}  # without RC input these hold position
-
 GUID_TIMEOUT_S = 3.0
 DISARM_DELAY_S = 10.0
 LAND_SPEED_M_S = 0.5
 FORCE_MAGIC = 21196
-
-
-DEFAULT_INTERVALS_S = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.25,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.25,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.25,
-}
-STREAMS = {  # REQUEST_DATA_STREAM ids -> messages
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS,),
-    mavlink.MAV_DATA_STREAM_POSITION: (
-        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-    ),
-    mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),
-}
 
 
 @dataclass
