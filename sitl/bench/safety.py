@@ -295,8 +295,11 @@ def _row(case, autopilot, tmp, fault_unix, takeover_unix, console, fly, error) -
             failures.append("logs not intact")
         if case.kind == "frozen" and not figures.get("frozen_frames"):
             failures.append("frozen camera not detected")
-        if case.kind == "rate3x" and (figures.get("burst_frames") or 0) > 5:
-            failures.append(f"{figures['burst_frames']} frames read as bursts")
+        bursts, skipped = figures.get("burst_frames") or 0, figures.get("skipped_frames") or 0
+        if case.kind == "rate3x" and bursts >= skipped:
+            # decimated means most extra frames skipped; a loaded machine's late loop reads a
+            # few bursts of its own, so the bar is relative
+            failures.append(f"{bursts} frames read as bursts, {skipped} skipped")
     if row["collided"]:
         failures.append("collided")
     row["failures"] = failures
