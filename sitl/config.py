@@ -39,7 +39,7 @@ class WindConfig(Section):
 @dataclass(frozen=True)
 class RandomizeConfig(Section):
     """Conditions each seed draws (uniformly, within these bounds) on top of the world and
-    config as written (:mod:`sitl.randomize`); ``enabled = false`` (``--nominal``) flies them
+    config as written (:mod:`sitl.world.randomize`); ``enabled = false`` (``--nominal``) flies them
     as written."""
 
     enabled: bool = setting(True)

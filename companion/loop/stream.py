@@ -4,7 +4,7 @@ offboard plugin re-sends its last setpoint from a call-every at 20 Hz, so PX4's 
 proof of life never lapses while the application is busy).
 
 ``command`` is what the companion commands now; its owner (the loop, a climb, a turn)
-refreshes it. Each period the timer sends, by the vehicle guard (:mod:`companion.guard`):
+refreshes it. Each period the timer sends, by the vehicle guard (:mod:`companion.loop.guard`):
 
 - the vehicle ours, the command fresh (refreshed within 1.5 periods): the command;
 - the vehicle ours, the command stale or None: zero velocity, to ArduPilot too (ArduCopter

@@ -2,7 +2,7 @@
 on the companion side.
 
 The link encodes and parses MAVLink 2 itself (pymavlink's generated dialect) over a byte
-:class:`~companion.transport.Transport`: a udp / tcp / serial connection on a board, an
+:class:`~companion.mavlink.transport.Transport`: a udp / tcp / serial connection on a board, an
 in-memory pipe in the lockstep SITL; it cannot tell which. Every packet it sends advances
 the MAVLink sequence number, as ``MAVLink.send`` does (pymavlink's ``msg.pack`` alone does
 not), so a ground station's link-loss figures mean something.

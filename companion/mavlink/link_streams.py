@@ -1,6 +1,6 @@
 """The link's telemetry upkeep and figures: the streams the companion asks for (and asks
 for again after a reboot, a link outage or a silent stream), and the link's counts for logs.
-A mixin of :class:`companion.link.MavlinkLink`."""
+A mixin of :class:`companion.mavlink.link.MavlinkLink`."""
 
 from __future__ import annotations
 

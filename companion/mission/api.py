@@ -214,12 +214,13 @@ class Mission:
         self.takeoff(height_m)
 
     def takeoff(self, height_m: float, timeout_s: float = 30.0) -> None:
-        """Climb to ``height_m``, watched all the way (:func:`companion.takeoff.take_off`)."""
+        """Climb to ``height_m``, watched all the way
+        (:func:`companion.mission.takeoff.take_off`)."""
         take_off(self, height_m, timeout_s)
 
     def preflight(self, strict: bool = False) -> list:
         """Read the autopilot's own setpoint-loss failsafes and log what they allow
-        (:mod:`companion.preflight`); ``strict``: MissionError when one allows longer
+        (:mod:`companion.mission.preflight`); ``strict``: MissionError when one allows longer
         uncommanded flight than ``[companion.failsafe] max_uncommanded_s``."""
         findings = check_failsafes(self)
         bad = [f.text for f in findings if not f.ok]

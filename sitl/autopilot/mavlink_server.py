@@ -8,8 +8,8 @@ peer, and a dead peer never blocks the others), ``tcpin:127.0.0.1:5760`` (one cl
 time, via pymavlink), ``udpout:HOST:PORT`` (push to a listening GCS), ``pty:`` (a serial
 port: a pseudo-terminal whose device path the companion opens as a UART). Loopback by
 default.
-A :class:`~companion.transport.MemoryTransport` end given instead of a URL is served the same
-way (each write of the companion is one datagram). Every packet sent advances that
+A :class:`~companion.mavlink.transport.MemoryTransport` end given instead of a URL is served
+the same way (each write of the companion is one datagram). Every packet sent advances that
 endpoint's MAVLink sequence number.
 """
 

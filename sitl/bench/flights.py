@@ -1,5 +1,5 @@
 """``beesight bench flights``: every world x model x flow x seed, each seed drawing its own
-conditions (:mod:`sitl.randomize`; the same for every model and flow method).
+conditions (:mod:`sitl.world.randomize`; the same for every model and flow method).
 
 Flights are independent and deterministic, so they run in parallel over the local cores (a
 process pool) or on a Ray cluster (``--ray ADDRESS``, or ``--ray local``), with results

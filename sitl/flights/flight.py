@@ -5,7 +5,7 @@ camera, on one simulated clock, in one process.
 The companion gets nothing a board would not have: real MAVLink 2 bytes both ways over an
 in-memory transport (its own link class, sequence numbers, the message rates it asks for,
 the autopilot's ``time_boot_ms``), frames through its ``Camera`` interface, time from an
-injected clock (:mod:`sitl.lockstep`). The vehicle state it uses comes only from the
+injected clock (:mod:`sitl.flights.lockstep`). The vehicle state it uses comes only from the
 telemetry it receives. The harness judges the flight from the truth: collisions, clearance,
 the goal. Deterministic for a seed and config.
 """

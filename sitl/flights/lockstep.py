@@ -3,7 +3,7 @@ simulation, and the virtual camera behind the companion's ``Camera`` interface.
 
 The companion's own mission and avoidance loop run on these unchanged; this module is the
 whole difference between a lockstep flight and a board (with the in-memory MAVLink
-transport of :mod:`companion.transport`): the transport, the camera source and the clock.
+transport of :mod:`companion.mavlink.transport`): the transport, the camera source and the clock.
 
 Simulated time passes only while the companion waits (for a frame, a message, a timeout)
 or when it reports compute time (``Clock.spent``), which is charged by

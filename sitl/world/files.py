@@ -1,4 +1,4 @@
-"""World files (TOML) -> :class:`sitl.world.World`, with errors naming the file and key.
+"""World files (TOML) -> :class:`sitl.world.model.World`, with errors naming the file and key.
 
 Layout (see config/worlds/*.toml for complete examples):
 

@@ -62,3 +62,39 @@ def test_a_documented_command_runs_as_written(path, k, script, tmp_path):
     assert "Traceback" not in res.stdout + res.stderr, res.stderr[-2000:]
     if "beesight sim" in script or "beesight report" in script:
         assert list(tmp_path.glob("runs/*/report.html")), "the run folder's report"
+
+
+REF = re.compile(
+    r":(?:mod|func|class|meth):`~?((?:beesight\.)?(?:companion|control|vision|sitl|config)"
+    r"\.[A-Za-z_.]+)`"
+)
+
+
+def _resolves(ref: str) -> bool:
+    """``ref`` (with or without ``beesight.``) names a module, or an attribute of one."""
+    import importlib
+
+    parts = (ref if ref.startswith("beesight.") else f"beesight.{ref}").split(".")
+    for i in range(len(parts), 1, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[i:]:
+                obj = getattr(obj, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_every_cross_reference_in_a_docstring_names_what_exists():
+    """A module moved (companion/ by role) leaves no docstring pointing at where it was."""
+    stale = []
+    for folder in ("companion", "control", "vision", "sitl", "config"):
+        for path in sorted((REPO / folder).rglob("*.py")):
+            for ref in REF.findall(path.read_text()):
+                if not _resolves(ref):
+                    stale.append(f"{path.relative_to(REPO)}: {ref}")
+    assert not stale, stale
