@@ -38,8 +38,11 @@ class StateLog:
 
 
 def read_states(path: Path) -> list[dict]:
-    """The changes a :class:`StateLog` wrote (a truncated last line is skipped)."""
+    """The records of a JSON-lines log, a :class:`StateLog`'s or the SITL journal's events
+    (a truncated last line, being written, is skipped; no file: none)."""
     rows = []
+    if not path.exists():
+        return rows
     for line in path.read_text().splitlines():
         try:
             rows.append(json.loads(line))

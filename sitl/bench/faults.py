@@ -76,10 +76,8 @@ DEGRADED = (Reason.STALE_FRAME, Reason.LINK_DEGRADED, Reason.LINK_LOST, Reason.C
 
 def _transitions(run_dir: Path) -> list[tuple[float, Reason, Reason]]:
     """The companion's failsafe state changes (its ``states.jsonl``): (Unix s, from, to)."""
-    path = run_dir / STATES_FILE
-    if not path.exists():
-        return []
-    return [(r["unix_s"], Reason(r["from"]), Reason(r["to"])) for r in read_states(path)]
+    rows = read_states(run_dir / STATES_FILE)
+    return [(r["unix_s"], Reason(r["from"]), Reason(r["to"])) for r in rows]
 
 
 def _commands_after_restart(tlog: Path, trans, fault_t: float, rebooted: SitlSummary | None) -> int:

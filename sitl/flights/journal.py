@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from beesight.companion.loop.run_logs import read_states
+
 TRAJECTORY_COLUMNS = (
     "t_s",
     "north_m",
@@ -98,11 +100,4 @@ def read_journal(folder: Path) -> Journal:
 
 def read_events(path: Path) -> list[dict]:
     """``events.jsonl``'s records so far (a torn last line, being written, is skipped)."""
-    out = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-    return out
+    return read_states(path)
