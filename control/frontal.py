@@ -24,7 +24,7 @@ from beesight.control.depth_profile import (
 from beesight.control.frontal_decision import FrontalDecision
 from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
 from beesight.control.map_check import MapCheck
-from beesight.control.shaping import Streak
+from beesight.control.shaping import Evidence, Streak
 from beesight.control.surface_memory import SurfaceMemory
 from beesight.control.types import Phase, Pose
 from beesight.vision.types import RegionFlow
@@ -59,6 +59,8 @@ class FrontalStage(FrontalDecision):
         self._looming = Streak()
         self._moving = Streak()
         self._moving_side = Streak()
+        self._inward = Evidence(MOVING_SAMPLES)
+        self.moving_inward = False  # something beside walks toward the path (samples add up)
         self.moving_ahead = False
         self.moving_side = 0
         # (side, distance flown, time) where and when something last moved on one side
@@ -66,6 +68,7 @@ class FrontalStage(FrontalDecision):
         self._moved_s = -math.inf  # when something last moved (across or beside)
         self._careful_until_m = -math.inf
         self.retreated_m = 0.0  # backed away from what is coming, since it last was
+        self._escape_step = (0, -math.inf)
 
     # ------------------------------------------------------------------ the memory
     def observe(
@@ -111,10 +114,20 @@ class FrontalStage(FrontalDecision):
             elif ahead.moving_right >= 2 * ahead.moving_left:
                 side = 1
         self.moving_side = side if self._moving_side(side) else 0
+        self.moving_inward = self._inward(ahead.moving_inward if ahead is not None else 0)
         if self.moving_side:
             self._moved_at = (self.moving_side, self._travel_m, timestamp_s)
         moved = (fwd * dt, right * dt)
-        self.check.observe(pose, moved, timestamp_s, ahead, surface, height_m, self.moving_ahead)
+        self.check.observe(
+            pose,
+            moved,
+            timestamp_s,
+            ahead,
+            surface,
+            height_m,
+            self.moving_ahead,
+            self.moving_inward,
+        )
         # slow or held, a static-world depth cannot see an obstacle coming head-on; its
         # looming can
         looming = (

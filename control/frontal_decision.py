@@ -21,6 +21,7 @@ from beesight.vision.types import RegionFlow
 
 CREEP_M_S = 0.05  # a braking cap below this is a stop
 RETURN_DEADBAND_M = 0.15
+ESCAPE_MARGIN_M = 0.3  # an escape's step clears the swept band by this much
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
 
 Command = tuple[float, float, Guard]  # forward m/s, right m/s, and the guard that explains it
@@ -66,6 +67,7 @@ class FrontalDecision:
     _last_s: float | None
     _careful_until_m: float
     _moved_at: tuple[int, float, float]
+    _escape_step: tuple[int, float]  # stepping aside from what came: (side, until, s)
 
     # ------------------------------------------------------------------ the command
     @property
@@ -138,6 +140,21 @@ class FrontalDecision:
         return self._cruise(s)
 
     # ---- the rules, in order: each returns the command (forward, right, guard), or None
+    def _escaping(self, s: _Situation) -> Command | None:
+        """Stepping aside from something that came at the vehicle: the step goes on for the
+        time it takes to clear the swept band at that speed (``_escape``), the side still
+        open, though the looming that started it drops out for a frame (else it dithers in
+        front of what comes)."""
+        side, until_s = self._escape_step
+        if not side or (self._last_s or 0.0) >= until_s:
+            return None
+        speed = self.search.side_speed(self.beside, side, self.cfg.evade_speed_m_s, coming=True)
+        if speed <= 0.0:
+            self._escape_step = (0, -math.inf)
+            return None
+        self.phase, self.search.side = Phase.REMEASURING, side
+        return 0.0, side * speed, Guard.EVADING_AHEAD
+
     def _mover_across(self, s: _Situation) -> Command | None:
         """Something moves across the way at a depth the static model cannot give: stop
         (hold the way it is clear of) until it has gone, stepping away from its side."""
@@ -157,10 +174,12 @@ class FrontalDecision:
     def _backing_off(self, s: _Situation) -> Command | None:
         """The held search's retreat (control.held_search): back away while it asks; once
         backed off, approach again, measuring what is ahead anew. The way clear, a later
-        hold searches anew."""
+        hold searches anew. Something coming: not this rule (escaping it is)."""
         if not s.threat:
             self.retreated_m = 0.0
             self.search.clear()
+        if s.coming:
+            return None  # something coming: the escape decides (sideways first), not the search
         backing = self.search.backing(self._travel_m, self._last_s or 0.0)
         if backing:
             self.phase = Phase.RETREATING
@@ -204,6 +223,13 @@ class FrontalDecision:
             shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
         if shift is not None and abs(shift) >= BIN_M / 2:
             return self._evade(shift, held, forward, s.guard, s.dt_s)
+        if s.coming and self.check.forward_m_s() <= CREEP_M_S:
+            # held for a mover's lane (control.map_check) while something comes: braking
+            # does nothing; step aside toward a side it sees (looming read from a frame it
+            # cannot see is noise)
+            seen = [d for d in (prefer, -prefer) if not s.guard.blind_toward(d)]
+            if seen:
+                return self._escape(seen[0], seen)
         if shift is not None:  # the path itself reads clear: only looming remains
             self.phase = Phase.BRAKING
             return forward, self._keep_off_sides(s.right_m_s), self._braking(s.guard)
@@ -217,7 +243,7 @@ class FrontalDecision:
             return keep, 0.0 if blind else right, self._held_guard(s.guard)
         return None
 
-    RULES = (_mover_across, _mover_beside, _backing_off, _way_clear, _threatened)
+    RULES = (_escaping, _mover_across, _mover_beside, _backing_off, _way_clear, _threatened)
 
     def _cruise(self, s: _Situation) -> Command:
         """No rule applied: the fuzzy command under the speed cap (braking below it); a
@@ -258,7 +284,7 @@ class FrontalDecision:
         self.search.side, self.search.offset_m = d, 0.0
         return forward, math.copysign(speed, shift), g
 
-    def _escape(self, prefer: int) -> Command:
+    def _escape(self, prefer: int, sides: list[int] | None = None) -> Command:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
@@ -268,9 +294,13 @@ class FrontalDecision:
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
         for d in (prefer, -prefer):
+            if sides is not None and d not in sides:
+                continue
             speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s, coming=True)
             if speed > 0.0:
                 self.phase, self.search.side = Phase.REMEASURING, d
+                clear_s = (2.0 * cfg.path_half_width_m + ESCAPE_MARGIN_M) / speed
+                self._escape_step = (d, (self._last_s or 0.0) + clear_s)
                 return 0.0, d * speed, Guard.EVADING_AHEAD
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING

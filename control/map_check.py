@@ -59,10 +59,13 @@ class MapCheck:
         surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         height_m: float | None,
         moving: bool,
+        inward: bool = False,
     ) -> None:
         """``pose``: the autopilot's (None: dead-reckoned from ``moved_m``, forward and right
         since the last frame, on the last heading). ``moving``: the stage saw something move
-        (two frames running): its lane is marked where the frame places it."""
+        across the image centre (two frames running): its lane is marked where the frame
+        places it. ``inward``: something beside moves toward the path: its lane is marked
+        across the path too, at its depth (it will cross there: yield to it)."""
         if not self.cfg.map_enabled:
             return
         if pose is None:
@@ -76,7 +79,7 @@ class MapCheck:
         if ahead is not None and ahead.count:
             measured = (ahead.x, ahead.forward_m)
         if (
-            moving
+            (moving or inward)
             and ahead is not None
             and height_m is not None
             and math.isfinite(ahead.moving_low_y)
@@ -84,7 +87,7 @@ class MapCheck:
         ):
             deepest_m = height_m / ahead.moving_low_y
             if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
-                mover = (ahead.moving_tan, deepest_m)
+                mover = (ahead.moving_tan, deepest_m, inward and not moving)
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)

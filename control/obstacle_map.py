@@ -127,6 +127,7 @@ class ObstacleMap:
     """See the module docstring. ``update`` each frame, then ask ``clearance_m``."""
 
     def __init__(self, radius_m: float, unseen_allowance_m: float, lane_keep_s: float) -> None:
+        self.radius_m = radius_m
         self.unseen_allowance_m = unseen_allowance_m
         self.lane_keep_s = lane_keep_s
         n = 2 * HALF_CELLS
@@ -215,14 +216,14 @@ class ObstacleMap:
         now_s: float,
         surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         measured: tuple[np.ndarray, np.ndarray] | None,
-        mover: tuple[np.ndarray, float] | None = None,
+        mover: tuple[np.ndarray, float, bool] | None = None,
     ) -> None:
         """One frame. ``surface``: the credible points in the height band (right, forward, sigma
         of forward, metres, body frame). ``measured``: every sample whose depth the frame
         measured, at any height ((tan right, forward m)): a free ray reaches at most as far as
         its direction was measured, and short of the surface it meets. ``mover``: the tan
-        angles of samples moving as no static surface does and the deepest place they can be
-        (None: nothing moved, or its place is unknown)."""
+        angles of samples moving as no static surface does, the deepest place they can be, and
+        whether it moves toward the path (None: nothing moved, or its place is unknown)."""
         self._scroll(pose)
         self.now_s = now_s
         own = self._base(pose) + self._stencil(pose.yaw_rad).own
@@ -255,9 +256,15 @@ class ObstacleMap:
         self._seen[cells] = True
         self._evidence[cells] = np.maximum(self._evidence[cells] - FREE, EVIDENCE_MIN)
 
-    def _lane(self, pose: Pose, now_s: float, tan: np.ndarray, deepest_m: float) -> None:
+    def _lane(
+        self, pose: Pose, now_s: float, tan: np.ndarray, deepest_m: float, across: bool
+    ) -> None:
         """The places a mover can be in (each seen direction, over the depths from its ground
-        contact less ``LANE_DEPTH_M``), widened: closed for ``lane_keep_s``."""
+        contact less ``LANE_DEPTH_M``), widened: closed for ``lane_keep_s``. ``across``: it
+        moves toward the path, so the path's width at its depth is its lane too."""
+        if across:
+            half = (self.radius_m + LANE_RADIUS_M) / deepest_m
+            tan = np.concatenate([tan, np.linspace(-half, half, 2 + int(8 * half * deepest_m))])
         depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
         t = np.unique(np.round(tan, 2))
         f = np.repeat(depths, t.size)

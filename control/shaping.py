@@ -105,3 +105,19 @@ class Streak:
         self._count = self._count + 1 if seen and seen == self._last else (1 if seen else 0)
         self._last = seen
         return self._count >= self.frames
+
+
+class Evidence:
+    """Whether few samples a frame add up, over frames, to ``threshold``: a leaky sum (each
+    frame keeps ``keep`` of the last), above the threshold two frames running. A person a few
+    metres off covers one column of the flow grid (1-3 samples); one noisy sample now and then
+    never adds up."""
+
+    def __init__(self, threshold: float, keep: float = 0.6) -> None:
+        self.threshold, self.keep = threshold, keep
+        self._sum = 0.0
+        self._streak = Streak()
+
+    def __call__(self, samples: int) -> bool:
+        self._sum = self._sum * self.keep + samples
+        return self._streak(samples > 0 and self._sum >= self.threshold)

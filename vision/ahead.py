@@ -50,6 +50,9 @@ class AheadPoints:
     moving_ahead: int = 0  # samples in the image centre moving as no static surface does
     moving_left: int = 0  # ... and anywhere left and right of the centre line
     moving_right: int = 0
+    # ... of those outside the centre, how many move toward it (into the path: a mover that
+    # will cross it; moving outward, the static model reads the flow as a near surface)
+    moving_inward: int = 0
     # where moving samples are, for the map's lane: their tan angles (at most MOVER_SAMPLES)
     # and the lowest of them (normalised y, + down; nan when none): over the ground at height
     # h, a mover seen at y is at most h / y deep
@@ -86,7 +89,7 @@ MOVING_MIN_PX_S = 25.0  # a moving sample's flow: 2.5 px a frame at 10 fps
 LOOMING_MIN_RADIUS = 0.15  # of fx: nearer the centre the expansion is too small to time
 LOOMING_MIN_SAMPLES = 4
 MOVER_SAMPLES = 48
-MOVER_MIN_SAMPLES = 5
+MOVER_MIN_SAMPLES = 2  # a person a few metres off covers one grid column
 
 
 def surface_points(
@@ -122,14 +125,15 @@ def surface_points(
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
-    counts, mover_tan, mover_low_y = _moving(field, x, y, dx, dy, r2, res2, centre)
-    moving_centre, moving_left, moving_right = counts
+    counts, mover_tan, mover_low_y = _moving(field, x, y, dx, dy, r2, res2, centre, ru)
+    moving_centre, moving_left, moving_right, moving_inward = counts
     return AheadPoints(
         moving_tan=mover_tan,
         moving_low_y=mover_low_y,
         moving_ahead=moving_centre,
         moving_left=moving_left,
         moving_right=moving_right,
+        moving_inward=moving_inward,
         x=x[ok],
         y=y[ok],
         rho_per_m=rho[ok],
@@ -140,12 +144,14 @@ def surface_points(
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre):
+def _moving(field, x, y, dx, dy, r2, res2, centre, ru):
     """Samples whose flow is large, not what any static surface shows, and not expanding:
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
     static model cannot give. (What expands is coming closer: the looming cue's.) Within the
-    height band, the counts in the image's middle third and over the whole width left and
-    right of its centre line; at any height below the top of the band, their directions (tan)
+    height band, the counts in the image's middle third, over the whole width left and
+    right of its centre line, and outside the middle third moving toward it (the residual
+    ``ru``, what the vehicle's own translation does not explain, pointing at the centre line:
+    it will cross the path); at any height below the top of the band, their directions (tan)
     and the 90th percentile of their y (the mover's lowest part, near its ground contact)."""
     fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     mag2 = fu * fu + fv * fv
@@ -163,6 +169,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre):
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
         int((moving & (x > 0.0)).sum()),
+        int((moving & ~centre & (ru * dx < 0.0)).sum()),
     )
     n = int(anywhere.sum())
     if n < MOVER_MIN_SAMPLES:

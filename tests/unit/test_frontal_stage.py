@@ -312,3 +312,84 @@ def test_evading_one_way_it_keeps_to_it_while_a_way_is_there():
     stage.observe(rf, t, 1.5, (1.0, 0.0))
     _, right, _ = stage.shape(1.0, 0.0, Guard.NORMAL, rf, 0.1)
     assert right > 0.0, right
+
+
+def test_few_moving_samples_a_frame_add_up_and_one_now_and_then_does_not():
+    """A person 3-4 m off covers one column of the 20 px flow grid: 3 moving samples a frame
+    are a mover by the fourth frame; one noisy sample every frame never is; five a frame are
+    one on the second, as two frames of five always were."""
+    from beesight.control.shaping import Evidence
+
+    def first_frame(samples):
+        e = Evidence(5)
+        return next((i + 1 for i in range(30) if e(samples)), None)
+
+    assert first_frame(3) == 4
+    assert first_frame(1) is None
+    assert first_frame(5) == 2
+
+
+def test_a_mover_beside_walking_toward_the_path_is_counted_as_inward():
+    """Hovering, a column of samples right of the image centre's third flows left at 30 px/s
+    (a person walking toward the path): counted as moving inward; flowing right (walking
+    away: it reads as expansion, the looming cue's), not."""
+    column = np.abs(_grid_dx() - 69.5) < 1.0
+
+    def inward(u_px_s):
+        return _field(lambda dx, dy: (np.where(column, u_px_s, 0.0), 0.0 * dy), (0.0, 0.0, 0.0))
+
+    toward, away = inward(-30.0), inward(30.0)
+    assert toward.moving_inward >= 3 and toward.moving_ahead == 0, toward.moving_inward
+    assert away.moving_inward == 0, away.moving_inward
+
+
+def _grid_dx():
+    xs = np.mgrid[9.5:200:20, 9.5:320:20][1].ravel()
+    return xs - 160.0
+
+
+def test_an_escape_goes_on_until_the_band_is_clear_though_the_looming_drops_out():
+    """Stepping aside from something coming, one frame without looming (the cue flickers)
+    does not stop the step half way, in front of what comes: it goes on for the time the
+    swept band takes to clear at the evade speed, then ends."""
+    cfg = ControlConfig(model="center_flying", frontal=FRONTAL_ON)
+    c = AvoidanceController(cfg, build_evaluator(cfg))
+
+    def step(i, looming_s):
+        rf = seen(0.1 * i, wall(1.2, 4.0), speed_m_s=0.0)
+        return c.step(replace(rf, ahead=replace(rf.ahead, looming_s=looming_s)), 0.1 * i, 1.5)
+
+    for i in range(15):
+        d = step(i, 0.8)
+    assert d.guard is Guard.EVADING_AHEAD and abs(d.setpoint.right_m_s) > 0.5, d
+    side = math.copysign(1.0, d.setpoint.right_m_s)
+    d = step(15, math.inf)
+    assert d.guard is Guard.EVADING_AHEAD and d.setpoint.right_m_s * side > 0.5, d
+    clear_s = (2 * FRONTAL_ON.path_half_width_m + 0.3) / FRONTAL_ON.evade_speed_m_s
+    for i in range(16, 16 + int(clear_s * 10) + 2):
+        d = step(i, math.inf)
+    assert d.guard is not Guard.EVADING_AHEAD or d.setpoint.right_m_s * side <= 0.0, d
+
+
+def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
+    """Nothing in the path, but held short of where a mover walked (the map's lane 0.5 m
+    ahead) while something looms: braking does nothing for a vehicle already held, so it
+    steps aside toward a side it sees; with that frame blind, it does not (a blind frame's
+    looming is noise: in a textureless corridor that escape flew into the walls)."""
+    from beesight.control.map_check import Clearances
+
+    def held(guard):
+        stage = FrontalStage(FRONTAL_ON)
+        t = 0.0
+        for _ in range(3):
+            t += 0.1
+            rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
+            stage.observe(rf, t, 1.5, (0.0, 0.0))
+        stage.check.clear = Clearances(2.0, 2.0, 0.5, 2.0, 2.0, 2.0, 2.0)  # the lane
+        stage.looming_s = 0.8
+        return stage.shape(0.0, 0.0, guard, rf, 0.1)
+
+    forward, right, guard = held(Guard.NORMAL)
+    assert forward == 0.0 and abs(right) > 0.5 and guard is Guard.EVADING_AHEAD
+    forward, right, guard = held(Guard.BLIND_FRAME)
+    assert forward == 0.0 and right == 0.0, (forward, right, guard)

@@ -123,7 +123,7 @@ def test_a_movers_lane_stays_closed_for_a_while_then_opens():
     closed ahead (forward clearance short of it) over its whole width, kept lane_keep_s."""
     m = new_map(lane_keep_s=5.0)
     here = Pose(0.0, 0.0, 0.0)
-    mover = (np.linspace(-0.4, 0.4, 20).astype(np.float32), 4.0)
+    mover = (np.linspace(-0.4, 0.4, 20).astype(np.float32), 4.0, False)
     m.update(here, 0.0, None, view(), mover)
     right, left, forward, back = m.axes_m(here)
     ahead = forward[1]  # to a surface or a live lane
@@ -187,3 +187,17 @@ def test_the_map_log_replays_every_frames_cells(tmp_path):
     assert len(replayed) == len(states)
     for (row, state), want in zip(replayed, states, strict=True):
         assert np.array_equal(state, want), row["frame"]
+
+
+def test_a_mover_beside_walking_toward_the_path_closes_the_path_at_its_depth():
+    """Seen only on the right (tan 0.3-0.4 at 4 m: 1.2-1.6 m off the path), walking toward
+    it: the path ahead is closed at its depth, though it has not reached it yet; the same
+    mover walking away closes only where it is."""
+    here = Pose(0.0, 0.0, 0.0)
+    beside = np.linspace(0.3, 0.4, 8).astype(np.float32)
+    toward = new_map()
+    toward.update(here, 0.0, None, view(), (beside, 4.0, True))
+    away = new_map()
+    away.update(here, 0.0, None, view(), (beside, 4.0, False))
+    assert 1.5 <= toward.axes_m(here)[2][1] <= 2.3, "stopped short of where it will cross"
+    assert away.axes_m(here)[2][1] == pytest.approx(2.5), "the path itself stays open"
