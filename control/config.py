@@ -106,6 +106,9 @@ class FrontalConfig(Section):
     lane_keep_s: float = setting(
         2.0, ge=0.0, le=120.0, help="where something crossed stays closed ahead this long"
     )
+    inward_lanes: bool = setting(
+        True, help="something beside walking toward the path closes the path at its depth"
+    )
 
     def validate(self) -> None:
         if self.evade_distance_m <= self.stop_distance_m:

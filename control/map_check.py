@@ -65,7 +65,8 @@ class MapCheck:
         since the last frame, on the last heading). ``moving``: the stage saw something move
         across the image centre (two frames running): its lane is marked where the frame
         places it. ``inward``: something beside moves toward the path: its lane is marked
-        across the path too, at its depth (it will cross there: yield to it)."""
+        across the path too, at its depth (it will cross there: yield to it), unless
+        ``inward_lanes`` is off."""
         if not self.cfg.map_enabled:
             return
         if pose is None:
@@ -78,6 +79,7 @@ class MapCheck:
         mover = None
         if ahead is not None and ahead.count:
             measured = (ahead.x, ahead.forward_m)
+        inward = inward and self.cfg.inward_lanes
         if (
             (moving or inward)
             and ahead is not None

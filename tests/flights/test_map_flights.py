@@ -15,10 +15,16 @@ from beesight.sitl.flights.sim import configure
 from beesight.sitl.world.files import load_world
 
 
-def fly(world: str, seed: int, map_enabled: bool = True, duration_s: float | None = None):
+def fly(
+    world: str,
+    seed: int,
+    map_enabled: bool = True,
+    duration_s: float | None = None,
+    inward_lanes: bool = True,
+):
     cfg = configure(None, world, "center_flying_speed", None, seed)
     c = cfg.control
-    frontal = dataclasses.replace(c.frontal, map_enabled=map_enabled)
+    frontal = dataclasses.replace(c.frontal, map_enabled=map_enabled, inward_lanes=inward_lanes)
     cfg = dataclasses.replace(cfg, control=dataclasses.replace(c, frontal=frontal))
     w = load_world(world)
     flight = LockstepFlight(cfg, w, duration_s or w.goal.time_limit_s)
@@ -54,6 +60,24 @@ def test_a_person_pacing_across_the_path_is_waited_for_short_of_their_lane():
         lane_edge_m - s.pos[0] for s in r.samples if motion.start_delay_s < s.t_s < walking_until_s
     ]
     assert min(gaps) - 0.25 >= 0.3, min(gaps)  # the vehicle's radius 0.25 m
+
+
+@pytest.mark.parametrize("inward_lanes", [True, False])
+def test_a_slow_pacer_walking_toward_the_path_is_kept_clear_of(inward_lanes):
+    """The person paces across the hall 11 m ahead at 0.6 m/s, too slowly (and a few metres
+    off, too narrowly: one column of the flow grid) to be seen crossing the image centre;
+    walking toward the path from beside it, their samples add up and close the path at
+    their depth. The vehicle waits while they come and passes behind them, never within
+    0.3 m of them; with ``inward_lanes = false`` (only what crosses the image centre closes
+    a lane, as before) the same flight flies into them. One seed: `bench flights --worlds
+    slow_pacer` gives the rate."""
+    _, r = fly("slow_pacer", 4, inward_lanes=inward_lanes)
+    m = r.metrics
+    if not inward_lanes:
+        assert m.collided and m.collision_with == "pacer", m
+        return
+    assert not m.collided and m.goal_reached, m
+    assert m.min_clearance_m - 0.25 >= 0.3, m.min_clearance_m  # the vehicle's radius 0.25 m
 
 
 @pytest.mark.parametrize(
