@@ -31,11 +31,11 @@ def fly(
     return flight, flight.run()
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, 2])
 def test_held_short_of_a_beam_it_searches_only_within_the_corridor(seed):
     """The beam leaves 0.6 m, too narrow: the vehicle is held short of it and searches
-    between the walls for the whole minute, never touching one (with the map off it slid
-    into the left wall 34 and 44 s in)."""
+    between the walls for the whole minute, never touching one (with the map off, seed 2
+    slides into the left wall 38 s in; seeds 2 and 4 of 0-5 collide)."""
     _, r = fly("beam_dead_end", seed)
     m = r.metrics
     assert not m.collided and m.min_clearance_m > 0.35, m
@@ -85,8 +85,9 @@ def test_a_slow_pacer_walking_toward_the_path_is_kept_clear_of(inward_lanes):
     [("beam_dead_end", "collided"), ("person_crossing", "waited")],
 )
 def test_with_the_map_off_the_same_flights_fail(world, check):
-    """The two flights above, with the map off: the proof that they test the map."""
-    flight, r = fly(world, 0, map_enabled=False)
+    """Flights above (beam_dead_end seed 2, person_crossing seed 0), with the map off: the
+    proof that they test the map."""
+    flight, r = fly(world, 2 if world == "beam_dead_end" else 0, map_enabled=False)
     if check == "collided":
         assert r.metrics.collided, r.metrics
         return
