@@ -227,9 +227,9 @@ class FrontalDecision:
             # held for a mover's lane (control.map_check) while something comes: braking
             # does nothing; step aside toward a side it sees (looming read from a frame it
             # cannot see is noise)
-            seen = [d for d in (prefer, -prefer) if not s.guard.blind_toward(d)]
-            if seen:
-                return self._escape(seen[0], seen)
+            blind = frozenset(d for d in (1, -1) if s.guard.blind_toward(d))
+            if len(blind) < 2:
+                return self._escape(prefer, blind)
         if shift is not None:  # the path itself reads clear: only looming remains
             self.phase = Phase.BRAKING
             return forward, self._keep_off_sides(s.right_m_s), self._braking(s.guard)
@@ -284,7 +284,7 @@ class FrontalDecision:
         self.search.side, self.search.offset_m = d, 0.0
         return forward, math.copysign(speed, shift), g
 
-    def _escape(self, prefer: int, sides: list[int] | None = None) -> Command:
+    def _escape(self, prefer: int, avoid: frozenset[int] = frozenset()) -> Command:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
@@ -294,7 +294,7 @@ class FrontalDecision:
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
         prefer = away or prefer
         for d in (prefer, -prefer):
-            if sides is not None and d not in sides:
+            if d in avoid:
                 continue
             speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s, coming=True)
             if speed > 0.0:

@@ -78,7 +78,9 @@ def _resolves(ref: str) -> bool:
     for i in range(len(parts), 1, -1):
         try:
             obj = importlib.import_module(".".join(parts[:i]))
-        except ImportError:
+        except ModuleNotFoundError as e:
+            if not (e.name or "").startswith("beesight."):
+                raise  # a dependency missing, not a name of ours: say so
             continue
         try:
             for name in parts[i:]:
