@@ -26,7 +26,7 @@ from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
 from beesight.control.map_check import MapCheck
 from beesight.control.shaping import Evidence, Streak
 from beesight.control.surface_memory import SurfaceMemory
-from beesight.control.types import Phase, Pose
+from beesight.control.types import FrontalEvidence, Phase, Pose
 from beesight.vision.types import RegionFlow
 
 MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running: hold
@@ -148,6 +148,20 @@ class FrontalStage(FrontalDecision):
             self._forget()
         self.profile, self.beside = self.memory.profiles()
         self.ahead_m = self.profile.path(0.0, cfg.path_half_width_m)
+
+    def evidence(self) -> FrontalEvidence:
+        """This frame's inputs to the decision, for the per-frame log."""
+        c = self.check.clear
+        return FrontalEvidence(
+            ahead_m=self.ahead_m,
+            looming_s=self.looming_s,
+            moving_ahead=int(self.moving_ahead),
+            moving_side=self.moving_side,
+            moving_inward=int(self.moving_inward),
+            map_forward_m=c.forward_m,
+            map_left_m=c.left_m,
+            map_right_m=c.right_m,
+        )
 
     def _forget(self) -> None:
         self.memory.clear()

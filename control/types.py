@@ -37,6 +37,25 @@ class FuzzyOutput:
     speed_fired: bool
 
 
+@dataclass(frozen=True)
+class FrontalEvidence:
+    """What the frontal stage (control.frontal) decided one frame from, for the per-frame log
+    (a flight replayed, a wrong decision explained). Distances are metres from the swept
+    band's edge (inf: nothing seen that way); ``looming_s`` the time to contact it acted on
+    (inf: nothing comes); the mover flags as its rules read them (``moving_side``: -1 left,
+    +1 right, 0 none); ``map_*_m`` the obstacle map's clearances (control.map_check; forward
+    counts a mover's lane, the sides only surfaces; at most the map's check range)."""
+
+    ahead_m: float
+    looming_s: float
+    moving_ahead: int
+    moving_side: int
+    moving_inward: int
+    map_forward_m: float
+    map_left_m: float
+    map_right_m: float
+
+
 class Guard(enum.Enum):
     """Why the setpoint is what it is, beyond the fuzzy rules."""
 

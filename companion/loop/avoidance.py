@@ -305,6 +305,7 @@ class AvoidanceLoop:
             velocity_ned_m_s=tuple(st.velocity_ned_m_s) if fix else None,
             yaw_rad=st.yaw_rad,
             phase=f.phase.value if (f := getattr(self.controller, "frontal", None)) else "",
+            frontal=f.evidence() if f else None,
         )
         if self.logs is not None:
             self.logs.frame(event)

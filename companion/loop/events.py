@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beesight.companion.loop.failsafe import Reason
-from beesight.control.types import ControlDecision, VelocitySetpoint
+from beesight.control.types import ControlDecision, FrontalEvidence, VelocitySetpoint
 from beesight.vision.types import FlowField, RegionFlow
 
 
@@ -46,6 +46,7 @@ class FrameEvent:
     velocity_ned_m_s: tuple[float, float, float] | None = None
     yaw_rad: float | None = None
     phase: str = ""  # the frontal stage's (control.types.Phase), "" without one
+    frontal: FrontalEvidence | None = None  # what that stage decided from (None: no stage)
 
 
 FrameListener = Callable[[FrameEvent], None]

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 from pathlib import Path
+
+from beesight.control.types import FrontalEvidence
 
 FLOW_COLUMNS = ("left", "middle", "right", "conf_left", "conf_middle", "conf_right")
 # the autopilot's local position (m), velocity (m/s) and heading (rad) at the frame
 VEHICLE_COLUMNS = ("north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad")
 DECISION_COLUMNS = ("angle", "speed", "guard", "forward_m_s", "right_m_s", "down_m_s")
+# what the frontal stage decided from (control.types.FrontalEvidence), after its phase
+FRONTAL_COLUMNS = tuple(f.name for f in dataclasses.fields(FrontalEvidence))
 FRAME_COLUMNS = (
     "time_s",
     "frame",
@@ -21,6 +26,7 @@ FRAME_COLUMNS = (
     "latency_ms",
     *VEHICLE_COLUMNS,
     "phase",
+    *FRONTAL_COLUMNS,
 )
 # wall-clock compute per frame: apart from frames.csv, which in the lockstep SITL is a pure
 # function of the seed and config (a machine's timing is not)
@@ -111,6 +117,7 @@ def frame_row(event) -> dict:
         **decision_columns(event.decision, event.setpoint),
         **flow_columns(event.region_flow),
         **vehicle_columns(event),
+        **({} if event.frontal is None else dataclasses.asdict(event.frontal)),
     }
 
 

@@ -163,6 +163,7 @@ class LockstepFlight:
                 ev.latency_ms,
                 ev.process_ms,
                 self._free_m() if starts else None,
+                ev.frontal,
             )
         )
         self._centring = {k: v for k, v in self._centring.items() if k > ev.index}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from beesight.control.types import ControlDecision, VelocitySetpoint
+from beesight.control.types import ControlDecision, FrontalEvidence, VelocitySetpoint
 from beesight.sitl.flights.metrics import FlightMetrics, count_sidesteps
 from beesight.sitl.flights.monitor import Collision, FlightEnd, Sample
 from beesight.sitl.flights.runner import write_trajectory
@@ -31,6 +31,7 @@ class FrameRecord:
     latency_ms: float | None = None  # frame to setpoint, on the companion's clock
     process_ms: float = 0.0  # wall time of its vision + control (not part of the flight)
     free_m: tuple[float, float, float] | None = None  # left, right, ahead at a sidestep's start
+    frontal: FrontalEvidence | None = None  # what the frontal stage decided from (frames.csv)
 
 
 @dataclass(frozen=True)

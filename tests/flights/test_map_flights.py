@@ -71,13 +71,31 @@ def test_a_slow_pacer_walking_toward_the_path_is_kept_clear_of(inward_lanes):
     0.3 m of them; with ``inward_lanes = false`` (only what crosses the image centre closes
     a lane, as before) the same flight flies into them. One seed: `bench flights --worlds
     slow_pacer` gives the rate."""
-    _, r = fly("slow_pacer", 4, inward_lanes=inward_lanes)
+    flight, r = fly("slow_pacer", 4, inward_lanes=inward_lanes)
     m = r.metrics
     if not inward_lanes:
         assert m.collided and m.collision_with == "pacer", m
         return
     assert not m.collided and m.goal_reached, m
     assert m.min_clearance_m - 0.25 >= 0.3, m.min_clearance_m  # the vehicle's radius 0.25 m
+    # the per-frame log (frames.csv's evidence columns) explains the wait: held with nothing
+    # in the path by the camera's profile, the map's forward clearance (to the lane the
+    # person walks) under the stop distance, after the stage saw them move
+    stop_m = flight.cfg.control.frontal.stop_distance_m
+    held = [
+        f
+        for f in r.frames
+        if f.t_s > 2.0
+        and f.frontal
+        and f.sent
+        and f.frontal.ahead_m > 3.0
+        and f.sent.forward_m_s <= 0.05
+    ]
+    assert len(held) > 30, len(held)
+    by_lane = [f for f in held if f.frontal.map_forward_m < stop_m]
+    assert len(by_lane) >= 0.9 * len(held), (len(by_lane), len(held))
+    before = [f.frontal for f in r.frames if f.frontal and f.t_s <= by_lane[0].t_s]
+    assert any(e.moving_ahead or e.moving_inward for e in before), "a lane where nothing moved"
 
 
 @pytest.mark.parametrize(

@@ -3,15 +3,18 @@ ways, telemetry-only vehicle state, the rate window by the autopilot's boot time
 numbers, deterministic run folders."""
 
 import dataclasses
+import math
 import time
 
 import pytest
 
 from beesight.companion.loop.avoidance import AvoidanceLoop
+from beesight.companion.loop.flight_log import FRONTAL_COLUMNS
 from beesight.companion.mavlink.dialect import mavutil
 from beesight.companion.mavlink.link import MavlinkLink
 from beesight.companion.mission import Mission
 from beesight.companion.settings import LinkConfig
+from beesight.control.obstacle_map import MAX_CHECK_M
 from beesight.sitl.flights.flight import LockstepFlight
 from beesight.sitl.flights.lockstep import build_rig
 from beesight.sitl.flights.ports import free_port
@@ -44,6 +47,16 @@ def test_two_runs_with_one_seed_write_identical_frames_and_trajectory(tmp_path):
     # the first frame may predate the loop's start (rendered during the take-off's last
     # interval); after it, every setpoint leaves the charged 2.5 ms after its frame
     assert all(r.split(",")[latency] == "2.5000" for r in rows[2:]), "the charged latency"
+    # what the frontal stage decided from, per frame: the map's clearances within its check
+    # range once it has measured (tests/flights/test_map_flights.py reads a hold from them)
+    assert tuple(header[-len(FRONTAL_COLUMNS) :]) == FRONTAL_COLUMNS
+    ev = [dict(zip(header, r.split(","), strict=True)) for r in rows[1:]]
+    ahead = [float(e["ahead_m"]) for e in ev]
+    assert min(ahead) >= 0.0
+    sides = [float(e[k]) for e in ev for k in ("map_left_m", "map_right_m", "map_forward_m")]
+    mapped = [v for v in sides if math.isfinite(v)]
+    assert len(mapped) > len(sides) / 2 and all(0.0 <= v <= MAX_CHECK_M for v in mapped)
+    assert {e["moving_side"] for e in ev} <= {"-1", "0", "1"}
 
 
 def test_the_lockstep_flight_runs_the_companions_loop_over_mavlink_bytes():
