@@ -117,8 +117,15 @@ def frame_row(event) -> dict:
         **decision_columns(event.decision, event.setpoint),
         **flow_columns(event.region_flow),
         **vehicle_columns(event),
-        **({} if event.frontal is None else dataclasses.asdict(event.frontal)),
+        **frontal_columns(event.frontal),
     }
+
+
+def frontal_columns(evidence: FrontalEvidence | None) -> dict:
+    """What the frontal stage decided from (None: no stage), as log columns."""
+    if evidence is None:
+        return {}
+    return {c: getattr(evidence, c) for c in FRONTAL_COLUMNS}
 
 
 def vehicle_columns(event) -> dict:
