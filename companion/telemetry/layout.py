@@ -12,6 +12,7 @@ TOPIC_REGIONS = "/flow/regions"
 TOPIC_CONTROL = "/control/decision"
 TOPIC_SETPOINT = "/control/setpoint"
 TOPIC_VEHICLE = "/vehicle/state"
+TOPIC_FRONTAL = "/control/frontal"
 TOPIC_TF = "/tf"
 TOPIC_LOG = "/log"
 FRAME_ODOM = "odom"  # the autopilot's local NED origin, drawn as Foxglove's FLU: x north, y west
@@ -20,7 +21,7 @@ FRAME_BODY = "base_link"
 
 def layout_json() -> str:
     """The Foxglove layout for beesight's channels: camera with the flow drawn over it, a 3-D
-    view of the vehicle's pose, the L/M/R, fuzzy and setpoint plots, the phase, the log."""
+    view of the vehicle's pose, the L/M/R, fuzzy, setpoint and frontal-evidence plots, the log."""
     import foxglove.layouts as fl
 
     def plot(title: str, *paths: tuple[str, str]) -> fl.PlotPanel:
@@ -54,6 +55,15 @@ def layout_json() -> str:
                     "setpoints (m/s)",
                     (f"{TOPIC_SETPOINT}.forward_m_s", "forward"),
                     (f"{TOPIC_SETPOINT}.right_m_s", "sidestep"),
+                )
+            ),
+            fl.SplitItem(
+                content=plot(
+                    "frontal stage: what it decided from (m)",
+                    (f"{TOPIC_FRONTAL}.ahead_m", "in the path"),
+                    (f"{TOPIC_FRONTAL}.map_forward_m", "map forward (lanes)"),
+                    (f"{TOPIC_FRONTAL}.map_left_m", "map left"),
+                    (f"{TOPIC_FRONTAL}.map_right_m", "map right"),
                 )
             ),
             fl.SplitItem(content=fl.LogPanel(title="companion log")),

@@ -8,6 +8,7 @@ Foxglove's Image, 3D and Log panels read; the scalar series are JSON with a JSON
 from __future__ import annotations
 
 import logging
+import math
 
 import cv2
 import foxglove
@@ -36,12 +37,18 @@ from foxglove.messages import (
 )
 
 from beesight.companion.loop.events import FrameEvent
-from beesight.companion.loop.flight_log import flow_columns, vehicle_columns
+from beesight.companion.loop.flight_log import (
+    FRONTAL_COLUMNS,
+    flow_columns,
+    frontal_columns,
+    vehicle_columns,
+)
 from beesight.companion.telemetry.layout import (
     FRAME_BODY,
     FRAME_ODOM,
     TOPIC_CONTROL,
     TOPIC_FLOW,
+    TOPIC_FRONTAL,
     TOPIC_IMAGE,
     TOPIC_LOG,
     TOPIC_REGIONS,
@@ -72,6 +79,7 @@ CONTROL_SCHEMA = _object_schema(
 SETPOINT_SCHEMA = _object_schema(
     "beesight.VelocitySetpoint", ("forward_m_s", "right_m_s", "down_m_s", "yaw_rate_rad_s")
 )
+FRONTAL_SCHEMA = _object_schema("beesight.FrontalEvidence", FRONTAL_COLUMNS)
 VEHICLE_SCHEMA = _object_schema(
     "beesight.VehicleState",
     ("north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad"),
@@ -91,6 +99,7 @@ class _Channels:
         self.control = foxglove.Channel(TOPIC_CONTROL, schema=CONTROL_SCHEMA, context=context)
         self.setpoint = foxglove.Channel(TOPIC_SETPOINT, schema=SETPOINT_SCHEMA, context=context)
         self.vehicle = foxglove.Channel(TOPIC_VEHICLE, schema=VEHICLE_SCHEMA, context=context)
+        self.frontal = foxglove.Channel(TOPIC_FRONTAL, schema=FRONTAL_SCHEMA, context=context)
         self.tf = FrameTransformsChannel(TOPIC_TF, context=context)
         self.log = LogChannel(TOPIC_LOG, context=context)
 
@@ -227,6 +236,9 @@ class Telemetry:
             },
             log_time=t,
         )
+        if event.frontal is not None:  # frames.csv's columns; JSON has no inf: null
+            values = frontal_columns(event.frontal).items()
+            self.ch.frontal.log({k: v if math.isfinite(v) else None for k, v in values}, log_time=t)
         if sp is not None:
             self.ch.setpoint.log(
                 {

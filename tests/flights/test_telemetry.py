@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from collections import defaultdict
 
 import cv2
@@ -28,7 +29,7 @@ FOXGLOVE = {
     TOPIC_WORLD: "foxglove.SceneUpdate",
     TOPIC_TRUTH: "foxglove.FrameTransforms",
 }
-JSON = (tm.TOPIC_REGIONS, tm.TOPIC_CONTROL, tm.TOPIC_SETPOINT, tm.TOPIC_VEHICLE)
+JSON = (tm.TOPIC_REGIONS, tm.TOPIC_CONTROL, tm.TOPIC_SETPOINT, tm.TOPIC_VEHICLE, tm.TOPIC_FRONTAL)
 
 
 @pytest.fixture(scope="module")
@@ -99,6 +100,21 @@ def test_one_image_per_frame_and_time_goes_forward(run):
     assert (t.parent_frame_id, t.child_frame_id) == (tm.FRAME_ODOM, tm.FRAME_BODY)
     assert t.translation.x == pytest.approx(float(last["north_m"]), abs=1e-3)
     assert t.translation.y == pytest.approx(-float(last["east_m"]), abs=1e-3)
+
+
+def test_the_frontal_evidence_is_frames_csvs_with_null_for_inf(run):
+    """/control/frontal carries frames.csv's evidence columns, frame for frame (JSON has no
+    inf: what frames.csv writes as inf is null)."""
+    _, by_topic = read(run / tm.MCAP_FILE)
+    with open(run / "frames.csv") as fh:
+        frames = [r for r in csv.DictReader(fh) if r["ahead_m"] != ""]
+    messages = [d for _, _, d in by_topic[tm.TOPIC_FRONTAL]]
+    assert len(messages) == len(frames) > 50
+    for row, msg in zip(frames, messages, strict=True):
+        for k, v in msg.items():
+            want = float(row[k])
+            assert (v is None) if math.isinf(want) else v == pytest.approx(want, abs=1e-4), k
+    assert any(m["map_forward_m"] is not None for m in messages), "the map measured"
 
 
 def test_the_companions_log_lines_and_the_layout_are_written(run):
