@@ -260,8 +260,18 @@ TIMELINE_ROWS = (
     "confidence (0-1)",
     "fuzzy outputs",
     "frontal stage's phase",
+    "what it decided from (m; a gap: nothing that way)",
     "companion state / mode",
     "latency (ms)",
+)
+
+
+# the frontal stage's evidence (control.types.FrontalEvidence): what a hold is explained by
+EVIDENCE_LINES = (
+    ("ahead_m", "nearest in the path", "#d62728", "solid"),
+    ("map_forward_m", "map forward (lanes too)", "#2ca02c", "solid"),
+    ("map_left_m", "map left", "#17becf", "dot"),
+    ("map_right_m", "map right", "#bcbd22", "dot"),
 )
 
 
@@ -273,7 +283,7 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
         shared_xaxes=True,
         vertical_spacing=0.025,
         subplot_titles=TIMELINE_ROWS,
-        row_heights=[1, 1, 1.1, 0.7, 1, 0.9, 0.9, 0.7],
+        row_heights=[1, 1, 1.1, 0.7, 1, 0.9, 1, 0.9, 0.7],
     )
     fwd, right = run.body_velocity_m_s()
     lines = [
@@ -289,8 +299,11 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
     lines += [
         (5, run.column("angle"), "fuzzy angle", "#9467bd", "solid"),
         (5, run.column("speed"), "fuzzy speed", "#8c564b", "solid"),
-        (8, run.column("latency_ms"), "frame to setpoint", "#555", "solid"),
+        (9, run.column("latency_ms"), "frame to setpoint", "#555", "solid"),
     ]
+    for name, label, colour, dash in EVIDENCE_LINES:  # frames.csv's; inf (none) is a gap
+        y = run.column(name)
+        lines.append((7, np.where(np.isfinite(y), y, np.nan), label, colour, dash))
     for row, y, name, colour, dash in lines:
         fig.add_trace(
             go.Scatter(
@@ -310,7 +323,7 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
         phase = guard
     _band(fig, 6, t, phase, "frontal phase")
     reason, mode = run.frames.get("reason", empty), run.frames.get("mode", empty)
-    _band(fig, 7, t, np.array([f"{m} / {r}" for m, r in zip(mode, reason, strict=True)]), "state")
+    _band(fig, 8, t, np.array([f"{m} / {r}" for m, r in zip(mode, reason, strict=True)]), "state")
     for m in moments:
         if m.kind in ("end",):
             continue
