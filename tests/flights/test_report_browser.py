@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from beesight.companion.report.figures import TIMELINE_ROWS
 from beesight.companion.telemetry.layout import TOPIC_FLOW, TOPIC_IMAGE, TOPIC_REGIONS
 from beesight.sitl.bench.flights import run_batch
 from beesight.sitl.bench.foxglove_client import receive
@@ -65,7 +66,8 @@ def check_report(seen: dict, verdict_words: tuple[str, ...]) -> None:
     plots = {p["id"]: p for p in seen["plots"]}
     assert set(plots) == {"map", "timeline"}, plots
     assert plots["map"]["traces"] >= 1
-    assert plots["timeline"]["subplots"] == 8 and plots["timeline"]["traces"] >= 8, plots
+    rows = len(TIMELINE_ROWS)
+    assert plots["timeline"]["subplots"] == rows and plots["timeline"]["traces"] >= rows, plots
     assert seen["images"] and all(w > 0 for w in seen["images"]), "key frames shown"
     assert seen["tables"] >= 3
 
