@@ -106,12 +106,6 @@ class FrontalConfig(Section):
     lane_keep_s: float = setting(
         2.0, ge=0.0, le=120.0, help="where something crossed stays closed ahead this long"
     )
-    yield_max_s: float = setting(
-        6.0,
-        ge=0.0,
-        le=600.0,
-        help="held this long by where a mover was predicted to cross, and it did not: go on",
-    )
     inward_lanes: bool = setting(
         True, help="something beside walking toward the path closes the path at its depth"
     )

@@ -24,15 +24,6 @@ CREEP_M_S = 0.05  # less, a move is no move (a side the map allows less is close
 MOVER_MIN_Y = 0.03  # a mover's lowest sample must be this far below the horizon to place it
 
 
-def _columns(tan: np.ndarray) -> np.ndarray:
-    """The directions of moving samples that share a flow-grid column with another (what
-    moves covers rows of the grid; one sample alone is a mis-track or noise)."""
-    if tan.size < 2:
-        return tan[:0]
-    values, counts = np.unique(np.round(tan, 2), return_counts=True)
-    return values[counts >= 2].astype(np.float32)
-
-
 @dataclass(frozen=True)
 class Clearances:
     """How far each way (body frame) the swept disc is clear, metres (<= MAX_CHECK_M): of
@@ -58,8 +49,6 @@ class MapCheck:
         self.map = ObstacleMap(cfg.path_half_width_m, cfg.unseen_allowance_m, cfg.lane_keep_s)
         self.pose = Pose(0.0, 0.0, 0.0)
         self.clear = OPEN
-        self.unfulfilled_s = 0.0  # held by an across-the-path prediction that did not come true
-        self._last_s: float | None = None
 
     def observe(
         self,
@@ -99,34 +88,14 @@ class MapCheck:
             and ahead.moving_low_y > MOVER_MIN_Y
         ):
             deepest_m = height_m / ahead.moving_low_y
-            tan = _columns(ahead.moving_tan)
-            if deepest_m <= self.cfg.lookahead_m and tan.size:  # farther: too loose to keep
-                mover = (tan, deepest_m, inward and not moving)
+            if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
+                mover = (ahead.moving_tan, deepest_m, inward and not moving)
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)
         right, left, forward, back = self.map.axes_m(pose)
-        forward_m = self._yield(forward, timestamp_s)
         # lanes hold only forward moves; ahead is in view: what is unseen there is only far
-        self.clear = Clearances(right[0], left[0], forward_m, back[0], right[2], left[2], back[2])
-
-    def _yield(self, forward: tuple[float, ...], now_s: float) -> float:
-        """The forward clearance it waits at: of surfaces and lanes, and of where movers
-        walking toward the path were predicted to cross it, until that prediction has held
-        the vehicle ``yield_max_s`` without coming true (nothing it saw move came into the
-        way: a door that slides in and back, a person who turns before the path); it is
-        trusted again once something it saw move is in the way."""
-        with_across_m, seen_m = forward[1], forward[3]
-        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
-        self._last_s = now_s
-        stop_m = self.cfg.stop_distance_m
-        if self._speed(seen_m, stop_m) <= CREEP_M_S:
-            self.unfulfilled_s = 0.0  # what it saw move holds it: it does cross
-        elif with_across_m < seen_m and self._speed(with_across_m, stop_m) <= CREEP_M_S:
-            self.unfulfilled_s += dt  # held by the prediction alone
-        if self.unfulfilled_s >= self.cfg.yield_max_s:
-            return seen_m
-        return with_across_m
+        self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:

@@ -134,13 +134,9 @@ class ObstacleMap:
         self.evidence = np.zeros((n, n), np.float32)
         self.seen = np.zeros((n, n), bool)
         self.lane_until_s = np.full((n, n), -np.inf, np.float32)
-        # where a mover walking toward the path will cross it (a prediction: released when it
-        # is seen walking away)
-        self.across_until_s = np.full((n, n), -np.inf, np.float32)
         # flat views of the layers (a scroll moves their contents in place)
         self._evidence, self._seen = self.evidence.reshape(-1), self.seen.reshape(-1)
         self._lane_until_s = self.lane_until_s.reshape(-1)
-        self._across_until_s = self.across_until_s.reshape(-1)
         self.origin_ne_m = (0.0, 0.0)  # the grid's centre
         self._started = False
         self.measured = False  # a frame has measured depth
@@ -202,7 +198,6 @@ class ObstacleMap:
             (self.evidence, 0.0),
             (self.seen, False),
             (self.lane_until_s, -np.inf),
-            (self.across_until_s, -np.inf),
         ):
             moved = np.full_like(layer, empty)
             n = layer.shape[0]
@@ -267,35 +262,25 @@ class ObstacleMap:
         """The places a mover can be in (each seen direction, over the depths from its ground
         contact less ``LANE_DEPTH_M``), widened: closed for ``lane_keep_s``. ``across``: it
         moves toward the path, so the path's width at its depth is its lane too."""
-        until_s = now_s + self.lane_keep_s
-        self._lane_until_s[self._places(pose, tan, deepest_m)] = until_s
         if across:
             half = (self.radius_m + LANE_RADIUS_M) / deepest_m
-            path = np.linspace(-half, half, 2 + int(8 * half * deepest_m))
-            self._across_until_s[self._places(pose, path, deepest_m)] = until_s
-
-    def _places(self, pose: Pose, tan: np.ndarray, deepest_m: float) -> np.ndarray:
-        """The cells a mover seen in the directions ``tan`` can be in: over the depths from
-        its ground contact less ``LANE_DEPTH_M``, widened by ``LANE_RADIUS_M``."""
+            tan = np.concatenate([tan, np.linspace(-half, half, 2 + int(8 * half * deepest_m))])
         depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
         t = np.unique(np.round(tan, 2))
         f = np.repeat(depths, t.size)
         r = np.tile(t, depths.size) * f
         r = (r[:, None] + self._lane_disc[None, :, 1]).ravel()
         f = (f[:, None] + self._lane_disc[None, :, 0]).ravel()
-        return self._point_cells(pose, r, f, clip=True)
+        self._lane_until_s[self._point_cells(pose, r, f, clip=True)] = now_s + self.lane_keep_s
 
     # ------------------------------------------------------------------ the questions
     def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):
-        """Per swept cell, where it stops the move: a surface; a surface or a live lane (or
-        a live prediction across the path); a surface or space never seen; a surface or a
-        live lane where a mover was seen."""
+        """Per swept cell, where it stops the move: a surface; a surface or a live lane; a
+        surface or space never seen."""
         occupied = self._evidence[cells] >= OCCUPIED
         surface = np.where(occupied, entry, np.inf)
-        seen = occupied | (self._lane_until_s[cells] > self.now_s)
-        lane = np.where(seen | (self._across_until_s[cells] > self.now_s), entry, np.inf)
-        unseen = np.minimum(surface, np.where(self._seen[cells], np.inf, block))
-        return surface, lane, unseen, np.where(seen, entry, np.inf)
+        lane = np.where(occupied | (self._lane_until_s[cells] > self.now_s), entry, np.inf)
+        return surface, lane, np.minimum(surface, np.where(self._seen[cells], np.inf, block))
 
     def clearance_m(self, pose: Pose, forward: float, right: float) -> tuple[float, float]:
         """How far the vehicle can move along the body-frame direction (``forward``,
@@ -304,15 +289,14 @@ class ObstacleMap:
         if math.hypot(forward, right) == 0.0 or not self._started:
             return MAX_CHECK_M, MAX_CHECK_M
         cells, entry, block = self._stencil(pose.yaw_rad).move(forward, right)
-        known, _, unseen, _ = self._blocked(self._base(pose) + cells, entry, block)
+        known, _, unseen = self._blocked(self._base(pose) + cells, entry, block)
         return min(float(known.min()), MAX_CHECK_M), min(float(unseen.min()), MAX_CHECK_M)
 
     def axes_m(self, pose: Pose) -> tuple[tuple[float, float, float], ...]:
         """Right, left, forward and back at once (one gather for all four): how far to a
-        surface, to a surface or a live lane or prediction, to a surface or the unseen, and to
-        a surface or a live lane where a mover was seen."""
+        surface, to a surface or a live lane, and to a surface or the unseen."""
         if not self._started:
-            return ((MAX_CHECK_M,) * 4,) * 4
+            return ((MAX_CHECK_M,) * 3,) * 4
         st = self._stencil(pose.yaw_rad)
         cells, entry, block = st.axes
         per_axis = [
@@ -328,6 +312,5 @@ class ObstacleMap:
         """Per cell: bit 0 seen, bit 1 occupied, bit 2 in a live lane (uint8, rows north)."""
         code = self.seen.astype(np.uint8)
         code |= (self.evidence >= OCCUPIED).astype(np.uint8) << 1
-        live = (self.lane_until_s > self.now_s) | (self.across_until_s > self.now_s)
-        code |= live.astype(np.uint8) << 2
+        code |= (self.lane_until_s > self.now_s).astype(np.uint8) << 2
         return code

@@ -13,8 +13,6 @@ from beesight.control.config import FrontalConfig
 from beesight.control.map_check import MapCheck
 from beesight.control.obstacle_map import CELL_M, HALF_CELLS, ObstacleMap
 from beesight.control.types import Guard, Pose
-from beesight.vision.ahead import AheadPoints
-from beesight.vision.translation import CameraVelocity
 
 RADIUS_M = 0.45
 
@@ -203,61 +201,3 @@ def test_a_mover_beside_walking_toward_the_path_closes_the_path_at_its_depth():
     away.update(here, 0.0, None, view(), (beside, 4.0, False))
     assert 1.5 <= toward.axes_m(here)[2][1] <= 2.3, "stopped short of where it will cross"
     assert away.axes_m(here)[2][1] == pytest.approx(2.5), "the path itself stays open"
-
-
-def frame_ahead(moving_tan, low_y: float = 0.5):
-    """One frame's measurement as the vision stage gives it (vision.ahead.AheadPoints): the
-    ground measured across the view at 4 m, and the directions of samples moving as no
-    still surface does, the lowest at ``low_y`` (at 1.5 m height: 3 m deep)."""
-    tan, depth = view()
-    return AheadPoints(
-        x=tan,
-        y=np.full(tan.size, 0.375, np.float32),
-        rho_per_m=1.0 / depth,
-        sigma_per_m=np.full(tan.size, 0.01, np.float32),
-        velocity=CameraVelocity(0.0, 0.0, 0.0),
-        timestamp_s=0.0,
-        moving_tan=np.asarray(moving_tan, np.float32),
-        moving_low_y=low_y,
-    )
-
-
-def test_one_moving_sample_alone_marks_no_lane():
-    """Mis-tracked samples moving in the middle of the view, each alone in its column of the
-    flow grid, close nothing; two in one column (what moves covers rows) close the path
-    short of where they can be."""
-    here = Pose(0.0, 0.0, 0.0)
-    for tan, closed in (([0.06, 0.31], False), ([0.06, 0.06], True)):
-        check = MapCheck(FrontalConfig())
-        check.observe(here, (0.0, 0.0), 0.1, frame_ahead(tan), None, 1.5, moving=True)
-        forward_m = check.clear.forward_m
-        assert (forward_m < 2.0) is closed, (tan, forward_m)
-
-
-def test_a_mover_that_keeps_coming_toward_the_path_and_never_reaches_it_is_not_waited_for():
-    """A door sliding toward the path from the right and back, again and again, seen at tan
-    0.3-0.4 (1 m off the path at 3 m) and never in the way: the prediction that it will cross
-    the path holds the vehicle for ``yield_max_s``, then it goes on (where the door was seen
-    stays closed); a mover that then comes into the way (samples ahead) is waited for again."""
-    cfg = FrontalConfig()
-    check = MapCheck(cfg)
-    here = Pose(0.0, 0.0, 0.0)
-    beside = [0.31, 0.31, 0.38, 0.38]
-    held_s = []
-    t = 0.0
-    while t < cfg.yield_max_s + 2.0:
-        t += 0.1
-        check.observe(
-            here, (0.0, 0.0), t, frame_ahead(beside), None, 1.5, moving=False, inward=True
-        )
-        if check.forward_m_s() == 0.0:
-            held_s.append(t)
-    assert held_s and held_s[0] < 0.2, "held at once: it will cross"
-    assert cfg.yield_max_s - 0.2 <= held_s[-1] <= cfg.yield_max_s + 0.2, held_s[-1]
-    assert check.forward_m_s() > 0.2, "not waited for once the prediction did not come true"
-    for _ in range(3):  # now it walks into the way
-        t += 0.1
-        ahead = frame_ahead(beside + [0.0, 0.0, 0.06, 0.06])
-        check.observe(here, (0.0, 0.0), t, ahead, None, 1.5, moving=True, inward=True)
-    assert check.forward_m_s() == 0.0
-    assert check.unfulfilled_s == 0.0
