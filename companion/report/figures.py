@@ -253,17 +253,20 @@ def _band(fig: go.Figure, row: int, t: np.ndarray, values: np.ndarray, name: str
     )
 
 
-TIMELINE_ROWS = (
-    "forward (m/s)",
-    "sidestep (m/s)",
-    "L / M / R flow (0-10)",
-    "confidence (0-1)",
-    "fuzzy outputs",
-    "frontal stage's phase",
-    "what it decided from (m; a gap: nothing that way)",
-    "companion state / mode",
-    "latency (ms)",
+# the timeline's rows, top down: (key, title, relative height); a row is placed by its key
+_ROWS = (
+    ("forward", "forward (m/s)", 1.0),
+    ("sidestep", "sidestep (m/s)", 1.0),
+    ("flow", "L / M / R flow (0-10)", 1.1),
+    ("confidence", "confidence (0-1)", 0.7),
+    ("fuzzy", "fuzzy outputs", 1.0),
+    ("phase", "frontal stage's phase", 0.9),
+    ("evidence", "what it decided from (m; a gap: nothing that way)", 1.0),
+    ("state", "companion state / mode", 0.9),
+    ("latency", "latency (ms)", 0.7),
 )
+TIMELINE_ROWS = tuple(title for _, title, _ in _ROWS)
+ROW = {key: i + 1 for i, (key, _, _) in enumerate(_ROWS)}  # plotly's rows count from 1
 
 
 # the frontal stage's evidence (control.types.FrontalEvidence): what a hold is explained by
@@ -283,27 +286,28 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
         shared_xaxes=True,
         vertical_spacing=0.025,
         subplot_titles=TIMELINE_ROWS,
-        row_heights=[1, 1, 1.1, 0.7, 1, 0.9, 1, 0.9, 0.7],
+        row_heights=[height for _, _, height in _ROWS],
     )
     fwd, right = run.body_velocity_m_s()
     lines = [
-        (1, run.column("forward_m_s"), "forward setpoint", "#ff7f0e", "dash"),
-        (1, fwd, "forward velocity", "#1f77b4", "solid"),
-        (2, run.column("right_m_s"), "sidestep setpoint", "#ff7f0e", "dash"),
-        (2, right, "sidestep velocity", "#1f77b4", "solid"),
+        (ROW["forward"], run.column("forward_m_s"), "forward setpoint", "#ff7f0e", "dash"),
+        (ROW["forward"], fwd, "forward velocity", "#1f77b4", "solid"),
+        (ROW["sidestep"], run.column("right_m_s"), "sidestep setpoint", "#ff7f0e", "dash"),
+        (ROW["sidestep"], right, "sidestep velocity", "#1f77b4", "solid"),
     ]
     for name in ("left", "middle", "right"):
         c = REGION_COLOURS[name]
-        lines.append((3, run.column(name), f"{name} flow", c, "solid"))
-        lines.append((4, run.column(f"conf_{name}"), f"{name} confidence", c, "dot"))
+        lines.append((ROW["flow"], run.column(name), f"{name} flow", c, "solid"))
+        confidence = run.column(f"conf_{name}")
+        lines.append((ROW["confidence"], confidence, f"{name} confidence", c, "dot"))
     lines += [
-        (5, run.column("angle"), "fuzzy angle", "#9467bd", "solid"),
-        (5, run.column("speed"), "fuzzy speed", "#8c564b", "solid"),
-        (9, run.column("latency_ms"), "frame to setpoint", "#555", "solid"),
+        (ROW["fuzzy"], run.column("angle"), "fuzzy angle", "#9467bd", "solid"),
+        (ROW["fuzzy"], run.column("speed"), "fuzzy speed", "#8c564b", "solid"),
+        (ROW["latency"], run.column("latency_ms"), "frame to setpoint", "#555", "solid"),
     ]
     for name, label, colour, dash in EVIDENCE_LINES:  # frames.csv's; inf (none) is a gap
         y = run.column(name)
-        lines.append((7, np.where(np.isfinite(y), y, np.nan), label, colour, dash))
+        lines.append((ROW["evidence"], np.where(np.isfinite(y), y, np.nan), label, colour, dash))
     for row, y, name, colour, dash in lines:
         fig.add_trace(
             go.Scatter(
@@ -321,9 +325,10 @@ def timeline_figure(run: RunData, moments: list[Moment]) -> go.Figure:
     phase, guard = run.frames.get("phase", empty), run.frames.get("guard", empty)
     if not any(phase):  # a run from before the phase was logged, or no frontal stage
         phase = guard
-    _band(fig, 6, t, phase, "frontal phase")
+    _band(fig, ROW["phase"], t, phase, "frontal phase")
     reason, mode = run.frames.get("reason", empty), run.frames.get("mode", empty)
-    _band(fig, 8, t, np.array([f"{m} / {r}" for m, r in zip(mode, reason, strict=True)]), "state")
+    states = np.array([f"{m} / {r}" for m, r in zip(mode, reason, strict=True)])
+    _band(fig, ROW["state"], t, states, "state")
     for m in moments:
         if m.kind in ("end",):
             continue
