@@ -10,14 +10,13 @@ expansion) gives its inverse depth by least squares, rho = (f . a) / |a|^2, and 
 (looming) except near the image centre; a sidestep measures it by parallax, everywhere,
 which is how a vehicle held short of something re-measures it.
 
-Separately, the looming rate of each sample, (f . d) / |d|^2 with d its offset from the
-principal point, is the inverse of its time to contact whatever moves: an obstacle coming
-head-on at a hovering vehicle expands although the vehicle's own translation is zero. Where
-the vehicle's translation moves a sample measurably, only the flow its translation cannot
-explain (the residual across ``a``) counts: a sidestep's parallax shifts the whole centre one
-way, which read as expansion on the side it moves away from (a wall beside a vehicle
-sliding along it at 0.7 m/s read as 0.3 s to contact), while something coming still expands
-across the sidestep's direction.
+Separately, the expansion of the middle of the view times contact with whatever moves: an
+obstacle coming head-on at a hovering vehicle expands although the vehicle's own translation
+is zero. It is fitted per tile over many samples (``_looming_s``), not per sample: one
+sample's expansion rate, (f . d) / |d|^2 with d its offset from the principal point, is
+tracking noise over a short lever arm near the centre, and hovering read 1-7 s to contact
+from nothing; a sidestep's parallax, or a door sliding across, shifts the flow of a tile
+without expanding it.
 """
 
 from __future__ import annotations
@@ -86,8 +85,10 @@ MAX_RESIDUAL = 0.35
 """The part of a sample's flow across the translational direction it may have, relative to
 its translational flow (plus twice the tracking noise)."""
 MOVING_MIN_PX_S = 25.0  # a moving sample's flow: 2.5 px a frame at 10 fps
-LOOMING_MIN_RADIUS = 0.15  # of fx: nearer the centre the expansion is too small to time
-LOOMING_MIN_SAMPLES = 4
+LOOMING_TILES = 3  # tiles across the middle half of the view, each
+LOOMING_TILE = 0.25  # ... this fraction of the width (overlapping by half)
+LOOMING_TOP = 0.4  # of fy over the horizon: higher, a ceiling or the sky, not what comes
+LOOMING_MIN_SAMPLES = 15  # a tile with fewer valid samples is not timed
 MOVER_SAMPLES = 48
 MOVER_MIN_SAMPLES = 2  # a person a few metres off covers one grid column
 
@@ -140,7 +141,7 @@ def surface_points(
         sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, dx, dy, r2, centre, k, ru, rv, measurable),
+        looming_s=_looming_s(field, dx, dy, k),
     )
 
 
@@ -179,18 +180,32 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru):
     return counts, xs[:: max(1, n // MOVER_SAMPLES)], low_y
 
 
-def _looming_s(
-    field: FlowField, dx, dy, r2, centre, k: CameraIntrinsics, ru, rv, measurable
-) -> float:
-    """Time to contact of the fastest-expanding part of the central third: the second
-    largest looming rate among its samples (one mis-track is not a threat), of the flow the
-    vehicle's own translation does not explain (``ru``, ``rv``) where it is ``measurable``."""
-    ok = field.valid & centre & (r2 > np.float32((LOOMING_MIN_RADIUS * k.fx_px) ** 2))
+def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
+    """Time to contact of what expands in the middle of the view: per tile (``LOOMING_TILES``
+    across the middle half, ``LOOMING_TILE`` of the width each, the rows below
+    ``LOOMING_TOP`` of fy over the horizon), the least-squares expansion rate of the flow
+    about the tile's own mean, horizontally and vertically (s^-1); a tile's rate is the
+    smaller of the two, and the time is the inverse of the largest tile's. An object coming
+    expands both ways at 1 / its time to contact, wherever the focus of expansion lies; what
+    slides across (a door, a sidestep's parallax) only shifts a tile, and its edge steps the
+    flow one way only (horizontally): neither reads as expansion. Fitted over a tile's
+    samples instead of per sample, the tracking noise averages out: hovering, a static scene
+    reads tens of seconds, not the 1-7 s of the second-largest per-sample rate."""
+    ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px))
     if int(ok.sum()) < LOOMING_MIN_SAMPLES:
         return math.inf
-    own = measurable[ok]
-    fu = np.where(own, ru[ok], field.flow_px_s[ok, 0])
-    fv = np.where(own, rv[ok], field.flow_px_s[ok, 1])
-    rate = (fu * dx[ok] + fv * dy[ok]) / r2[ok]
-    top = np.partition(rate, rate.size - 2)[rate.size - 2]
-    return 1.0 / float(top) if top > 1e-3 else math.inf
+    x, y = dx[ok], dy[ok]
+    fu, fv = field.flow_px_s[ok, 0], field.flow_px_s[ok, 1]
+    width = np.float32(LOOMING_TILE * k.width_px)
+    best = 0.0
+    for c in np.linspace(-0.25, 0.25, LOOMING_TILES):
+        sel = np.abs(x - np.float32(c * k.width_px)) < width / 2
+        if int(sel.sum()) < LOOMING_MIN_SAMPLES:
+            continue
+        tx, ty = x[sel] - x[sel].mean(), y[sel] - y[sel].mean()
+        u, v = fu[sel] - fu[sel].mean(), fv[sel] - fv[sel].mean()
+        sxx, syy = float(tx @ tx), float(ty @ ty)
+        if sxx <= 0.0 or syy <= 0.0:
+            continue
+        best = max(best, min(float(u @ tx) / sxx, float(v @ ty) / syy))
+    return 1.0 / best if best > 1e-3 else math.inf

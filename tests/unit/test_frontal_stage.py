@@ -16,6 +16,7 @@ from beesight.control.types import Guard
 from beesight.vision.ahead import AheadPoints
 from beesight.vision.translation import CameraVelocity
 from tests.unit.test_controller import FRONTAL_ON, PROFILE_ONLY, flow, seen, wall
+from tests.unit.test_looming import _field
 
 
 def pile(t, forward_m, relative_sigma, speed_m_s=1.0):
@@ -110,36 +111,6 @@ def test_held_short_while_evading_it_re_measures_on_the_way_it_was_going():
         forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
     assert stage.phase is Phase.REMEASURING and guard is Guard.REMEASURING
     assert forward == 0.0 and right > 0.0
-
-
-def _field(flow_of, velocity):
-    """Flow on the 320x200 grid (90 deg), ``flow_of(dx, dy)`` px/s at each sample's offset
-    from the principal point; the ahead points the vehicle's ``velocity`` measures."""
-    from beesight.vision.ahead import surface_points
-    from beesight.vision.types import CameraIntrinsics, FlowField
-
-    k = CameraIntrinsics.from_hfov(320, 200, 90.0)
-    ys, xs = np.mgrid[9.5:200:20, 9.5:320:20]
-    pts = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float32)
-    dx, dy = pts[:, 0] - k.cx_px, pts[:, 1] - k.cy_px
-    flow = np.stack(flow_of(dx, dy), 1).astype(np.float32)
-    field = FlowField(pts, flow, np.ones(len(pts), bool), 0.1, 1.0, (200, 320))
-    return surface_points(field, k, CameraVelocity(*velocity))
-
-
-def test_a_sidestep_along_a_wall_does_not_loom_and_something_coming_still_does():
-    """Sliding right at 0.7 m/s along a wall 1 m ahead shifts the whole image left (160
-    px/m * 0.7 m/s): a per-sample expansion read that as 0.2 s to contact on the side the
-    flow points outward (the false cue that kept a vehicle sliding); the flow the sidestep
-    does not explain expands nowhere. An object 2 s from contact expanding in the centre
-    reads about 2 s, hovering or sidestepping."""
-    f, tc = 160.0, 2.0
-    slide = _field(lambda dx, dy: (np.full_like(dx, -f * 0.7 / 1.0), 0.0 * dy), (0.0, 0.7, 0.0))
-    assert math.isinf(slide.looming_s), slide.looming_s
-    hover = _field(lambda dx, dy: (dx / tc, dy / tc), (0.0, 0.0, 0.0))
-    assert 1.5 < hover.looming_s < 2.5, hover.looming_s
-    both = _field(lambda dx, dy: (dx / tc - f * 0.7, dy / tc), (0.0, 0.7, 0.0))
-    assert 1.5 < both.looming_s < 2.5, both.looming_s
 
 
 def _held_at(wall_m, extra=(), steps=30):
