@@ -192,20 +192,20 @@ def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
     samples instead of per sample, the tracking noise averages out: hovering, a static scene
     reads tens of seconds, not the 1-7 s of the second-largest per-sample rate."""
     ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px))
-    if int(ok.sum()) < LOOMING_MIN_SAMPLES:
-        return math.inf
     x, y = dx[ok], dy[ok]
     fu, fv = field.flow_px_s[ok, 0], field.flow_px_s[ok, 1]
-    width = np.float32(LOOMING_TILE * k.width_px)
-    best = 0.0
-    for c in np.linspace(-0.25, 0.25, LOOMING_TILES):
-        sel = np.abs(x - np.float32(c * k.width_px)) < width / 2
-        if int(sel.sum()) < LOOMING_MIN_SAMPLES:
-            continue
-        tx, ty = x[sel] - x[sel].mean(), y[sel] - y[sel].mean()
-        u, v = fu[sel] - fu[sel].mean(), fv[sel] - fv[sel].mean()
-        sxx, syy = float(tx @ tx), float(ty @ ty)
-        if sxx <= 0.0 or syy <= 0.0:
-            continue
-        best = max(best, min(float(u @ tx) / sxx, float(v @ ty) / syy))
+    centres = np.linspace(-0.25, 0.25, LOOMING_TILES, dtype=np.float32) * np.float32(k.width_px)
+    tile = np.abs(x[None, :] - centres[:, None]) < np.float32(LOOMING_TILE * k.width_px / 2)
+    # the sums every tile's two least-squares fits need, in one product (tiles x 8)
+    sums = tile.astype(np.float32) @ np.stack([x, y, fu, fv, x * x, y * y, x * fu, y * fv], 1)
+    count = tile.sum(axis=1)
+    n = np.maximum(count, 1).astype(np.float32)
+    mx, my, mu, mv = (sums[:, i] / n for i in range(4))
+    sxx, syy = sums[:, 4] - n * mx * mx, sums[:, 5] - n * my * my
+    fit = (count >= LOOMING_MIN_SAMPLES) & (sxx > 1.0) & (syy > 1.0)
+    if not fit.any():
+        return math.inf
+    across = (sums[fit, 6] - n[fit] * mx[fit] * mu[fit]) / sxx[fit]
+    down = (sums[fit, 7] - n[fit] * my[fit] * mv[fit]) / syy[fit]
+    best = float(np.minimum(across, down).max())
     return 1.0 / best if best > 1e-3 else math.inf
