@@ -113,8 +113,8 @@ def test_a_slow_pacer_walking_toward_the_path_is_kept_clear_of(inward_lanes):
 def test_with_the_map_off_the_person_is_hit_and_the_walls_come_nearer():
     """The flights above with the map off: the proof that they test the map. Person
     crossing seed 0 flies into the person or into their lane. In ``beam_dead_end`` the
-    vehicle no longer slides into a wall without the map (the noisy per-sample looming that
-    sent it sideways is gone, 2026-12-18: 0 of 30 collide), but it comes nearer the walls:
+    vehicle no longer slides into a wall without the map (since the looming is fitted per
+    tile, 2026-12-18: 0 of 30 collide), but it comes nearer the walls:
     over seeds 0-5 the closest approach is on average at least 5 cm nearer (measured: 0.56
     m with the map, 0.44 m without)."""
     flight, r = fly("person_crossing", 0, map_enabled=False)
