@@ -85,8 +85,9 @@ MAX_RESIDUAL = 0.35
 """The part of a sample's flow across the translational direction it may have, relative to
 its translational flow (plus twice the tracking noise)."""
 MOVING_MIN_PX_S = 25.0  # a moving sample's flow: 2.5 px a frame at 10 fps
-LOOMING_TILES = 3  # tiles across the middle half of the view, each
-LOOMING_TILE = 0.25  # ... this fraction of the width (overlapping by half)
+LOOMING_TILES = 3  # tile centres spread evenly over +-LOOMING_SPAN of the width, each tile
+LOOMING_SPAN = 0.25  # (the middle half of the view) ...
+LOOMING_TILE = 0.25  # ... this fraction of the width wide (overlapping by half)
 LOOMING_TOP = 0.4  # of fy over the horizon: higher, a ceiling or the sky, not what comes
 LOOMING_MIN_SAMPLES = 15  # a tile with fewer valid samples is not timed
 MOVER_SAMPLES = 48
@@ -194,7 +195,8 @@ def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
     ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px))
     x, y = dx[ok], dy[ok]
     fu, fv = field.flow_px_s[ok, 0], field.flow_px_s[ok, 1]
-    centres = np.linspace(-0.25, 0.25, LOOMING_TILES, dtype=np.float32) * np.float32(k.width_px)
+    span = LOOMING_SPAN * k.width_px
+    centres = np.linspace(-span, span, LOOMING_TILES, dtype=np.float32)
     tile = np.abs(x[None, :] - centres[:, None]) < np.float32(LOOMING_TILE * k.width_px / 2)
     # the sums every tile's two least-squares fits need, in one product (tiles x 8)
     sums = tile.astype(np.float32) @ np.stack([x, y, fu, fv, x * x, y * y, x * fu, y * fv], 1)

@@ -63,9 +63,9 @@ def test_a_person_pacing_across_the_path_is_waited_for_short_of_their_lane():
     from its edge; the stop distance, 1 m, needs lanes kept longer than the default 2 s,
     which held vehicles in the way of `dynamic`'s crate); then it goes on to the goal. Over
     eight seeds, none collides and every one reaches the goal; six or more wait short of the
-    lane (measured 2026-12-18: six; seed 0 crosses it in the last 0.5 s of
-    the last crossing, the person 1.3 m off walking away, and seed 4 comes 0.14 m from it;
-    with the map off, six of the eight collide)."""
+    lane (measured 2026-12-18: six; seed 0 crosses it in the last 0.5 s of the last
+    crossing, the person 1.3 m off walking away, and seed 4 comes 0.14 m from it; with the
+    map off, six of the eight collide)."""
     gaps = []
     for seed in range(8):
         flight, r = fly("person_crossing", seed)
