@@ -30,6 +30,9 @@ from beesight.control.types import FrontalEvidence, Phase, Pose
 from beesight.vision.types import RegionFlow
 
 MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running: hold
+INWARD_SAMPLES = 4  # samples beside moving toward the path, summed over frames: a mover (2 a
+# frame add up: a person a few metres off covers one column, and movers move alike with
+# their neighbours, so the scatter of a textureless surface is not counted)
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
 MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long
 # (and it moved within MOVED_RECENT_S), what is remembered is not trusted: start over
@@ -59,7 +62,7 @@ class FrontalStage(FrontalDecision):
         self._looming = Streak()
         self._moving = Streak()
         self._moving_side = Streak()
-        self._inward = Evidence(MOVING_SAMPLES)
+        self._inward = Evidence(INWARD_SAMPLES)
         self.moving_inward = False  # something beside walks toward the path (samples add up)
         self.moving_ahead = False
         self.moving_side = 0

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beesight.control.config import FrontalConfig
-from beesight.control.obstacle_map import ObstacleMap
+from beesight.control.obstacle_map import MAX_REACH_TAN, ObstacleMap
 from beesight.control.shaping import stopping_speed_m_s
 from beesight.control.types import Guard, Pose
 
@@ -65,8 +65,9 @@ class MapCheck:
         since the last frame, on the last heading). ``moving``: the stage saw something move
         across the image centre (two frames running): its lane is marked where the frame
         places it. ``inward``: something beside moves toward the path: its lane is marked
-        across the path too, at its depth (it will cross there: yield to it), unless
-        ``inward_lanes`` is off."""
+        too (unless ``inward_lanes`` is off). A lane reaches as far across as the mover goes
+        while it is kept, at the speed it is seen moving: one walking into the path closes it
+        ahead of them, a door that stops short of the path does not."""
         if not self.cfg.map_enabled:
             return
         if pose is None:
@@ -89,13 +90,23 @@ class MapCheck:
         ):
             deepest_m = height_m / ahead.moving_low_y
             if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
-                mover = (ahead.moving_tan, deepest_m, inward and not moving)
+                mover = (ahead.moving_tan, self._reach(ahead, deepest_m), deepest_m)
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)
         right, left, forward, back = self.map.axes_m(pose)
         # lanes hold only forward moves; ahead is in view: what is unseen there is only far
         self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
+
+    def _reach(self, ahead, deepest_m: float) -> np.ndarray:
+        """How far across (tan) each moving sample goes while its lane is kept: its flow less
+        what the vehicle's own translation gives a static point at the mover's deepest place
+        (the flow of a static point at depth Z is (x Tz - Tx) / Z in tan/s; hovering, all of
+        it is the mover's), times ``lane_keep_s``."""
+        v = ahead.velocity
+        tan = ahead.moving_tan
+        own = ahead.moving_tan_rate_s - (tan * v.forward_m_s - v.right_m_s) / deepest_m
+        return np.clip(own * self.cfg.lane_keep_s, -MAX_REACH_TAN, MAX_REACH_TAN)
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:

@@ -35,6 +35,8 @@ VIEW_TAN = 0.95  # the rays' extent: just inside the 90-degree view
 LANE_DEPTH_M = 1.2  # a mover's lane, nearer than the deepest place it can be (ground contact)
 LANE_BEYOND_M = 0.3  # ... and this far beyond
 LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
+MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracked speed)
+_REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
 YAW_STEP_RAD = math.radians(0.5)  # the stencils are turned anew when the heading moves this
@@ -216,14 +218,15 @@ class ObstacleMap:
         now_s: float,
         surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         measured: tuple[np.ndarray, np.ndarray] | None,
-        mover: tuple[np.ndarray, float, bool] | None = None,
+        mover: tuple[np.ndarray, np.ndarray, float] | None = None,
     ) -> None:
         """One frame. ``surface``: the credible points in the height band (right, forward, sigma
         of forward, metres, body frame). ``measured``: every sample whose depth the frame
         measured, at any height ((tan right, forward m)): a free ray reaches at most as far as
         its direction was measured, and short of the surface it meets. ``mover``: the tan
-        angles of samples moving as no static surface does, the deepest place they can be, and
-        whether it moves toward the path (None: nothing moved, or its place is unknown)."""
+        angles of samples moving as no static surface does, how far across each goes while
+        its lane is kept (tan), and the deepest place they can be (None: nothing moved, or its
+        place is unknown)."""
         self._scroll(pose)
         self.now_s = now_s
         own = self._base(pose) + self._stencil(pose.yaw_rad).own
@@ -257,16 +260,15 @@ class ObstacleMap:
         self._evidence[cells] = np.maximum(self._evidence[cells] - FREE, EVIDENCE_MIN)
 
     def _lane(
-        self, pose: Pose, now_s: float, tan: np.ndarray, deepest_m: float, across: bool
+        self, pose: Pose, now_s: float, tan: np.ndarray, reach: np.ndarray, deepest_m: float
     ) -> None:
-        """The places a mover can be in (each seen direction, over the depths from its ground
-        contact less ``LANE_DEPTH_M``), widened: closed for ``lane_keep_s``. ``across``: it
-        moves toward the path, so the path's width at its depth is its lane too."""
-        if across:
-            half = (self.radius_m + LANE_RADIUS_M) / deepest_m
-            tan = np.concatenate([tan, np.linspace(-half, half, 2 + int(8 * half * deepest_m))])
+        """The places a mover can be in until its lane is released: from each seen direction
+        on along its own motion across (``reach``, tan: as far as it goes in ``lane_keep_s`` at
+        the speed it is seen moving, a constant-velocity reachable set), over the depths from
+        its ground contact less ``LANE_DEPTH_M``, widened; closed for ``lane_keep_s``."""
+        t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
+        t = np.unique(np.round(t, 2))
         depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
-        t = np.unique(np.round(tan, 2))
         f = np.repeat(depths, t.size)
         r = np.tile(t, depths.size) * f
         r = (r[:, None] + self._lane_disc[None, :, 1]).ravel()

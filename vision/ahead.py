@@ -57,6 +57,11 @@ class AheadPoints:
     # h, a mover seen at y is at most h / y deep
     moving_tan: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0, np.float32))
     moving_low_y: float = math.nan
+    # ... and their flow across, tan/s (the vehicle's own translation not removed: its depth
+    # is unknown here; the map removes it at the mover's deepest place)
+    moving_tan_rate_s: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.empty(0, np.float32)
+    )
 
     @property
     def count(self) -> int:
@@ -91,6 +96,8 @@ LOOMING_TILE = 0.25  # ... this fraction of the width wide (overlapping by half)
 LOOMING_TOP = 0.4  # of fy over the horizon: higher, a ceiling or the sky, not what comes
 LOOMING_MIN_SAMPLES = 15  # a tile with fewer valid samples is not timed
 MOVER_SAMPLES = 48
+MOVER_NEIGHBOUR = 1.6  # a moving sample's neighbours lie within this many sample spacings ...
+MOVER_AGREE = 0.35  # ... and move alike: flows differing by less than this fraction
 MOVER_MIN_SAMPLES = 2  # a person a few metres off covers one grid column
 
 
@@ -127,11 +134,12 @@ def surface_points(
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
-    counts, mover_tan, mover_low_y = _moving(field, x, y, dx, dy, r2, res2, centre, ru)
+    counts, mover_tan, mover_low_y, mover_rate = _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv)
     moving_centre, moving_left, moving_right, moving_inward = counts
     return AheadPoints(
         moving_tan=mover_tan,
         moving_low_y=mover_low_y,
+        moving_tan_rate_s=mover_rate / fx,
         moving_ahead=moving_centre,
         moving_left=moving_left,
         moving_right=moving_right,
@@ -146,19 +154,23 @@ def surface_points(
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre, ru):
+def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
     """Samples whose flow is large, not what any static surface shows, and not expanding:
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
     static model cannot give. (What expands is coming closer: the looming cue's.) Within the
     height band, the counts in the image's middle third, over the whole width left and
     right of its centre line, and outside the middle third moving toward it (the residual
     ``ru``, what the vehicle's own translation does not explain, pointing at the centre line:
-    it will cross the path); at any height below the top of the band, their directions (tan)
-    and the 90th percentile of their y (the mover's lowest part, near its ground contact)."""
+    it will cross the path); at any height below the top of the band, their directions (tan),
+    the 90th percentile of their y (the mover's lowest part, near its ground contact) and
+    their flow across (px/s)."""
     fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     mag2 = fu * fu + fv * fv
-    # expanding away from the image centre is something approaching: looming, not crossing
-    expanding = fu * dx + fv * dy > np.float32(0.7) * np.sqrt(mag2 * r2)
+    # what the vehicle's own translation does not explain, expanding away from the image
+    # centre, is something approaching: looming, not crossing (the raw flow expands wherever
+    # the vehicle flies forward: a person walking into the path at speed expanded, and was
+    # no mover at all)
+    expanding = ru * dx + rv * dy > np.float32(0.7) * np.sqrt(res2 * r2)
     anywhere = (
         field.valid
         & (y > -0.6)
@@ -166,6 +178,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru):
         & (mag2 > np.float32(MOVING_MIN_PX_S**2))
         & (res2 > np.float32(0.25) * mag2)
     )
+    anywhere = _coherent(field, anywhere, mag2)
     moving = anywhere & (y < 0.35)
     counts = (
         int((moving & centre).sum()),
@@ -175,10 +188,37 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru):
     )
     n = int(anywhere.sum())
     if n < MOVER_MIN_SAMPLES:
-        return counts, np.empty(0, np.float32), math.nan
-    xs, ys = x[anywhere], y[anywhere]
+        return counts, np.empty(0, np.float32), math.nan, np.empty(0, np.float32)
+    xs, ys, us = x[anywhere], y[anywhere], fu[anywhere]
     low_y = float(np.percentile(ys, 90))
-    return counts, xs[:: max(1, n // MOVER_SAMPLES)], low_y
+    every = max(1, n // MOVER_SAMPLES)
+    return counts, xs[::every], low_y, us[::every]
+
+
+def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.ndarray:
+    """The candidates with a neighbour (within ``MOVER_NEIGHBOUR`` sample spacings) that is
+    a candidate too and moves alike: a moving object covers neighbouring samples with one
+    motion. The flow of a textureless surface (a sky, a white wall: equalised sensor noise)
+    scatters every way from sample to sample, and passes the tracker's checks now and then,
+    one sample at a time. The spacing is the samples' mean, over the image area."""
+    idx = np.flatnonzero(candidate)
+    if idx.size < 2:
+        return np.zeros_like(candidate)
+    h, w = field.image_size_hw
+    spacing2 = np.float32(h * w / max(field.points_xy_px.shape[0], 1))
+    q = field.points_xy_px[idx]
+    f = field.flow_px_s[idx]
+    dq = q[:, None, :] - q[None, :, :]
+    df = f[:, None, :] - f[None, :, :]
+    near = (dq * dq).sum(axis=2) < np.float32(MOVER_NEIGHBOUR**2) * spacing2
+    m2 = mag2[idx]
+    alike = (df * df).sum(axis=2) < np.float32(MOVER_AGREE**2) * np.maximum(m2[:, None], m2)
+    np.fill_diagonal(near, False)
+    agree = near & alike
+    hub = agree.sum(axis=1) >= 2
+    out = np.zeros_like(candidate)
+    out[idx[hub | agree[:, hub].any(axis=1)]] = True
+    return out
 
 
 def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:

@@ -12,9 +12,10 @@ import pytest
 from beesight.vision.translation import CameraVelocity
 
 
-def _field(flow_of, velocity):
+def _field(flow_of, velocity, valid=None):
     """Flow on the 320x200 grid (90 deg), ``flow_of(dx, dy)`` px/s at each sample's offset
-    from the principal point; the ahead points the vehicle's ``velocity`` measures."""
+    from the principal point (``valid``: tracked, default all); the ahead points the
+    vehicle's ``velocity`` measures."""
     from beesight.vision.ahead import surface_points
     from beesight.vision.types import CameraIntrinsics, FlowField
 
@@ -23,7 +24,8 @@ def _field(flow_of, velocity):
     pts = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float32)
     dx, dy = pts[:, 0] - k.cx_px, pts[:, 1] - k.cy_px
     flow = np.stack(flow_of(dx, dy), 1).astype(np.float32)
-    field = FlowField(pts, flow, np.ones(len(pts), bool), 0.1, 1.0, (200, 320))
+    valid = np.ones(len(pts), bool) if valid is None else valid
+    field = FlowField(pts, flow, valid, 0.1, 1.0, (200, 320))
     return surface_points(field, k, CameraVelocity(*velocity))
 
 

@@ -123,7 +123,8 @@ def test_a_movers_lane_stays_closed_for_a_while_then_opens():
     closed ahead (forward clearance short of it) over its whole width, kept lane_keep_s."""
     m = new_map(lane_keep_s=5.0)
     here = Pose(0.0, 0.0, 0.0)
-    mover = (np.linspace(-0.4, 0.4, 20).astype(np.float32), 4.0, False)
+    tan = np.linspace(-0.4, 0.4, 20).astype(np.float32)
+    mover = (tan, np.zeros_like(tan), 4.0)  # standing still where it is seen
     m.update(here, 0.0, None, view(), mover)
     right, left, forward, back = m.axes_m(here)
     ahead = forward[1]  # to a surface or a live lane
@@ -189,15 +190,23 @@ def test_the_map_log_replays_every_frames_cells(tmp_path):
         assert np.array_equal(state, want), row["frame"]
 
 
-def test_a_mover_beside_walking_toward_the_path_closes_the_path_at_its_depth():
-    """Seen only on the right (tan 0.3-0.4 at 4 m: 1.2-1.6 m off the path), walking toward
-    it: the path ahead is closed at its depth, though it has not reached it yet; the same
-    mover walking away closes only where it is."""
+def _ahead_m(reach_tan: float) -> float:
+    """Clearance ahead to a lane of a mover 4 m off whose samples span tan -0.9..-0.7 (3.6-
+    2.8 m left), each reaching ``reach_tan`` right while the lane is kept."""
+    m = new_map()
     here = Pose(0.0, 0.0, 0.0)
-    beside = np.linspace(0.3, 0.4, 8).astype(np.float32)
-    toward = new_map()
-    toward.update(here, 0.0, None, view(), (beside, 4.0, True))
-    away = new_map()
-    away.update(here, 0.0, None, view(), (beside, 4.0, False))
-    assert 1.5 <= toward.axes_m(here)[2][1] <= 2.3, "stopped short of where it will cross"
-    assert away.axes_m(here)[2][1] == pytest.approx(2.5), "the path itself stays open"
+    tan = np.linspace(-0.9, -0.7, 5).astype(np.float32)
+    m.update(here, 0.0, None, view(), (tan, np.full(5, reach_tan, np.float32), 4.0))
+    return m.axes_m(here)[2][1]
+
+
+def test_a_movers_lane_reaches_as_far_as_it_goes_while_kept():
+    """Standing still or walking away, its lane stays where it is, clear of the path; walking
+    toward the path at a speed that takes it 0.3 tan (1.2 m at 4 m) while the lane is kept,
+    the lane stops 1.2 m short of the path; at one that takes it across (0.8 tan), the path
+    is closed short of the mover's depth."""
+    assert _ahead_m(0.0) == pytest.approx(2.5)
+    assert _ahead_m(-0.3) == pytest.approx(2.5)
+    assert _ahead_m(0.3) == pytest.approx(2.5)
+    closed = _ahead_m(0.8)
+    assert 1.5 <= closed <= 2.3, closed
