@@ -134,7 +134,9 @@ def surface_points(
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
-    counts, mover_tan, mover_low_y, mover_rate = _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv)
+    counts, mover_tan, mover_low_y, mover_rate = _moving(
+        field, x, y, dx, dy, r2, res2, centre, ru, rv
+    )
     moving_centre, moving_left, moving_right, moving_inward = counts
     return AheadPoints(
         moving_tan=mover_tan,

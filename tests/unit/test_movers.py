@@ -4,7 +4,6 @@ motion, not the scatter of a textureless sky (its lane in the map: test_obstacle
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from tests.unit.test_looming import _field
 
@@ -41,7 +40,7 @@ def test_a_column_moving_alike_beside_the_sky_is_still_a_mover():
     for _ in range(10):
         sky, valid = _sky(rng)
 
-        def flow(dx, dy):
+        def flow(dx, dy, sky=sky):
             u, v = sky(dx, dy)
             person = (np.abs(dx - 69.5) < 1.0) & (dy > -40.0)
             return np.where(person, -30.0, u), np.where(person, 0.0, v)
