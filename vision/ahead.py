@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from beesight.vision.translation import CameraVelocity
 from beesight.vision.types import CameraIntrinsics, FlowField
@@ -198,28 +199,32 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
 
 
 def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.ndarray:
-    """The candidates with a neighbour (within ``MOVER_NEIGHBOUR`` sample spacings) that is
-    a candidate too and moves alike: a moving object covers neighbouring samples with one
-    motion. The flow of a textureless surface (a sky, a white wall: equalised sensor noise)
-    scatters every way from sample to sample, and passes the tracker's checks now and then,
-    one sample at a time. The spacing is the samples' mean, over the image area."""
+    """The candidates in a group of three or more that move alike, each within
+    ``MOVER_NEIGHBOUR`` sample spacings of the next (a sample with two such neighbours, and
+    its neighbours): a moving object covers neighbouring samples with one motion; the flow
+    of a textureless surface (a sky, a white wall: equalised sensor noise) scatters every
+    way from sample to sample, and passes the tracker's checks now and then. The spacing is
+    the samples' mean over the image area; the neighbours come from a k-d tree (a dense
+    flow's thousand candidates stay cheap)."""
     idx = np.flatnonzero(candidate)
-    if idx.size < 2:
-        return np.zeros_like(candidate)
-    h, w = field.image_size_hw
-    spacing2 = np.float32(h * w / max(field.points_xy_px.shape[0], 1))
-    q = field.points_xy_px[idx]
-    f = field.flow_px_s[idx]
-    dq = q[:, None, :] - q[None, :, :]
-    df = f[:, None, :] - f[None, :, :]
-    near = (dq * dq).sum(axis=2) < np.float32(MOVER_NEIGHBOUR**2) * spacing2
-    m2 = mag2[idx]
-    alike = (df * df).sum(axis=2) < np.float32(MOVER_AGREE**2) * np.maximum(m2[:, None], m2)
-    np.fill_diagonal(near, False)
-    agree = near & alike
-    hub = agree.sum(axis=1) >= 2
     out = np.zeros_like(candidate)
-    out[idx[hub | agree[:, hub].any(axis=1)]] = True
+    if idx.size < 3:
+        return out
+    h, w = field.image_size_hw
+    radius = MOVER_NEIGHBOUR * math.sqrt(h * w / max(field.points_xy_px.shape[0], 1))
+    pairs = cKDTree(field.points_xy_px[idx]).query_pairs(radius, output_type="ndarray")
+    if not pairs.size:
+        return out
+    a, b = pairs[:, 0], pairs[:, 1]
+    f, m2 = field.flow_px_s[idx], mag2[idx]
+    d = f[a] - f[b]
+    alike = (d * d).sum(axis=1) < np.float32(MOVER_AGREE**2) * np.maximum(m2[a], m2[b])
+    a, b = a[alike], b[alike]
+    hub = np.bincount(a, minlength=idx.size) + np.bincount(b, minlength=idx.size) >= 2
+    keep = hub.copy()
+    keep[a[hub[b]]] = True
+    keep[b[hub[a]]] = True
+    out[idx[keep]] = True
     return out
 
 
