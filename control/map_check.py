@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beesight.control.config import FrontalConfig
-from beesight.control.obstacle_map import MAX_REACH_TAN, ObstacleMap
+from beesight.control.obstacle_map import LANE_RADIUS_M, MAX_REACH_TAN, ObstacleMap
 from beesight.control.shaping import stopping_speed_m_s
 from beesight.control.types import Guard, Pose
 
@@ -102,11 +102,16 @@ class MapCheck:
         """How far across (tan) each moving sample goes while its lane is kept: its flow less
         what the vehicle's own translation gives a static point at the mover's deepest place
         (the flow of a static point at depth Z is (x Tz - Tx) / Z in tan/s; hovering, all of
-        it is the mover's), times ``lane_keep_s``."""
+        it is the mover's), times ``lane_keep_s``; and one moving toward the path goes at
+        least across it (a person walking toward the path will cross it: yield to them)."""
         v = ahead.velocity
         tan = ahead.moving_tan
         own = ahead.moving_tan_rate_s - (tan * v.forward_m_s - v.right_m_s) / deepest_m
-        return np.clip(own * self.cfg.lane_keep_s, -MAX_REACH_TAN, MAX_REACH_TAN)
+        reach = own * self.cfg.lane_keep_s
+        across = np.abs(tan) + (self.cfg.path_half_width_m + LANE_RADIUS_M) / deepest_m
+        inward = own * tan < 0.0
+        reach = np.where(inward, np.sign(own) * np.maximum(np.abs(reach), across), reach)
+        return np.clip(reach, -MAX_REACH_TAN - across, MAX_REACH_TAN + across)
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:

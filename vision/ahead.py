@@ -181,8 +181,11 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
         & (mag2 > np.float32(MOVING_MIN_PX_S**2))
         & (res2 > np.float32(0.25) * mag2)
     )
-    anywhere = _coherent(field, anywhere, mag2)
+    # every candidate is counted (a person a few metres off covers one column: one sample a
+    # frame, added up over frames), but placed for the map's lane only where it moves alike
+    # with its neighbours (the sky's scatter put lanes right ahead)
     moving = anywhere & (y < 0.35)
+    anywhere = _coherent(field, anywhere, mag2)
     counts = (
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
