@@ -66,8 +66,8 @@ class MapCheck:
         across the image centre (two frames running): its lane is marked where the frame
         places it. ``inward``: something beside moves toward the path: its lane is marked
         too (unless ``inward_lanes`` is off). A lane reaches as far across as the mover goes
-        while it is kept, at the speed it is seen moving: one walking into the path closes it
-        ahead of them, a door that stops short of the path does not."""
+        while it is kept, at the speed it is seen moving, and one moving toward the path at
+        least across it (``_reach``)."""
         if not self.cfg.map_enabled:
             return
         if pose is None:

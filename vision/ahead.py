@@ -158,15 +158,16 @@ def surface_points(
 
 
 def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
-    """Samples whose flow is large, not what any static surface shows, and not expanding:
+    """Samples whose flow is large, not what any static surface shows, and not expanding (what
+    the vehicle's translation does not explain of it):
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
     static model cannot give. (What expands is coming closer: the looming cue's.) Within the
     height band, the counts in the image's middle third, over the whole width left and
     right of its centre line, and outside the middle third moving toward it (the residual
     ``ru``, what the vehicle's own translation does not explain, pointing at the centre line:
-    it will cross the path); at any height below the top of the band, their directions (tan),
-    the 90th percentile of their y (the mover's lowest part, near its ground contact) and
-    their flow across (px/s)."""
+    it will cross the path); at any height below the top of the band, of those that move
+    alike with their neighbours (``_coherent``), their directions (tan), the 90th percentile of
+    their y (the mover's lowest part, near its ground contact) and their flow across (px/s)."""
     fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     mag2 = fu * fu + fv * fv
     # what the vehicle's own translation does not explain, expanding away from the image

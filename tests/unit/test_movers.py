@@ -4,6 +4,7 @@ motion, not the scatter of a textureless sky (its lane in the map: test_obstacle
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tests.unit.test_looming import _field
 
@@ -23,8 +24,9 @@ def _sky(rng):
 
 def test_the_scattered_flow_of_a_textureless_sky_is_not_a_mover():
     """Seen in ``dynamic``: the scattered sky samples above a sliding wall were movers, and
-    their lanes closed the path right ahead for 14 s. Of 50 such frames, at most 5 have any
-    moving sample (every one did, before movers had to move alike with their neighbours)."""
+    their lanes closed the path right ahead for 14 s. Of 50 such frames, at most 5 place any
+    sample as a mover for the map (every one did, before a mover's samples had to move alike
+    with their neighbours)."""
     rng = np.random.default_rng(0)
     frames = []
     for _ in range(50):
@@ -58,3 +60,30 @@ def _grid_dx():
 
 def _grid_dy():
     return np.mgrid[9.5:200:20, 9.5:320:20][0].ravel() - 100.0
+
+
+def test_a_movers_reach_is_its_own_motion_and_one_walking_toward_the_path_crosses_it():
+    """The lane's reach (control.map_check): hovering, a mover 0.8 tan left flowing outward at
+    0.1 tan/s goes 0.2 tan in the 2 s its lane is kept; flowing inward, at least across the
+    path (it will cross there). Flying forward at 1 m/s, a point 4 m deep at tan -0.8 that
+    flows as a static one would (-0.2 tan/s) goes nowhere of its own."""
+    from types import SimpleNamespace
+
+    from beesight.control.config import FrontalConfig
+    from beesight.control.map_check import MapCheck
+    from beesight.vision.translation import CameraVelocity
+
+    check = MapCheck(FrontalConfig(lane_keep_s=2.0))
+
+    def reach(rate, forward_m_s=0.0):
+        ahead = SimpleNamespace(
+            velocity=CameraVelocity(forward_m_s, 0.0, 0.0),
+            moving_tan=np.array([-0.8], np.float32),
+            moving_tan_rate_s=np.array([rate], np.float32),
+        )
+        return float(check._reach(ahead, 4.0)[0])
+
+    assert reach(-0.1) == pytest.approx(-0.2, abs=1e-6)
+    across = 0.8 + (check.cfg.path_half_width_m + 0.4) / 4.0
+    assert reach(0.1) == pytest.approx(across, abs=1e-6)
+    assert reach(-0.2, forward_m_s=1.0) == pytest.approx(0.0, abs=1e-6)
