@@ -31,8 +31,7 @@ from beesight.vision.types import RegionFlow
 
 MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running: hold
 INWARD_SAMPLES = 4  # samples beside moving toward the path, summed over frames: a mover (2 a
-# frame add up: a person a few metres off covers one column, and movers move alike with
-# their neighbours, so the scatter of a textureless surface is not counted)
+# frame add up, at 0.6 kept a frame: a person a few metres off covers one grid column)
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
 MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long
 # (and it moved within MOVED_RECENT_S), what is remembered is not trusted: start over
