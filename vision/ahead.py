@@ -99,7 +99,6 @@ LOOMING_MIN_SAMPLES = 15  # a tile with fewer valid samples is not timed
 MOVER_SAMPLES = 48
 MOVER_NEIGHBOUR = 1.6  # a moving sample's neighbours lie within this many sample spacings ...
 MOVER_AGREE = 0.35  # ... and move alike: flows differing by less than this fraction
-MOVER_MIN_SAMPLES = 2  # a person a few metres off covers one grid column
 
 
 def surface_points(
@@ -193,8 +192,8 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
         int((moving & (x > 0.0)).sum()),
         int((moving & ~centre & (ru * dx < 0.0)).sum()),
     )
-    n = int(anywhere.sum())
-    if n < MOVER_MIN_SAMPLES:
+    n = int(anywhere.sum())  # 0, or a group of three or more
+    if not n:
         return counts, np.empty(0, np.float32), math.nan, np.empty(0, np.float32)
     xs, ys, us = x[anywhere], y[anywhere], fu[anywhere]
     low_y = float(np.percentile(ys, 90))
