@@ -90,7 +90,8 @@ class MapCheck:
         ):
             deepest_m = height_m / ahead.moving_low_y
             if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
-                mover = (ahead.moving_tan, self._reach(ahead, deepest_m), deepest_m)
+                reach, outward = self._reach(ahead, deepest_m)
+                mover = (ahead.moving_tan, reach, deepest_m, outward)
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
         self.map.update(pose, timestamp_s, surface, measured, mover)
@@ -98,12 +99,14 @@ class MapCheck:
         # lanes hold only forward moves; ahead is in view: what is unseen there is only far
         self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
 
-    def _reach(self, ahead, deepest_m: float) -> np.ndarray:
+    def _reach(self, ahead, deepest_m: float) -> tuple[np.ndarray, np.ndarray]:
         """How far across (tan) each moving sample goes while its lane is kept: its flow less
         what the vehicle's own translation gives a static point at the mover's deepest place
         (the flow of a static point at depth Z is (x Tz - Tx) / Z in tan/s; hovering, all of
         it is the mover's), times ``lane_keep_s``; and one moving toward the path goes at
-        least across it (a person walking toward the path will cross it: yield to them)."""
+        least across it (a person walking toward the path will cross it: yield to them).
+        With it, which samples move away from the path (control.obstacle_map: one seen where
+        such a one was goes back and forth)."""
         v = ahead.velocity
         tan = ahead.moving_tan
         own = ahead.moving_tan_rate_s - (tan * v.forward_m_s - v.right_m_s) / deepest_m
@@ -111,7 +114,7 @@ class MapCheck:
         across = np.abs(tan) + (self.cfg.path_half_width_m + LANE_RADIUS_M) / deepest_m
         inward = own * tan < 0.0
         reach = np.where(inward, np.sign(own) * np.maximum(np.abs(reach), across), reach)
-        return np.clip(reach, -MAX_REACH_TAN - across, MAX_REACH_TAN + across)
+        return np.clip(reach, -MAX_REACH_TAN - across, MAX_REACH_TAN + across), own * tan > 0.0
 
     # ------------------------------------------------------------------ the questions
     def _speed(self, clearance_m: float, margin_m: float = MARGIN_M) -> float:

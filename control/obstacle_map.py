@@ -4,10 +4,12 @@
 Three layers per cell: hit ``evidence`` (surface points add, the camera's free rays erode;
 occupied at ``OCCUPIED``, never forgotten by time), ``seen`` (a camera ray or the vehicle's
 own footprint covered it), and ``lane_until_s`` (something that moved passed through it: closed
-until then). A move is checked for the disc the vehicle sweeps over its stopping distance:
-how far it goes to an occupied cell, to one or a live lane, and to one or a cell never seen
-beyond an allowance (control.map_check turns these into speeds; PX4's collision prevention
-with ``CP_GO_NO_DATA = 0`` moves nowhere it has no data: PX4-Autopilot
+until then); and two that shape a lane: ``swept_until_s`` (a mover was seen there) and
+``back_until_s`` (one was seen there moving away from the path: it goes back and forth).
+A move is checked for the disc the vehicle sweeps over its stopping distance: how far it
+goes to an occupied cell, to one or a live lane, and to one or a cell never seen beyond an
+allowance (control.map_check turns these into speeds; PX4's collision prevention with
+``CP_GO_NO_DATA = 0`` moves nowhere it has no data: PX4-Autopilot
 src/lib/collision_prevention/CollisionPrevention.cpp).
 Pure and I/O-free; the per-frame work touches only the cells a frame sees."""
 
@@ -36,6 +38,8 @@ LANE_DEPTH_M = 1.2  # a mover's lane, nearer than the deepest place it can be (g
 LANE_BEYOND_M = 0.3  # ... and this far beyond
 LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
 MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracked speed)
+SWEPT_KEEP_S = 20.0  # where a mover was seen, and where one moved away from the path, kept
+SWEPT_RADIUS_M = 0.2  # ... each seen place widened by this
 _REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
@@ -136,9 +140,13 @@ class ObstacleMap:
         self.evidence = np.zeros((n, n), np.float32)
         self.seen = np.zeros((n, n), bool)
         self.lane_until_s = np.full((n, n), -np.inf, np.float32)
+        self.swept_until_s = np.full((n, n), -np.inf, np.float32)
+        self.back_until_s = np.full((n, n), -np.inf, np.float32)
         # flat views of the layers (a scroll moves their contents in place)
         self._evidence, self._seen = self.evidence.reshape(-1), self.seen.reshape(-1)
         self._lane_until_s = self.lane_until_s.reshape(-1)
+        self._swept_until_s = self.swept_until_s.reshape(-1)
+        self._back_until_s = self.back_until_s.reshape(-1)
         self.origin_ne_m = (0.0, 0.0)  # the grid's centre
         self._started = False
         self.measured = False  # a frame has measured depth
@@ -146,6 +154,7 @@ class ObstacleMap:
         self._disc = _disc(radius_m)
         self._own = _disc(max(radius_m - CELL_M, CELL_M))
         self._lane_disc = _disc(LANE_RADIUS_M)[::2]
+        self._swept_disc = _disc(SWEPT_RADIUS_M)
         tan = np.linspace(-VIEW_TAN, VIEW_TAN, RAY_BINS)
         ranges = np.arange(0.3, FREE_RANGE_M + 1e-6, CELL_M)
         norm = np.sqrt(1.0 + tan * tan)
@@ -200,6 +209,8 @@ class ObstacleMap:
             (self.evidence, 0.0),
             (self.seen, False),
             (self.lane_until_s, -np.inf),
+            (self.swept_until_s, -np.inf),
+            (self.back_until_s, -np.inf),
         ):
             moved = np.full_like(layer, empty)
             n = layer.shape[0]
@@ -260,20 +271,46 @@ class ObstacleMap:
         self._evidence[cells] = np.maximum(self._evidence[cells] - FREE, EVIDENCE_MIN)
 
     def _lane(
-        self, pose: Pose, now_s: float, tan: np.ndarray, reach: np.ndarray, deepest_m: float
+        self,
+        pose: Pose,
+        now_s: float,
+        tan: np.ndarray,
+        reach: np.ndarray,
+        deepest_m: float,
+        outward: np.ndarray | None = None,
     ) -> None:
         """The places a mover can be in until its lane is released: from each seen direction
         on along its own motion across (``reach``, tan: as far as it goes in ``lane_keep_s`` at
         the speed it is seen moving, a constant-velocity reachable set), over the depths from
-        its ground contact less ``LANE_DEPTH_M``, widened; closed for ``lane_keep_s``."""
-        t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
-        t = np.unique(np.round(t, 2))
+        its ground contact less ``LANE_DEPTH_M``, widened; closed for ``lane_keep_s``.
+
+        A mover seen mostly where one was seen moving away from the path (``outward``: a door
+        sliding back, a person pacing) within ``SWEPT_KEEP_S`` goes back and forth: its lane
+        is only where movers were seen in that time (a door that turns short of the path
+        every cycle does not close it; a person pacing across it was seen in it)."""
         depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
-        f = np.repeat(depths, t.size)
-        r = np.tile(t, depths.size) * f
-        r = (r[:, None] + self._lane_disc[None, :, 1]).ravel()
-        f = (f[:, None] + self._lane_disc[None, :, 0]).ravel()
-        self._lane_until_s[self._point_cells(pose, r, f, clip=True)] = now_s + self.lane_keep_s
+        seen = self._cells_along(pose, tan, depths, self._swept_disc)
+        until = now_s + SWEPT_KEEP_S
+        back = self._back_until_s[seen].reshape(tan.size, -1).max(axis=1) > now_s
+        self._swept_until_s[seen] = until
+        if outward is not None and outward.any():
+            self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
+        t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
+        cells = self._cells_along(pose, np.unique(np.round(t, 2)), depths, self._lane_disc)
+        if back.mean() >= 0.5:  # most of it is where one went back: it goes back and forth
+            cells = cells[self._swept_until_s[cells] > now_s]
+        self._lane_until_s[cells] = now_s + self.lane_keep_s
+
+    def _cells_along(
+        self, pose: Pose, tan: np.ndarray, depths: np.ndarray, disc: np.ndarray
+    ) -> np.ndarray:
+        """The cells of each direction ``tan`` over ``depths``, widened by ``disc`` (flat, per
+        direction in order: ``tan.size`` rows of equal length)."""
+        f = np.tile(depths, tan.size)
+        r = np.repeat(tan, depths.size) * f
+        r = (r[:, None] + disc[None, :, 1]).ravel()
+        f = (f[:, None] + disc[None, :, 0]).ravel()
+        return self._point_cells(pose, r, f, clip=True)
 
     # ------------------------------------------------------------------ the questions
     def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):

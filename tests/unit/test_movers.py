@@ -81,7 +81,7 @@ def test_a_movers_reach_is_its_own_motion_and_one_walking_toward_the_path_crosse
             moving_tan=np.array([-0.8], np.float32),
             moving_tan_rate_s=np.array([rate], np.float32),
         )
-        return float(check._reach(ahead, 4.0)[0])
+        return float(check._reach(ahead, 4.0)[0][0])
 
     assert reach(-0.1) == pytest.approx(-0.2, abs=1e-6)
     across = 0.8 + (check.cfg.path_half_width_m + 0.4) / 4.0

@@ -210,3 +210,46 @@ def test_a_movers_lane_reaches_as_far_as_it_goes_while_kept():
     assert _ahead_m(0.3) == pytest.approx(2.5)
     closed = _ahead_m(0.8)
     assert 1.5 <= closed <= 2.3, closed
+
+
+def _pacing(m: ObstacleMap, t0: float, tan_from: float, tan_to: float, width: float = 0.3):
+    """A mover 4 m ahead whose inner edge walks from ``tan_from`` to ``tan_to`` at 0.25 tan/s
+    (1 m/s), seen hovering each 0.1 s: its samples span ``width`` left of the edge; walking
+    toward the path it reaches across it (control.map_check's rule), away from it its own
+    2 s of motion. Returns the time after it and the path's clearance when the lane was
+    last placed."""
+    here = Pose(0.0, 0.0, 0.0)
+    step = 0.025 * math.copysign(1.0, tan_to - tan_from)
+    t, ahead = t0, math.inf
+    for edge in np.arange(tan_from, tan_to, step):
+        t += 0.1
+        tan = (edge - np.linspace(0.0, width, 6)).astype(np.float32)
+        outward = np.sign(step) * tan > 0.0
+        across = np.abs(tan) + (RADIUS_M + 0.4) / 4.0
+        reach = np.where(outward, 2.0 * 0.25 * np.sign(step), np.sign(step) * across)
+        m.update(here, t, None, view(), (tan, reach.astype(np.float32), 4.0, outward))
+        ahead = m.axes_m(here)[2][1]
+    return t, ahead
+
+
+def test_a_door_that_turns_short_of_the_path_closes_it_only_until_seen_turning():
+    """A door sliding in from the left to 1.2 m short of the path and back, over and over:
+    the first time it comes, it is yielded to (it might cross); seen going back, where it
+    was seen is where it goes, and the path stays open the next times it comes. A person
+    pacing across the path (seen in it) still closes it each time they walk toward it."""
+    m = new_map(lane_keep_s=2.0)
+    t, ahead = _pacing(m, 0.0, -0.9, -0.3)
+    assert ahead < 2.3, "the first time it comes, it might cross"
+    for _ in range(3):
+        t, _ = _pacing(m, t, -0.3, -0.9)  # going back
+        t, ahead = _pacing(m, t, -0.9, -0.3)
+        assert ahead == pytest.approx(2.5), "seen turning short of the path: it does again"
+    person = new_map(lane_keep_s=2.0)
+    t, _ = _pacing(person, 0.0, -0.9, 0.9, width=0.05)  # across the path, then back
+    for _ in range(2):
+        t, _ = _pacing(person, t, 0.9, 0.3, width=0.05)
+        assert person.axes_m(Pose(0.0, 0.0, 0.0))[2][1] < 2.3, "walking toward the path"
+        t, _ = _pacing(person, t, 0.3, -0.9, width=0.05)
+        t, _ = _pacing(person, t, -0.9, -0.3, width=0.05)
+        assert person.axes_m(Pose(0.0, 0.0, 0.0))[2][1] < 2.3
+        t, _ = _pacing(person, t, -0.3, 0.9, width=0.05)
