@@ -40,6 +40,7 @@ LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
 MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracked speed)
 SWEPT_KEEP_S = 20.0  # where a mover was seen, and where one moved away from the path, kept
 SWEPT_RADIUS_M = 0.2  # ... each seen place widened by this
+_POINT = np.zeros((1, 2))  # a disc of one cell
 _REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
@@ -291,7 +292,10 @@ class ObstacleMap:
         depths = np.arange(max(deepest_m - LANE_DEPTH_M, 0.5), deepest_m + LANE_BEYOND_M, 0.3)
         seen = self._cells_along(pose, tan, depths, self._swept_disc)
         until = now_s + SWEPT_KEEP_S
-        back = self._back_until_s[seen].reshape(tan.size, -1).max(axis=1) > now_s
+        # anywhere along its ray (its depth is loose: its ground contact, noisy, bounds it)
+        ray = np.arange(0.5, deepest_m + LANE_BEYOND_M, CELL_M)
+        back = self._back_until_s[self._cells_along(pose, tan, ray, _POINT)] > now_s
+        back = back.reshape(tan.size, -1).any(axis=1)
         self._swept_until_s[seen] = until
         if outward is not None and outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
