@@ -77,29 +77,38 @@ class MapCheck:
             pose = Pose(p.north_m + f * c - r * s, p.east_m + f * s + r * c, p.yaw_rad)
         self.pose = pose
         measured = None
-        mover = None
+        movers = []
         if ahead is not None and ahead.count:
             measured = (ahead.x, ahead.forward_m)
         inward = inward and self.cfg.inward_lanes
-        if (
-            (moving or inward)
-            and ahead is not None
-            and height_m is not None
-            and math.isfinite(ahead.moving_low_y)
-            and ahead.moving_low_y > MOVER_MIN_Y
-        ):
-            deepest_m = height_m / ahead.moving_low_y
-            if deepest_m <= self.cfg.lookahead_m:  # farther, the place is too loose to keep
-                reach, outward = self._reach(ahead, deepest_m)
-                mover = (ahead.moving_tan, reach, deepest_m, outward)
+        if (moving or inward) and ahead is not None and height_m is not None:
+            movers = self._movers(ahead, height_m)
         if measured is None and not self.map.measured:
             return  # no depth measured yet (no velocity known): the map has nothing to say
-        self.map.update(pose, timestamp_s, surface, measured, mover)
+        self.map.update(pose, timestamp_s, surface, measured, movers)
         right, left, forward, back = self.map.axes_m(pose)
         # lanes hold only forward moves; ahead is in view: what is unseen there is only far
         self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
 
-    def _reach(self, ahead, deepest_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def _movers(self, ahead, height_m: float) -> list[tuple]:
+        """Each group of samples moving alike (``ahead.moving_low_y``, its lowest part, tells
+        them apart) placed at its own deepest place: (tan, reach, deepest m, outward)."""
+        low_y = ahead.moving_low_y
+        out = []
+        for y in np.unique(low_y[low_y > MOVER_MIN_Y]):
+            deepest_m = height_m / float(y)
+            if deepest_m > self.cfg.lookahead_m:
+                continue  # farther, the place is too loose to keep
+            sel = low_y == y
+            tan = ahead.moving_tan[sel]
+            rate = ahead.moving_tan_rate_s[sel]
+            reach, outward = self._reach(ahead.velocity, tan, rate, deepest_m)
+            out.append((tan, reach, deepest_m, outward))
+        return out
+
+    def _reach(
+        self, v, tan: np.ndarray, rate: np.ndarray, deepest_m: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """How far across (tan) each moving sample goes while its lane is kept: its flow less
         what the vehicle's own translation gives a static point at the mover's deepest place
         (the flow of a static point at depth Z is (x Tz - Tx) / Z in tan/s; hovering, all of
@@ -107,9 +116,7 @@ class MapCheck:
         least across it (a person walking toward the path will cross it: yield to them).
         With it, which samples move away from the path (control.obstacle_map: one seen where
         such a one was goes back and forth)."""
-        v = ahead.velocity
-        tan = ahead.moving_tan
-        own = ahead.moving_tan_rate_s - (tan * v.forward_m_s - v.right_m_s) / deepest_m
+        own = rate - (tan * v.forward_m_s - v.right_m_s) / deepest_m
         reach = own * self.cfg.lane_keep_s
         across = np.abs(tan) + (self.cfg.path_half_width_m + LANE_RADIUS_M) / deepest_m
         inward = own * tan < 0.0

@@ -230,15 +230,15 @@ class ObstacleMap:
         now_s: float,
         surface: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         measured: tuple[np.ndarray, np.ndarray] | None,
-        mover: tuple[np.ndarray, np.ndarray, float] | None = None,
+        movers=(),
     ) -> None:
         """One frame. ``surface``: the credible points in the height band (right, forward, sigma
         of forward, metres, body frame). ``measured``: every sample whose depth the frame
         measured, at any height ((tan right, forward m)): a free ray reaches at most as far as
-        its direction was measured, and short of the surface it meets. ``mover``: the tan
-        angles of samples moving as no static surface does, how far across each goes while
-        its lane is kept (tan), and the deepest place they can be (None: nothing moved, or its
-        place is unknown)."""
+        its direction was measured, and short of the surface it meets. ``movers``: per thing
+        moving as no static surface does, the tan angles of its samples, how far across each
+        goes while its lane is kept (tan), the deepest place it can be, and which samples move
+        away from the path (none: nothing moved, or its place is unknown)."""
         self._scroll(pose)
         self.now_s = now_s
         own = self._base(pose) + self._stencil(pose.yaw_rad).own
@@ -255,7 +255,7 @@ class ObstacleMap:
                 # one frame is one observation of a cell, however many of its points fall in it
                 self._evidence[cells] = np.minimum(self._evidence[cells] + HIT, EVIDENCE_MAX)
                 self._seen[cells] = True
-        if mover is not None:
+        for mover in movers:
             self._lane(pose, now_s, *mover)
 
     def _free_rays(self, pose: Pose, surface, measured) -> None:

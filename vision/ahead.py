@@ -26,6 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from beesight.vision.translation import CameraVelocity
@@ -54,10 +56,11 @@ class AheadPoints:
     # will cross it; moving outward, the static model reads the flow as a near surface)
     moving_inward: int = 0
     # where moving samples are, for the map's lane: their tan angles (at most MOVER_SAMPLES)
-    # and the lowest of them (normalised y, + down; nan when none): over the ground at height
-    # h, a mover seen at y is at most h / y deep
+    # and, per sample, the lowest part of the group it moves alike with (normalised y, +
+    # down): over the ground at height h, a mover seen at y is at most h / y deep (each
+    # moving thing at its own depth: a door near and a cart far in one frame)
     moving_tan: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0, np.float32))
-    moving_low_y: float = math.nan
+    moving_low_y: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0, np.float32))
     # ... and their flow across, tan/s (the vehicle's own translation not removed: its depth
     # is unknown here; the map removes it at the mover's deepest place)
     moving_tan_rate_s: np.ndarray = dataclasses.field(
@@ -185,39 +188,46 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
     # frame, added up over frames), but placed for the map's lane only where it moves alike
     # with its neighbours (the sky's scatter put lanes right ahead)
     moving = anywhere & (y < 0.35)
-    anywhere = _coherent(field, anywhere, mag2)
+    anywhere, group = _coherent(field, anywhere, mag2)
     counts = (
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
         int((moving & (x > 0.0)).sum()),
         int((moving & ~centre & (ru * dx < 0.0)).sum()),
     )
-    n = int(anywhere.sum())  # 0, or a group of three or more
+    n = int(anywhere.sum())  # 0, or groups of three or more
     if not n:
-        return counts, np.empty(0, np.float32), math.nan, np.empty(0, np.float32)
-    xs, ys, us = x[anywhere], y[anywhere], fu[anywhere]
-    low_y = float(np.percentile(ys, 90))
+        empty = np.empty(0, np.float32)
+        return counts, empty, empty, empty
+    xs, ys, us, gs = x[anywhere], y[anywhere], fu[anywhere], group[anywhere]
+    low_y = np.empty(n, np.float32)
+    for g in np.unique(gs):
+        low_y[gs == g] = np.percentile(ys[gs == g], 90)
     every = max(1, n // MOVER_SAMPLES)
-    return counts, xs[::every], low_y, us[::every]
+    return counts, xs[::every], low_y[::every], us[::every]
 
 
-def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.ndarray:
+def _coherent(
+    field: FlowField, candidate: np.ndarray, mag2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The candidates in a group of three or more that move alike, each within
     ``MOVER_NEIGHBOUR`` sample spacings of the next (a sample with two such neighbours, and
     its neighbours): a moving object covers neighbouring samples with one motion; the flow
     of a textureless surface (a sky, a white wall: equalised sensor noise) scatters every
     way from sample to sample, and passes the tracker's checks now and then. The spacing is
     the samples' mean over the image area; the neighbours come from a k-d tree (a dense
-    flow's thousand candidates stay cheap)."""
+    flow's thousand candidates stay cheap). With them, per sample, the group it moves with
+    (connected by moving alike; -1: none)."""
     idx = np.flatnonzero(candidate)
     out = np.zeros_like(candidate)
+    group = np.full(candidate.shape, -1, np.intp)
     if idx.size < 3:
-        return out
+        return out, group
     h, w = field.image_size_hw
     radius = MOVER_NEIGHBOUR * math.sqrt(h * w / max(field.points_xy_px.shape[0], 1))
     pairs = cKDTree(field.points_xy_px[idx]).query_pairs(radius, output_type="ndarray")
     if not pairs.size:
-        return out
+        return out, group
     a, b = pairs[:, 0], pairs[:, 1]
     f, m2 = field.flow_px_s[idx], mag2[idx]
     d = f[a] - f[b]
@@ -228,7 +238,9 @@ def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.n
     keep[a[hub[b]]] = True
     keep[b[hub[a]]] = True
     out[idx[keep]] = True
-    return out
+    graph = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(idx.size, idx.size))
+    group[idx] = connected_components(graph, directed=False)[1]
+    return out, group
 
 
 def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:

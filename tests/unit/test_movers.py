@@ -67,8 +67,6 @@ def test_a_movers_reach_is_its_own_motion_and_one_walking_toward_the_path_crosse
     0.1 tan/s goes 0.2 tan in the 2 s its lane is kept; flowing inward, at least across the
     path (it will cross there). Flying forward at 1 m/s, a point 4 m deep at tan -0.8 that
     flows as a static one would (-0.2 tan/s) goes nowhere of its own."""
-    from types import SimpleNamespace
-
     from beesight.control.config import FrontalConfig
     from beesight.control.map_check import MapCheck
     from beesight.vision.translation import CameraVelocity
@@ -76,14 +74,37 @@ def test_a_movers_reach_is_its_own_motion_and_one_walking_toward_the_path_crosse
     check = MapCheck(FrontalConfig(lane_keep_s=2.0))
 
     def reach(rate, forward_m_s=0.0):
-        ahead = SimpleNamespace(
-            velocity=CameraVelocity(forward_m_s, 0.0, 0.0),
-            moving_tan=np.array([-0.8], np.float32),
-            moving_tan_rate_s=np.array([rate], np.float32),
-        )
-        return float(check._reach(ahead, 4.0)[0][0])
+        velocity = CameraVelocity(forward_m_s, 0.0, 0.0)
+        tan, rate = np.array([-0.8], np.float32), np.array([rate], np.float32)
+        return float(check._reach(velocity, tan, rate, 4.0)[0][0])
 
     assert reach(-0.1) == pytest.approx(-0.2, abs=1e-6)
     across = 0.8 + (check.cfg.path_half_width_m + 0.4) / 4.0
     assert reach(0.1) == pytest.approx(across, abs=1e-6)
     assert reach(-0.2, forward_m_s=1.0) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_two_things_moving_in_one_frame_are_each_placed_at_their_own_depth():
+    """Seen in ``dynamic``: a door's lower edge near (y 0.5, within 3 m) on the left and,
+    right of the image centre, something far moving the other way (y 0.06: 25 m at 1.5 m
+    height) in one frame: the far one took the door's depth, and its lane closed the path
+    2 m ahead. Each group of samples moving alike has its own lowest part: the far one is
+    too far to place."""
+    from beesight.control.config import FrontalConfig
+    from beesight.control.map_check import MapCheck
+
+    def flow(dx, dy):
+        door = (dx < -60.0) & (dx > -140.0) & (dy > 0.0)  # left, below the horizon
+        far = (dx > 0.0) & (dx < 80.0) & (np.abs(dy - 8.0) < 12.0)
+        u = np.where(door, 30.0, np.where(far, -30.0, 0.0))
+        return u, np.zeros_like(u)
+
+    seen = _field(flow, (0.0, 0.0, 0.0))
+    door = seen.moving_tan < -0.3
+    far = seen.moving_tan > 0.0
+    assert door.any() and far.any(), seen.moving_tan
+    assert seen.moving_low_y[door].min() > 0.4, seen.moving_low_y[door]
+    assert seen.moving_low_y[far].max() < 0.15, seen.moving_low_y[far]
+    check = MapCheck(FrontalConfig(lookahead_m=6.0))
+    movers = check._movers(seen, 1.5)
+    assert [round(m[2], 1) for m in movers] == [round(1.5 / seen.moving_low_y[door][0], 1)]

@@ -125,7 +125,7 @@ def test_a_movers_lane_stays_closed_for_a_while_then_opens():
     here = Pose(0.0, 0.0, 0.0)
     tan = np.linspace(-0.4, 0.4, 20).astype(np.float32)
     mover = (tan, np.zeros_like(tan), 4.0)  # standing still where it is seen
-    m.update(here, 0.0, None, view(), mover)
+    m.update(here, 0.0, None, view(), [mover])
     right, left, forward, back = m.axes_m(here)
     ahead = forward[1]  # to a surface or a live lane
     assert 1.5 <= ahead <= 2.3, ahead  # 4 m less the lane's depth, its width and the disc
@@ -196,7 +196,7 @@ def _ahead_m(reach_tan: float) -> float:
     m = new_map()
     here = Pose(0.0, 0.0, 0.0)
     tan = np.linspace(-0.9, -0.7, 5).astype(np.float32)
-    m.update(here, 0.0, None, view(), (tan, np.full(5, reach_tan, np.float32), 4.0))
+    m.update(here, 0.0, None, view(), [(tan, np.full(5, reach_tan, np.float32), 4.0)])
     return m.axes_m(here)[2][1]
 
 
@@ -227,7 +227,7 @@ def _pacing(m: ObstacleMap, t0: float, tan_from: float, tan_to: float, width: fl
         outward = np.sign(step) * tan > 0.0
         across = np.abs(tan) + (RADIUS_M + 0.4) / 4.0
         reach = np.where(outward, 2.0 * 0.25 * np.sign(step), np.sign(step) * across)
-        m.update(here, t, None, view(), (tan, reach.astype(np.float32), 4.0, outward))
+        m.update(here, t, None, view(), [(tan, reach.astype(np.float32), 4.0, outward)])
         ahead = m.axes_m(here)[2][1]
     return t, ahead
 
