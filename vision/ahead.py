@@ -141,6 +141,12 @@ def surface_points(
         field, x, y, dx, dy, r2, res2, centre, ru, rv
     )
     moving_centre, moving_left, moving_right, moving_inward = counts
+    if mover_tan.size:
+        # beside what shows itself moving across, what looks static is the same thing whose
+        # motion runs along the expansion (a door sliding back reads as a near surface)
+        h, w = field.image_size_hw
+        gap_tan = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1)) / k.fx_px
+        ok &= ~_beside(x, mover_tan, np.float32(gap_tan))
     return AheadPoints(
         moving_tan=mover_tan,
         moving_low_y=mover_low_y,
@@ -205,6 +211,14 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
         low_y[gs == g] = np.percentile(ys[gs == g], 90)
     every = max(1, n // MOVER_SAMPLES)
     return counts, xs[::every], low_y[::every], us[::every]
+
+
+def _beside(x: np.ndarray, tan: np.ndarray, gap_tan: np.float32) -> np.ndarray:
+    """Which of ``x`` lie within ``gap_tan`` of any of ``tan`` (sorted once, then a binary
+    search per sample: a dense flow's thousand samples stay cheap)."""
+    near = np.concatenate(([-np.inf], np.sort(tan), [np.inf])).astype(np.float32)
+    i = np.searchsorted(near, x)
+    return np.minimum(x - near[i - 1], near[i] - x) <= gap_tan
 
 
 def _coherent(

@@ -108,3 +108,24 @@ def test_two_things_moving_in_one_frame_are_each_placed_at_their_own_depth():
     check = MapCheck(FrontalConfig(lookahead_m=6.0))
     movers = check._movers(seen, 1.5)
     assert [round(m[2], 1) for m in movers] == [round(1.5 / seen.moving_low_y[door][0], 1)]
+
+
+def test_a_door_sliding_back_is_not_read_as_a_near_surface_beside_its_motion():
+    """Creeping forward at 0.4 m/s toward a door 2 m ahead sliding left at 0.5 m/s: where
+    its motion runs along the expansion (near the horizon) the static model reads it as a
+    surface 0.6-0.7 m off (seen in ``dynamic``: the vehicle retreated from such phantoms at
+    every approach); beside the samples that show it moving, no surface is placed; the
+    far scene around it still is."""
+    fx = 160.0
+
+    def flow(dx, dy, v=0.4):
+        door = (dx > -110.0) & (dx < -10.0)
+        z = np.where(door, 2.0, 8.0)
+        return dx * v / z + np.where(door, -0.5 * fx / 2.0, 0.0), dy * v / z
+
+    seen = _field(flow, (0.4, 0.0, 0.0))
+    assert seen.moving_tan.size, "the door moves"
+    door = (seen.x > -110.0 / fx) & (seen.x < -10.0 / fx)
+    assert not door.any(), 1.0 / seen.rho_per_m[door]
+    assert np.allclose(1.0 / seen.rho_per_m, 8.0, rtol=0.05)
+    assert (seen.x < -0.69).any() and (seen.x > 0.3).any()
