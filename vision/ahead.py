@@ -26,8 +26,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from beesight.vision.translation import CameraVelocity
@@ -137,15 +135,15 @@ def surface_points(
     ok &= res2 < (np.float32(MAX_RESIDUAL) * rho) ** 2 * n2 + np.float32(4.0) * noise * noise
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
+    h, w = field.image_size_hw
+    gap_tan = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1)) / k.fx_px
     counts, mover_tan, mover_low_y, mover_rate = _moving(
-        field, x, y, dx, dy, r2, res2, centre, ru, rv
+        field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan
     )
     moving_centre, moving_left, moving_right, moving_inward = counts
     if mover_tan.size:
         # beside what shows itself moving across, what looks static is the same thing whose
         # motion runs along the expansion (a door sliding back reads as a near surface)
-        h, w = field.image_size_hw
-        gap_tan = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1)) / k.fx_px
         ok &= ~_beside(x, mover_tan, np.float32(gap_tan))
     return AheadPoints(
         moving_tan=mover_tan,
@@ -165,7 +163,7 @@ def surface_points(
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
+def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan):
     """Samples whose flow is large, not what any static surface shows, and not expanding (what
     the vehicle's translation does not explain of it):
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
@@ -194,7 +192,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
     # frame, added up over frames), but placed for the map's lane only where it moves alike
     # with its neighbours (the sky's scatter put lanes right ahead)
     moving = anywhere & (y < 0.35)
-    anywhere, group = _coherent(field, anywhere, mag2)
+    anywhere = _coherent(field, anywhere, mag2)
     counts = (
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
@@ -205,10 +203,8 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv):
     if not n:
         empty = np.empty(0, np.float32)
         return counts, empty, empty, empty
-    xs, ys, us, gs = x[anywhere], y[anywhere], fu[anywhere], group[anywhere]
-    low_y = np.empty(n, np.float32)
-    for g in np.unique(gs):
-        low_y[gs == g] = np.percentile(ys[gs == g], 90)
+    xs, ys, us = x[anywhere], y[anywhere], fu[anywhere]
+    low_y = _low_y_per_thing(xs, ys, gap_tan)
     every = max(1, n // MOVER_SAMPLES)
     return counts, xs[::every], low_y[::every], us[::every]
 
@@ -221,27 +217,23 @@ def _beside(x: np.ndarray, tan: np.ndarray, gap_tan: np.float32) -> np.ndarray:
     return np.minimum(x - near[i - 1], near[i] - x) <= gap_tan
 
 
-def _coherent(
-    field: FlowField, candidate: np.ndarray, mag2: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.ndarray:
     """The candidates in a group of three or more that move alike, each within
     ``MOVER_NEIGHBOUR`` sample spacings of the next (a sample with two such neighbours, and
     its neighbours): a moving object covers neighbouring samples with one motion; the flow
     of a textureless surface (a sky, a white wall: equalised sensor noise) scatters every
     way from sample to sample, and passes the tracker's checks now and then. The spacing is
     the samples' mean over the image area; the neighbours come from a k-d tree (a dense
-    flow's thousand candidates stay cheap). With them, per sample, the group it moves with
-    (connected by moving alike; -1: none)."""
+    flow's thousand candidates stay cheap)."""
     idx = np.flatnonzero(candidate)
     out = np.zeros_like(candidate)
-    group = np.full(candidate.shape, -1, np.intp)
     if idx.size < 3:
-        return out, group
+        return out
     h, w = field.image_size_hw
     radius = MOVER_NEIGHBOUR * math.sqrt(h * w / max(field.points_xy_px.shape[0], 1))
     pairs = cKDTree(field.points_xy_px[idx]).query_pairs(radius, output_type="ndarray")
     if not pairs.size:
-        return out, group
+        return out
     a, b = pairs[:, 0], pairs[:, 1]
     f, m2 = field.flow_px_s[idx], mag2[idx]
     d = f[a] - f[b]
@@ -252,9 +244,26 @@ def _coherent(
     keep[a[hub[b]]] = True
     keep[b[hub[a]]] = True
     out[idx[keep]] = True
-    graph = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(idx.size, idx.size))
-    group[idx] = connected_components(graph, directed=False)[1]
-    return out, group
+    return out
+
+
+def _low_y_per_thing(x: np.ndarray, y: np.ndarray, gap: float) -> np.ndarray:
+    """Per sample, the 90th percentile of y over the columns it is one thing
+    with: runs of samples, in order across the image, no more than ``gap`` apart (a door
+    on the left and something far right of the centre are two; one thing's parts above
+    and below the horizon are one, placed by its lower part)."""
+    order = np.argsort(x, kind="stable")
+    thing = np.concatenate(([0], np.cumsum(np.diff(x[order]) > gap)))
+    by = np.lexsort((y[order], thing))  # by thing, then y
+    first = np.searchsorted(thing[by], thing[by], side="left")
+    count = np.bincount(thing)[thing[by]]
+    pos = 0.9 * (count - 1)  # np.percentile's linear interpolation, per thing
+    lo = np.floor(pos).astype(np.intp)
+    sorted_y = y[order[by]]
+    below, above = sorted_y[first + lo], sorted_y[first + np.ceil(pos).astype(np.intp)]
+    low = np.empty_like(y)
+    low[order[by]] = below + (pos - lo) * (above - below)
+    return low
 
 
 def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
