@@ -137,14 +137,16 @@ def surface_points(
     r2 = dx * dx + dy * dy
     h, w = field.image_size_hw
     gap_tan = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1)) / k.fx_px
-    counts, mover_tan, mover_low_y, mover_rate = _moving(
+    counts, mover_tan, mover_low_y, mover_rate, outward = _moving(
         field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan
     )
     moving_centre, moving_left, moving_right, moving_inward = counts
-    if mover_tan.size:
-        # beside what shows itself moving across, what looks static is the same thing whose
-        # motion runs along the expansion (a door sliding back reads as a near surface)
-        ok &= ~_beside(x, mover_tan, np.float32(gap_tan))
+    if outward.any():
+        # beside what shows itself moving away from the centre, what looks static is the
+        # same thing whose motion runs along the expansion: a door sliding back reads as a
+        # near surface (moving toward the centre, it reads farther: those points stay, a
+        # person walking into the path is still a surface)
+        ok &= ~_beside(x, mover_tan[outward], np.float32(gap_tan))
     return AheadPoints(
         moving_tan=mover_tan,
         moving_low_y=mover_low_y,
@@ -202,11 +204,12 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan):
     n = int(anywhere.sum())  # 0, or groups of three or more
     if not n:
         empty = np.empty(0, np.float32)
-        return counts, empty, empty, empty
+        return counts, empty, empty, empty, np.empty(0, bool)
     xs, ys, us = x[anywhere], y[anywhere], fu[anywhere]
     low_y = _low_y_per_thing(xs, ys, gap_tan)
     every = max(1, n // MOVER_SAMPLES)
-    return counts, xs[::every], low_y[::every], us[::every]
+    outward = (ru * dx)[anywhere] > 0.0  # what it moves of its own points away from the centre
+    return counts, xs[::every], low_y[::every], us[::every], outward[::every]
 
 
 def _beside(x: np.ndarray, tan: np.ndarray, gap_tan: np.float32) -> np.ndarray:

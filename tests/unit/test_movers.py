@@ -118,10 +118,10 @@ def test_a_door_sliding_back_is_not_read_as_a_near_surface_beside_its_motion():
     far scene around it still is."""
     fx = 160.0
 
-    def flow(dx, dy, v=0.4):
+    def flow(dx, dy, v=0.4, door_m_s=-0.5):
         door = (dx > -110.0) & (dx < -10.0)
         z = np.where(door, 2.0, 8.0)
-        return dx * v / z + np.where(door, -0.5 * fx / 2.0, 0.0), dy * v / z
+        return dx * v / z + np.where(door, door_m_s * fx / 2.0, 0.0), dy * v / z
 
     seen = _field(flow, (0.4, 0.0, 0.0))
     assert seen.moving_tan.size, "the door moves"
@@ -129,3 +129,9 @@ def test_a_door_sliding_back_is_not_read_as_a_near_surface_beside_its_motion():
     assert not door.any(), 1.0 / seen.rho_per_m[door]
     assert np.allclose(1.0 / seen.rho_per_m, 8.0, rtol=0.05)
     assert (seen.x < -0.69).any() and (seen.x > 0.3).any()
+    # moving toward the path instead (what looks static of it reads farther, not nearer),
+    # what looks static beside it stays: the wall just left of it (a person walking into
+    # the path is still a surface)
+    coming_in = _field(lambda dx, dy: flow(dx, dy, door_m_s=0.5), (0.4, 0.0, 0.0))
+    assert coming_in.moving_tan.min() < -0.5, coming_in.moving_tan
+    assert (np.abs(coming_in.x + 110.5 / fx) < 0.01).any(), coming_in.x
