@@ -278,7 +278,7 @@ class ObstacleMap:
         tan: np.ndarray,
         reach: np.ndarray,
         deepest_m: float,
-        outward: np.ndarray | None = None,
+        outward: np.ndarray,
     ) -> None:
         """The places a mover can be in until its lane is released: from each seen direction
         on along its own motion across (``reach``, tan: as far as it goes in ``lane_keep_s`` at
@@ -297,7 +297,7 @@ class ObstacleMap:
         back = self._back_until_s[self._cells_along(pose, tan, ray, _POINT)] > now_s
         back = back.reshape(tan.size, -1).any(axis=1)
         self._swept_until_s[seen] = until
-        if outward is not None and outward.any():
+        if outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
         t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
         cells = self._cells_along(pose, np.unique(np.round(t, 2)), depths, self._lane_disc)

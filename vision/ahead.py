@@ -136,9 +136,11 @@ def surface_points(
     centre = np.abs(dx) < np.float32(k.width_px / 6.0)  # the middle third
     r2 = dx * dx + dy * dy
     h, w = field.image_size_hw
-    gap_tan = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1)) / k.fx_px
+    # a moving sample's neighbours lie this near (px): MOVER_NEIGHBOUR mean sample spacings
+    near_px = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1))
+    gap_tan = near_px / k.fx_px
     counts, mover_tan, mover_low_y, mover_rate, outward = _moving(
-        field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan
+        field, x, y, dx, dy, r2, res2, centre, ru, rv, near_px, gap_tan
     )
     moving_centre, moving_left, moving_right, moving_inward = counts
     if outward.any():
@@ -165,7 +167,7 @@ def surface_points(
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan):
+def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, near_px, gap_tan):
     """Samples whose flow is large, not what any static surface shows, and not expanding (what
     the vehicle's translation does not explain of it):
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
@@ -194,7 +196,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, gap_tan):
     # frame, added up over frames), but placed for the map's lane only where it moves alike
     # with its neighbours (the sky's scatter put lanes right ahead)
     moving = anywhere & (y < 0.35)
-    anywhere = _coherent(field, anywhere, mag2)
+    anywhere = _coherent(field, anywhere, mag2, near_px)
     counts = (
         int((moving & centre).sum()),
         int((moving & (x < 0.0)).sum()),
@@ -220,9 +222,11 @@ def _beside(x: np.ndarray, tan: np.ndarray, gap_tan: np.float32) -> np.ndarray:
     return np.minimum(x - near[i - 1], near[i] - x) <= gap_tan
 
 
-def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.ndarray:
-    """The candidates in a group of three or more that move alike, each within
-    ``MOVER_NEIGHBOUR`` sample spacings of the next (a sample with two such neighbours, and
+def _coherent(
+    field: FlowField, candidate: np.ndarray, mag2: np.ndarray, near_px: float
+) -> np.ndarray:
+    """The candidates in a group of three or more that move alike, each within ``near_px``
+    (``MOVER_NEIGHBOUR`` sample spacings) of the next (a sample with two such neighbours, and
     its neighbours): a moving object covers neighbouring samples with one motion; the flow
     of a textureless surface (a sky, a white wall: equalised sensor noise) scatters every
     way from sample to sample, and passes the tracker's checks now and then. The spacing is
@@ -232,9 +236,7 @@ def _coherent(field: FlowField, candidate: np.ndarray, mag2: np.ndarray) -> np.n
     out = np.zeros_like(candidate)
     if idx.size < 3:
         return out
-    h, w = field.image_size_hw
-    radius = MOVER_NEIGHBOUR * math.sqrt(h * w / max(field.points_xy_px.shape[0], 1))
-    pairs = cKDTree(field.points_xy_px[idx]).query_pairs(radius, output_type="ndarray")
+    pairs = cKDTree(field.points_xy_px[idx]).query_pairs(near_px, output_type="ndarray")
     if not pairs.size:
         return out
     a, b = pairs[:, 0], pairs[:, 1]

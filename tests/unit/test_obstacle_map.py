@@ -124,7 +124,7 @@ def test_a_movers_lane_stays_closed_for_a_while_then_opens():
     m = new_map(lane_keep_s=5.0)
     here = Pose(0.0, 0.0, 0.0)
     tan = np.linspace(-0.4, 0.4, 20).astype(np.float32)
-    mover = (tan, np.zeros_like(tan), 4.0)  # standing still where it is seen
+    mover = (tan, np.zeros_like(tan), 4.0, np.zeros(tan.size, bool))  # standing still
     m.update(here, 0.0, None, view(), [mover])
     right, left, forward, back = m.axes_m(here)
     ahead = forward[1]  # to a surface or a live lane
@@ -196,7 +196,8 @@ def _ahead_m(reach_tan: float) -> float:
     m = new_map()
     here = Pose(0.0, 0.0, 0.0)
     tan = np.linspace(-0.9, -0.7, 5).astype(np.float32)
-    m.update(here, 0.0, None, view(), [(tan, np.full(5, reach_tan, np.float32), 4.0)])
+    mover = (tan, np.full(5, reach_tan, np.float32), 4.0, np.zeros(5, bool))
+    m.update(here, 0.0, None, view(), [mover])
     return m.axes_m(here)[2][1]
 
 
