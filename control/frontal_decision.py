@@ -223,10 +223,12 @@ class FrontalDecision:
             shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
         if shift is not None and abs(shift) >= BIN_M / 2:
             return self._evade(shift, held, forward, s.guard, s.dt_s)
-        if s.coming and self.check.forward_m_s() <= CREEP_M_S:
-            # held for a mover's lane (control.map_check) while something comes: braking
-            # does nothing; step aside toward a side it sees (looming read from a frame it
-            # cannot see is noise)
+        if s.coming:
+            # the path reading clear or not, something comes: looming is watched only while
+            # slow, when the depth ahead is measured no more (a crate coming at a hovering
+            # vehicle stays where it was last measured), and held for a mover's lane
+            # (control.map_check) braking does nothing; step aside toward a side it sees
+            # (looming read from a frame it cannot see is noise)
             blind = frozenset(d for d in (1, -1) if s.guard.blind_toward(d))
             if len(blind) < 2:
                 return self._escape(prefer, blind)

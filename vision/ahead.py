@@ -96,7 +96,8 @@ LOOMING_TILES = 3  # tile centres spread evenly over +-LOOMING_SPAN of the width
 LOOMING_SPAN = 0.25  # (the middle half of the view) ...
 LOOMING_TILE = 0.25  # ... this fraction of the width wide (overlapping by half)
 LOOMING_TOP = 0.4  # of fy over the horizon: higher, a ceiling or the sky, not what comes
-LOOMING_MIN_SAMPLES = 15  # a tile with fewer valid samples is not timed
+LOOMING_MIN_SAMPLES = 8  # a tile with fewer flowing samples is not timed
+LOOMING_FLOW_SIGMAS = 2.0  # a sample flows when its flow exceeds this many noise sigmas
 MOVER_SAMPLES = 48
 MOVER_NEIGHBOUR = 1.6  # a moving sample's neighbours lie within this many sample spacings ...
 MOVER_AGREE = 0.35  # ... and move alike: flows differing by less than this fraction
@@ -281,10 +282,14 @@ def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
     slides across (a door, a sidestep's parallax) only shifts a tile, and its edge steps the
     flow one way only (horizontally): neither reads as expansion. Fitted over a tile's
     samples instead of per sample, the tracking noise averages out: hovering, a static scene
-    reads tens of seconds, not the 1-7 s of the second-largest per-sample rate."""
-    ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px))
-    x, y = dx[ok], dy[ok]
-    fu, fv = field.flow_px_s[ok, 0], field.flow_px_s[ok, 1]
+    reads tens of seconds, not the 1-7 s of the second-largest per-sample rate. Only the
+    samples that flow (``LOOMING_FLOW_SIGMAS`` of the tracking noise) are fitted: hovering,
+    the static scene around a crate coming at the vehicle flows by the noise only, and fitted
+    with it the crate read twice its time to contact (5-8 s at 2-3 s)."""
+    fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
+    flowing = np.float32(LOOMING_FLOW_SIGMAS * FLOW_NOISE_PX / field.dt_s) ** 2
+    ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px)) & (fu * fu + fv * fv > flowing)
+    x, y, fu, fv = dx[ok], dy[ok], fu[ok], fv[ok]
     span = LOOMING_SPAN * k.width_px
     centres = np.linspace(-span, span, LOOMING_TILES, dtype=np.float32)
     tile = np.abs(x[None, :] - centres[:, None]) < np.float32(LOOMING_TILE * k.width_px / 2)

@@ -364,3 +364,20 @@ def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
     assert forward == 0.0 and abs(right) > 0.5 and guard is Guard.EVADING_AHEAD
     forward, right, guard = held(Guard.BLIND_FRAME)
     assert forward == 0.0 and right == 0.0, (forward, right, guard)
+
+
+def test_hovering_it_steps_aside_from_what_comes_though_the_path_reads_clear():
+    """Hovering, nothing remembered in the path (a hovering vehicle measures no depth: a
+    crate coming at it stays where it was last measured, or unseen) while something looms
+    1 s from contact: it steps aside toward a side it sees, and never flies on toward what
+    comes (it flew on at the cruise speed, and into the crate of ``dynamic``)."""
+    stage = FrontalStage(FRONTAL_ON)
+    t = 0.0
+    for _ in range(3):
+        t += 0.1
+        rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+    stage.looming_s = 1.0
+    assert math.isinf(stage.ahead_m)
+    forward, right, guard = stage.shape(0.9, 0.0, Guard.NORMAL, rf, 0.1)
+    assert forward <= 0.0 and abs(right) > 0.5 and guard is Guard.EVADING_AHEAD, (forward, right)

@@ -62,3 +62,22 @@ def test_hovering_tracking_noise_and_a_door_sliding_across_do_not_loom(seed):
     assert door.looming_s > 3.0, door.looming_s
     coming = _field(lambda dx, dy: (dx / 2.0 + noise(dx), dy / 2.0 + noise(dy)), (0,) * 3)
     assert 1.5 < coming.looming_s < 2.5, coming.looming_s
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_something_coming_that_fills_part_of_a_tile_reads_its_own_time_to_contact(seed):
+    """A crate 2 s from contact coming at a hovering vehicle covers part of the middle tile
+    (80 x 120 px: 1 m wide at 2 m), the static scene around it flows by the tracking noise
+    only: the fit is over the samples that flow, so the static samples do not dilute it (over
+    the whole tile it read about twice as far: the crate of ``dynamic`` at 5-8 s when it was
+    2-3 s away, and a hovering vehicle was hit)."""
+    rng = np.random.default_rng(seed)
+
+    def crate(dx, dy):
+        on = (np.abs(dx) < 40.0) & (np.abs(dy - 20.0) < 60.0)
+        u = np.where(on, dx / 2.0, 0.0) + rng.normal(0.0, 3.0, dx.shape)
+        v = np.where(on, (dy - 20.0) / 2.0, 0.0) + rng.normal(0.0, 3.0, dy.shape)
+        return u, v
+
+    coming = _field(crate, (0.0, 0.0, 0.0))
+    assert 1.5 < coming.looming_s < 3.0, coming.looming_s
