@@ -40,6 +40,7 @@ LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
 MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracked speed)
 SWEPT_KEEP_S = 20.0  # where a mover was seen, and where one moved away from the path, kept
 SWEPT_RADIUS_M = 0.2  # ... each seen place widened by this
+BASELINE_M = 0.5  # a mover's place seen from two viewpoints this far apart is sure of
 _POINT = np.zeros((1, 2))  # a disc of one cell
 _REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
 STEP_M = 0.1  # a move is checked in steps of this
@@ -143,11 +144,15 @@ class ObstacleMap:
         self.lane_until_s = np.full((n, n), -np.inf, np.float32)
         self.swept_until_s = np.full((n, n), -np.inf, np.float32)
         self.back_until_s = np.full((n, n), -np.inf, np.float32)
+        self.sure_until_s = np.full((n, n), -np.inf, np.float32)
+        self.seen_from_ne_m = np.zeros((2, n, n), np.float32)  # where a swept cell was marked from
         # flat views of the layers (a scroll moves their contents in place)
         self._evidence, self._seen = self.evidence.reshape(-1), self.seen.reshape(-1)
         self._lane_until_s = self.lane_until_s.reshape(-1)
         self._swept_until_s = self.swept_until_s.reshape(-1)
         self._back_until_s = self.back_until_s.reshape(-1)
+        self._sure_until_s = self.sure_until_s.reshape(-1)
+        self._from_n, self._from_e = self.seen_from_ne_m.reshape(2, -1)
         self.origin_ne_m = (0.0, 0.0)  # the grid's centre
         self._started = False
         self.measured = False  # a frame has measured depth
@@ -212,6 +217,9 @@ class ObstacleMap:
             (self.lane_until_s, -np.inf),
             (self.swept_until_s, -np.inf),
             (self.back_until_s, -np.inf),
+            (self.sure_until_s, -np.inf),
+            (self.seen_from_ne_m[0], 0.0),
+            (self.seen_from_ne_m[1], 0.0),
         ):
             moved = np.full_like(layer, empty)
             n = layer.shape[0]
@@ -296,14 +304,30 @@ class ObstacleMap:
         ray = np.arange(0.5, deepest_m + LANE_BEYOND_M, CELL_M)
         back = self._back_until_s[self._cells_along(pose, tan, ray, _POINT)] > now_s
         back = back.reshape(tan.size, -1).any(axis=1)
-        self._swept_until_s[seen] = until
+        self._triangulate(pose, seen, until)
         if outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
         t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
         cells = self._cells_along(pose, np.unique(np.round(t, 2)), depths, self._lane_disc)
         if back.mean() >= 0.5:  # most of it is where one went back: it goes back and forth
-            cells = cells[self._swept_until_s[cells] > now_s]
+            sure = self._sure_until_s[cells] > now_s
+            cells = cells[sure if sure.any() else self._swept_until_s[cells] > now_s]
         self._lane_until_s[cells] = now_s + self.lane_keep_s
+
+    def _triangulate(self, pose: Pose, seen: np.ndarray, until: float) -> None:
+        """Mark where a mover was seen (``seen``: its places over its loose depth), and where
+        it was seen before from a viewpoint ``BASELINE_M`` or more away: two rays through one
+        place cross there, the near places one ray's depth allows are not on another's (a
+        door's turning point, seen along a ray from the centre line, closed the way beside
+        it 0.5 m nearer than it is). Each cell keeps the viewpoint it was first marked from
+        while it is live: a vehicle creeping closer confirms once it has moved that far."""
+        live = self._swept_until_s[seen] > self.now_s
+        dn = self._from_n[seen] - np.float32(pose.north_m)
+        de = self._from_e[seen] - np.float32(pose.east_m)
+        self._sure_until_s[seen[live & (dn * dn + de * de >= BASELINE_M**2)]] = until
+        first = seen[~live]
+        self._from_n[first], self._from_e[first] = pose.north_m, pose.east_m
+        self._swept_until_s[seen] = until
 
     def _cells_along(
         self, pose: Pose, tan: np.ndarray, depths: np.ndarray, disc: np.ndarray

@@ -254,3 +254,46 @@ def test_a_door_that_turns_short_of_the_path_closes_it_only_until_seen_turning()
         t, _ = _pacing(person, t, -0.9, -0.3, width=0.05)
         assert person.axes_m(Pose(0.0, 0.0, 0.0))[2][1] < 2.3
         t, _ = _pacing(person, t, -0.3, 0.9, width=0.05)
+
+
+def _cell(m: ObstacleMap, north_m: float, east_m: float) -> tuple[int, int]:
+    """The (row, column) of the cell holding an odometry-frame place."""
+    from beesight.control.obstacle_map import CELL_M, HALF_CELLS
+
+    i = math.floor((north_m - m.origin_ne_m[0]) / CELL_M + HALF_CELLS)
+    return i, math.floor((east_m - m.origin_ne_m[1]) / CELL_M + HALF_CELLS)
+
+
+def _door(m: ObstacleMap, t: float, here: Pose, inward: bool, cycles: int = 1) -> float:
+    """A door 3 m north of the start sliding in from the left to 0.5 m left of the start's
+    line and back at 1 m/s, seen from ``here`` each 0.1 s (its edge and 0.6 m of it; its
+    ground contact read 0.4 m deep of it, as a lowest part's percentile does): ``cycles``
+    times in and out, ending going in when ``inward``. Returns the time after it."""
+    legs = [True, False] * cycles + ([True] if inward else [])
+    for going_in in legs:
+        edges = np.arange(-2.0, -0.5, 0.1) if going_in else np.arange(-0.5, -2.0, -0.1)
+        for edge in edges:
+            t += 0.1
+            depth = 3.0 - here.north_m
+            tan = ((edge - np.linspace(0.0, 0.6, 6) - here.east_m) / depth).astype(np.float32)
+            step = 0.1 / depth / 0.1 * (1.0 if going_in else -1.0)  # tan/s across
+            outward = np.full(tan.size, not going_in)
+            across = np.abs(tan) + (RADIUS_M + 0.4) / depth
+            reach = np.where(outward, 2.0 * step, np.sign(step) * across).astype(np.float32)
+            m.update(here, t, None, view(), [(tan, reach, depth + 0.4, outward)])
+    return t
+
+
+def test_a_doors_turning_point_seen_from_two_places_closes_only_where_it_turns():
+    """The door of ``dynamic``: seen from the centre line going in and out, then from 1.1 m
+    away (forward right, beside where it turns), coming in again. Its depth is loose (its
+    ground contact bounds it, 1.2 m nearer allowed), so along one ray its lane reaches the
+    way beside it; where it was seen from two places, the rays cross where it turns, and
+    that is where its lane is: the way 0.9 m right of its turning point stays open. Where it
+    really turns stays closed."""
+    m = new_map(lane_keep_s=2.0)
+    t = _door(m, 0.0, Pose(0.0, 0.0, 0.0), inward=False, cycles=2)
+    beside = Pose(1.0, 0.4, 0.0)
+    t = _door(m, t, beside, inward=True)
+    assert m.axes_m(beside)[2][1] == pytest.approx(2.5), "the way beside its turning point"
+    assert m.lane_until_s[_cell(m, 3.0, -0.7)] > t, "where it turns"
