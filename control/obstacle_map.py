@@ -41,7 +41,8 @@ MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracke
 SWEPT_KEEP_S = 20.0  # where a mover was seen, and where one moved away from the path, kept
 SWEPT_RADIUS_M = 0.2  # ... each seen place widened by this
 BASELINE_M = 0.5  # a mover's place seen from two viewpoints this far apart is sure of
-_POINT = np.zeros((1, 2))  # a disc of one cell
+_POINT = np.zeros(1, np.intp)  # a disc of one cell (flat offsets)
+_DISC_CELLS = math.ceil(max(LANE_RADIUS_M, SWEPT_RADIUS_M) / CELL_M)  # the widest one's radius
 _REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
 STEP_M = 0.1  # a move is checked in steps of this
 MAX_CHECK_M = 2.5
@@ -124,6 +125,21 @@ def _per_bin(tan: np.ndarray, depth: np.ndarray, last: bool, empty: float) -> np
     return out
 
 
+def _hundredths(t: np.ndarray) -> np.ndarray:
+    """The distinct values of ``t`` to 0.01, ascending (a mask over their span: no sort)."""
+    k = np.round(t * 100.0).astype(np.intp)
+    lo = int(k.min())
+    seen = np.zeros(int(k.max()) - lo + 1, bool)
+    seen[k - lo] = True
+    return (np.flatnonzero(seen) + lo) / 100.0
+
+
+def _flat(disc: np.ndarray) -> np.ndarray:
+    """A disc's cells (metres, forward and right) as flat offsets in the grid."""
+    i, j = np.round(disc / CELL_M).astype(np.intp).T
+    return i * (2 * HALF_CELLS) + j
+
+
 def _disc(radius_m: float) -> np.ndarray:
     r = int(math.ceil(radius_m / CELL_M))
     i, j = np.mgrid[-r : r + 1, -r : r + 1]
@@ -159,8 +175,9 @@ class ObstacleMap:
         self.now_s = 0.0
         self._disc = _disc(radius_m)
         self._own = _disc(max(radius_m - CELL_M, CELL_M))
-        self._lane_disc = _disc(LANE_RADIUS_M)[::2]
-        self._swept_disc = _disc(SWEPT_RADIUS_M)
+        # a mover's discs as flat offsets (the same turned any way), added to its places' cells
+        self._lane_disc = _flat(_disc(LANE_RADIUS_M)[::2])
+        self._swept_disc = _flat(_disc(SWEPT_RADIUS_M))
         tan = np.linspace(-VIEW_TAN, VIEW_TAN, RAY_BINS)
         ranges = np.arange(0.3, FREE_RANGE_M + 1e-6, CELL_M)
         norm = np.sqrt(1.0 + tan * tan)
@@ -187,19 +204,19 @@ class ObstacleMap:
         return i * (2 * HALF_CELLS) + j
 
     def _point_cells(
-        self, pose: Pose, right_m: np.ndarray, forward_m: np.ndarray, clip: bool = False
+        self, pose: Pose, right_m: np.ndarray, forward_m: np.ndarray, clip: int = -1
     ) -> np.ndarray:
         """Flat cells of body-frame points: within the grid when nearer than the free range,
-        else ``clip`` them to its edge (never queried)."""
+        else ``clip`` them to this many cells inside its edge (never queried)."""
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         i0 = (pose.north_m - self.origin_ne_m[0]) / CELL_M + HALF_CELLS
         j0 = (pose.east_m - self.origin_ne_m[1]) / CELL_M + HALF_CELLS
         k = 1.0 / CELL_M
         i = np.floor(i0 + (forward_m * (c * k) - right_m * (s * k))).astype(np.intp)
         j = np.floor(j0 + (forward_m * (s * k) + right_m * (c * k))).astype(np.intp)
-        if clip:
-            n = 2 * HALF_CELLS
-            i, j = np.minimum(np.maximum(i, 0), n - 1), np.minimum(np.maximum(j, 0), n - 1)
+        if clip >= 0:
+            lo, hi = clip, 2 * HALF_CELLS - 1 - clip
+            i, j = np.minimum(np.maximum(i, lo), hi), np.minimum(np.maximum(j, lo), hi)
         return i * (2 * HALF_CELLS) + j
 
     def _scroll(self, pose: Pose) -> None:
@@ -308,7 +325,7 @@ class ObstacleMap:
         if outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
         t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
-        cells = self._cells_along(pose, np.unique(np.round(t, 2)), depths, self._lane_disc)
+        cells = self._cells_along(pose, _hundredths(t), depths, self._lane_disc)
         if back.mean() >= 0.5:  # most of it is where one went back: it goes back and forth
             sure = self._sure_until_s[cells] > now_s
             cells = cells[sure if sure.any() else self._swept_until_s[cells] > now_s]
@@ -332,13 +349,11 @@ class ObstacleMap:
     def _cells_along(
         self, pose: Pose, tan: np.ndarray, depths: np.ndarray, disc: np.ndarray
     ) -> np.ndarray:
-        """The cells of each direction ``tan`` over ``depths``, widened by ``disc`` (flat, per
-        direction in order: ``tan.size`` rows of equal length)."""
-        f = np.tile(depths, tan.size)
-        r = np.repeat(tan, depths.size) * f
-        r = (r[:, None] + disc[None, :, 1]).ravel()
-        f = (f[:, None] + disc[None, :, 0]).ravel()
-        return self._point_cells(pose, r, f, clip=True)
+        """The cells of each direction ``tan`` over ``depths``, widened by ``disc`` (flat
+        offsets; the result flat, per direction in order: ``tan.size`` rows of equal length)."""
+        r = tan[:, None] * depths[None, :]  # (directions x depths), broadcast, not tiled
+        centre = self._point_cells(pose, r, depths[None, :], clip=_DISC_CELLS).reshape(-1)
+        return (centre[:, None] + disc[None, :]).ravel()  # a disc stays in its row
 
     # ------------------------------------------------------------------ the questions
     def _blocked(self, cells: np.ndarray, entry: np.ndarray, block: np.ndarray):

@@ -13,6 +13,7 @@ from beesight.control.config import ControlConfig
 from beesight.control.controller import AvoidanceController
 from beesight.control.exact import ExactModel
 from beesight.control.frontal import FrontalStage
+from beesight.control.map_check import MapCheck
 from beesight.control.model import load_model
 from beesight.control.types import Guard, Pose
 from beesight.vision.ahead import AheadPoints
@@ -110,7 +111,8 @@ def run_frontal(cfg: ControlConfig, frames: int = 600, seed: int = 7) -> None:
     slows both alike), and the map's own share (update and the checks of every move)."""
     on = FrontalStage(replace(cfg.frontal, map_enabled=True))
     off = FrontalStage(replace(cfg.frontal, map_enabled=False))
-    times: dict[str, list[float]] = {"on": [], "off": [], "map": []}
+    times: dict[str, list[float]] = {"on": [], "off": [], "map": [], "mover": []}
+    mover = MapCheck(replace(cfg.frontal, map_enabled=True))  # the same frames, a door in them
     points = []
     for k, rf in enumerate(_corridor_frames(np.random.default_rng(seed), frames)):
         pose = Pose(0.1 * k, 0.0, 0.0)
@@ -124,6 +126,11 @@ def run_frontal(cfg: ControlConfig, frames: int = 600, seed: int = 7) -> None:
         on.check.observe(pose, (0.1, 0.0), rf.timestamp_s, rf.ahead, None, 1.5, False)
         on.check.bound(1.0, 0.3, Guard.NORMAL)
         times["map"].append(time.perf_counter() - t0)
+        door = _with_a_mover(rf.ahead, k)
+        t0 = time.perf_counter()
+        mover.observe(pose, (0.1, 0.0), rf.timestamp_s, door, None, 1.5, True)
+        mover.bound(1.0, 0.3, Guard.NORMAL)
+        times["mover"].append(time.perf_counter() - t0)
     w = frames // 4  # once the memory has filled
 
     def ms(name: str, q: float = 50) -> float:
@@ -137,5 +144,18 @@ def run_frontal(cfg: ControlConfig, frames: int = 600, seed: int = 7) -> None:
     )
     print(
         f"obstacle map: update and checks {ms('map'):.3f} ms a frame median, "
-        f"p99 {ms('map', 99):.3f} ms ({on.check.map.occupied_count()} cells occupied)"
+        f"p99 {ms('map', 99):.3f} ms ({on.check.map.occupied_count()} cells occupied); "
+        f"with a mover in every frame (48 samples, its lane and where it was seen) "
+        f"{ms('mover'):.3f} ms median, p99 {ms('mover', 99):.3f} ms"
+    )
+
+
+def _with_a_mover(ahead: AheadPoints, k: int) -> AheadPoints:
+    """``ahead`` with a door sliding back and forth 3 m ahead on the left (48 samples, its
+    lowest part 0.5 below the horizon), as ``vision.ahead`` reports what moves."""
+    edge = -0.3 - 0.3 * abs((k % 20) - 10) / 10.0
+    tan = (edge - np.linspace(0.0, 0.5, 48)).astype(np.float32)
+    rate = np.full(48, 0.25 if (k % 20) < 10 else -0.25, np.float32)
+    return replace(
+        ahead, moving_tan=tan, moving_low_y=np.full(48, 0.5, np.float32), moving_tan_rate_s=rate
     )
