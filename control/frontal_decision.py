@@ -200,8 +200,9 @@ class FrontalDecision:
     def _threatened(self, s: _Situation) -> Command | None:
         """Something in the path or coming: evade toward the nearest gap on a side that is
         open, seen (unless something is coming: then being hit is the surer harm) and not
-        searched already; the path reading clear, brake; coming with no gap, escape; held
-        with no gap, the held search. None: brake as the cap says (cruise)."""
+        searched already; coming with the path reading clear, step aside toward a side it
+        sees (else brake); coming with no gap, escape; held with no gap, the held search.
+        None: brake as the cap says (cruise)."""
         if not s.threat:
             return None
         cfg = self.cfg
@@ -223,16 +224,16 @@ class FrontalDecision:
             shift = self.profile.gap(cfg, prefer, self.beside, closed, way)
         if shift is not None and abs(shift) >= BIN_M / 2:
             return self._evade(shift, held, forward, s.guard, s.dt_s)
-        if s.coming:
-            # the path reading clear or not, something comes: looming is watched only while
-            # slow, when the depth ahead is measured no more (a crate coming at a hovering
-            # vehicle stays where it was last measured), and held for a mover's lane
-            # (control.map_check) braking does nothing; step aside toward a side it sees
+        if s.coming and (shift is not None or self.check.forward_m_s() <= CREEP_M_S):
+            # something comes and the path reads clear (looming is watched only while slow,
+            # when the depth ahead is measured no more: a crate coming at a hovering vehicle
+            # stays where it was last measured), or it is held for a mover's lane
+            # (control.map_check): braking does nothing; step aside toward a side it sees
             # (looming read from a frame it cannot see is noise)
             blind = frozenset(d for d in (1, -1) if s.guard.blind_toward(d))
             if len(blind) < 2:
                 return self._escape(prefer, blind)
-        if shift is not None:  # the path itself reads clear: only looming remains
+        if shift is not None:  # the path reads clear, both sides blind: brake
             self.phase = Phase.BRAKING
             return forward, self._keep_off_sides(s.right_m_s), self._braking(s.guard)
         if s.coming:

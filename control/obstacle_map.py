@@ -19,10 +19,16 @@ import math
 
 import numpy as np
 
+from beesight.control.map_stencils import (
+    CELL_M,
+    HALF_CELLS,
+    MAX_CHECK_M,
+    Stencils,
+    disc_cells,
+    flat_offsets,
+)
 from beesight.control.types import Pose
 
-CELL_M = 0.1
-HALF_CELLS = 104  # the grid spans +-10.4 m around its origin
 SCROLL_M = 3.0  # the origin follows the vehicle in whole cells once it is this far off
 HIT = 1.0  # evidence a frame's credible surface points add to their cells
 FREE = 0.5  # ... a free ray passing through takes off (a mis-track is erased when seen through)
@@ -40,79 +46,12 @@ LANE_RADIUS_M = 0.4  # each seen place of the mover widened by this
 MAX_REACH_TAN = 1.0  # a mover's reach across in one lane, at most (a mis-tracked speed)
 SWEPT_KEEP_S = 20.0  # where a mover was seen, and where one moved away from the path, kept
 SWEPT_RADIUS_M = 0.2  # ... each seen place widened by this
-BASELINE_M = 0.5  # a mover's place seen from two viewpoints this far apart is sure of
 _POINT = np.zeros(1, np.intp)  # a disc of one cell (flat offsets)
 _DISC_CELLS = math.ceil(max(LANE_RADIUS_M, SWEPT_RADIUS_M) / CELL_M)  # the widest one's radius
 _REACH_STEPS = np.linspace(0.0, 1.0, 21)  # its lane is marked at these fractions of the reach
-STEP_M = 0.1  # a move is checked in steps of this
-MAX_CHECK_M = 2.5
 YAW_STEP_RAD = math.radians(0.5)  # the stencils are turned anew when the heading moves this
-DIRECTION_BINS = 72  # a move's direction, to the nearest 5 degrees, picks its stencil
 # every stencil stays within the grid: the vehicle is within SCROLL_M of its centre
 assert SCROLL_M + max(FREE_RANGE_M, MAX_CHECK_M + 0.5) + 0.2 < HALF_CELLS * CELL_M
-
-
-class _Stencils:
-    """The cells a frame's free rays and a move's swept disc cover, as flat offsets from the
-    vehicle's cell, turned to one heading (numpy's per-call overhead, not the arithmetic, is
-    the cost of a few thousand cells: they are computed once per heading). A move is its
-    swept cells, each with the distance at which the disc's leading half first covers it
-    and the distance at which, unseen, it blocks (the first step beyond the allowance while
-    the disc still covers it; inf: never)."""
-
-    def __init__(self, yaw_rad: float, own, ray_r, ray_f, disc, allowance_m: float) -> None:
-        self.yaw_rad = yaw_rad
-        self._c, self._s = math.cos(yaw_rad), math.sin(yaw_rad)
-        self.own = self.flat(own[:, 1], own[:, 0])
-        self.rays = self.flat(ray_r, ray_f)
-        self._disc = disc
-        self._beyond_m = float(STEPS[np.argmax(allowance_m < STEPS)])
-        self._moves: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        moves = [self.move(f, r) for f, r in AXES]
-        width = max(m[0].size for m in moves)  # padded alike (the vehicle's own cell, never)
-
-        def padded(k: int, fill) -> np.ndarray:
-            return np.concatenate(
-                [
-                    np.concatenate([m[k], np.full(width - m[k].size, fill, m[k].dtype)])
-                    for m in moves
-                ]
-            )
-
-        self.axes = (padded(0, 0), padded(1, np.inf), padded(2, np.inf))
-        self.axes_width = width
-
-    def flat(self, right_m: np.ndarray, forward_m: np.ndarray) -> np.ndarray:
-        north = forward_m * self._c - right_m * self._s
-        east = forward_m * self._s + right_m * self._c
-        i, j = np.rint(north / CELL_M).astype(np.intp), np.rint(east / CELL_M).astype(np.intp)
-        return i * (2 * HALF_CELLS) + j
-
-    def move(self, forward: float, right: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(cells, entry m, unseen-block m) of the disc swept along a body direction."""
-        k = int(round(math.atan2(right, forward) / (2 * math.pi) * DIRECTION_BINS))
-        k %= DIRECTION_BINS
-        if k not in self._moves:
-            a = 2 * math.pi * k / DIRECTION_BINS
-            f, r = round(math.cos(a), 9), round(math.sin(a), 9)
-            d = self._disc
-            lead = d[d[:, 0] * f + d[:, 1] * r > 0.0]
-            pf = (STEPS[:, None] * f + lead[None, :, 0]).ravel()
-            pr = (STEPS[:, None] * r + lead[None, :, 1]).ravel()
-            at = np.repeat(STEPS, lead.shape[0])
-            cells, inverse = np.unique(self.flat(pr, pf), return_inverse=True)
-            entry = np.full(cells.size, np.inf)
-            leave = np.full(cells.size, -np.inf)
-            np.minimum.at(entry, inverse, at)
-            np.maximum.at(leave, inverse, at)
-            b = self._beyond_m
-            block = np.where(leave >= b, np.maximum(entry, b), np.inf)
-            self._moves[k] = (cells, entry, block)
-        return self._moves[k]
-
-
-STEPS = np.round(np.arange(0.0, MAX_CHECK_M + 1e-9, STEP_M), 6)
-AXES = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # right, left, forward, back
 
 
 def _per_bin(tan: np.ndarray, depth: np.ndarray, last: bool, empty: float) -> np.ndarray:
@@ -126,25 +65,14 @@ def _per_bin(tan: np.ndarray, depth: np.ndarray, last: bool, empty: float) -> np
 
 
 def _hundredths(t: np.ndarray) -> np.ndarray:
-    """The distinct values of ``t`` to 0.01, ascending (a mask over their span: no sort)."""
-    k = np.round(t * 100.0).astype(np.intp)
+    """The distinct finite values of ``t`` to 0.01, ascending (a mask over their span: no sort)."""
+    k = np.round(t[np.isfinite(t)] * 100.0).astype(np.intp)
+    if not k.size:
+        return np.empty(0)
     lo = int(k.min())
     seen = np.zeros(int(k.max()) - lo + 1, bool)
     seen[k - lo] = True
     return (np.flatnonzero(seen) + lo) / 100.0
-
-
-def _flat(disc: np.ndarray) -> np.ndarray:
-    """A disc's cells (metres, forward and right) as flat offsets in the grid."""
-    i, j = np.round(disc / CELL_M).astype(np.intp).T
-    return i * (2 * HALF_CELLS) + j
-
-
-def _disc(radius_m: float) -> np.ndarray:
-    r = int(math.ceil(radius_m / CELL_M))
-    i, j = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = np.hypot(i, j) * CELL_M <= radius_m + 1e-9
-    return np.stack([i[keep], j[keep]], axis=1).astype(np.float64) * CELL_M
 
 
 class ObstacleMap:
@@ -160,38 +88,34 @@ class ObstacleMap:
         self.lane_until_s = np.full((n, n), -np.inf, np.float32)
         self.swept_until_s = np.full((n, n), -np.inf, np.float32)
         self.back_until_s = np.full((n, n), -np.inf, np.float32)
-        self.sure_until_s = np.full((n, n), -np.inf, np.float32)
-        self.seen_from_ne_m = np.zeros((2, n, n), np.float32)  # where a swept cell was marked from
         # flat views of the layers (a scroll moves their contents in place)
         self._evidence, self._seen = self.evidence.reshape(-1), self.seen.reshape(-1)
         self._lane_until_s = self.lane_until_s.reshape(-1)
         self._swept_until_s = self.swept_until_s.reshape(-1)
         self._back_until_s = self.back_until_s.reshape(-1)
-        self._sure_until_s = self.sure_until_s.reshape(-1)
-        self._from_n, self._from_e = self.seen_from_ne_m.reshape(2, -1)
         self.origin_ne_m = (0.0, 0.0)  # the grid's centre
         self._started = False
         self.measured = False  # a frame has measured depth
         self.now_s = 0.0
-        self._disc = _disc(radius_m)
-        self._own = _disc(max(radius_m - CELL_M, CELL_M))
-        # a mover's discs as flat offsets (the same turned any way), added to its places' cells
-        self._lane_disc = _flat(_disc(LANE_RADIUS_M)[::2])
-        self._swept_disc = _flat(_disc(SWEPT_RADIUS_M))
+        self._disc = disc_cells(radius_m)
+        self._own = disc_cells(max(radius_m - CELL_M, CELL_M))
+        # a mover's discs as flat offsets (north and east: a disc, near enough turned any way)
+        self._lane_disc = flat_offsets(disc_cells(LANE_RADIUS_M)[::2])
+        self._swept_disc = flat_offsets(disc_cells(SWEPT_RADIUS_M))
         tan = np.linspace(-VIEW_TAN, VIEW_TAN, RAY_BINS)
         ranges = np.arange(0.3, FREE_RANGE_M + 1e-6, CELL_M)
         norm = np.sqrt(1.0 + tan * tan)
         # per ray sample: (right, forward) in the body frame, its range and its depth bin
         self._ray_r = np.outer(tan / norm, ranges).ravel()
         self._ray_f = np.outer(1.0 / norm, ranges).ravel().astype(np.float32)
-        self._stencils: _Stencils | None = None
+        self._stencils: Stencils | None = None
         self._ray_bin = np.repeat(np.arange(RAY_BINS) * DEPTH_BINS // RAY_BINS, ranges.size)
 
     # ------------------------------------------------------------------ the cells
-    def _stencil(self, yaw_rad: float) -> _Stencils:
+    def _stencil(self, yaw_rad: float) -> Stencils:
         st = self._stencils
         if st is None or abs(math.remainder(yaw_rad - st.yaw_rad, 2 * math.pi)) > YAW_STEP_RAD:
-            st = _Stencils(
+            st = Stencils(
                 yaw_rad, self._own, self._ray_r, self._ray_f, self._disc, self.unseen_allowance_m
             )
             self._stencils = st
@@ -234,9 +158,6 @@ class ObstacleMap:
             (self.lane_until_s, -np.inf),
             (self.swept_until_s, -np.inf),
             (self.back_until_s, -np.inf),
-            (self.sure_until_s, -np.inf),
-            (self.seen_from_ne_m[0], 0.0),
-            (self.seen_from_ne_m[1], 0.0),
         ):
             moved = np.full_like(layer, empty)
             n = layer.shape[0]
@@ -321,30 +242,14 @@ class ObstacleMap:
         ray = np.arange(0.5, deepest_m + LANE_BEYOND_M, CELL_M)
         back = self._back_until_s[self._cells_along(pose, tan, ray, _POINT)] > now_s
         back = back.reshape(tan.size, -1).any(axis=1)
-        self._triangulate(pose, seen, until)
+        self._swept_until_s[seen] = until
         if outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
         t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
         cells = self._cells_along(pose, _hundredths(t), depths, self._lane_disc)
         if back.mean() >= 0.5:  # most of it is where one went back: it goes back and forth
-            sure = self._sure_until_s[cells] > now_s
-            cells = cells[sure if sure.any() else self._swept_until_s[cells] > now_s]
+            cells = cells[self._swept_until_s[cells] > now_s]
         self._lane_until_s[cells] = now_s + self.lane_keep_s
-
-    def _triangulate(self, pose: Pose, seen: np.ndarray, until: float) -> None:
-        """Mark where a mover was seen (``seen``: its places over its loose depth), and where
-        it was seen before from a viewpoint ``BASELINE_M`` or more away: two rays through one
-        place cross there, the near places one ray's depth allows are not on another's (a
-        door's turning point, seen along a ray from the centre line, closed the way beside
-        it 0.5 m nearer than it is). Each cell keeps the viewpoint it was first marked from
-        while it is live: a vehicle creeping closer confirms once it has moved that far."""
-        live = self._swept_until_s[seen] > self.now_s
-        dn = self._from_n[seen] - np.float32(pose.north_m)
-        de = self._from_e[seen] - np.float32(pose.east_m)
-        self._sure_until_s[seen[live & (dn * dn + de * de >= BASELINE_M**2)]] = until
-        first = seen[~live]
-        self._from_n[first], self._from_e[first] = pose.north_m, pose.east_m
-        self._swept_until_s[seen] = until
 
     def _cells_along(
         self, pose: Pose, tan: np.ndarray, depths: np.ndarray, disc: np.ndarray

@@ -256,44 +256,36 @@ def test_a_door_that_turns_short_of_the_path_closes_it_only_until_seen_turning()
         t, _ = _pacing(person, t, -0.3, 0.9, width=0.05)
 
 
-def _cell(m: ObstacleMap, north_m: float, east_m: float) -> tuple[int, int]:
-    """The (row, column) of the cell holding an odometry-frame place."""
-    from beesight.control.obstacle_map import CELL_M, HALF_CELLS
-
-    i = math.floor((north_m - m.origin_ne_m[0]) / CELL_M + HALF_CELLS)
-    return i, math.floor((east_m - m.origin_ne_m[1]) / CELL_M + HALF_CELLS)
-
-
-def _door(m: ObstacleMap, t: float, here: Pose, inward: bool, cycles: int = 1) -> float:
-    """A door 3 m north of the start sliding in from the left to 0.5 m left of the start's
-    line and back at 1 m/s, seen from ``here`` each 0.1 s (its edge and 0.6 m of it; its
-    ground contact read 0.4 m deep of it, as a lowest part's percentile does): ``cycles``
-    times in and out, ending going in when ``inward``. Returns the time after it."""
-    legs = [True, False] * cycles + ([True] if inward else [])
-    for going_in in legs:
-        edges = np.arange(-2.0, -0.5, 0.1) if going_in else np.arange(-0.5, -2.0, -0.1)
-        for edge in edges:
-            t += 0.1
-            depth = 3.0 - here.north_m
-            tan = ((edge - np.linspace(0.0, 0.6, 6) - here.east_m) / depth).astype(np.float32)
-            step = 0.1 / depth / 0.1 * (1.0 if going_in else -1.0)  # tan/s across
-            outward = np.full(tan.size, not going_in)
-            across = np.abs(tan) + (RADIUS_M + 0.4) / depth
-            reach = np.where(outward, 2.0 * step, np.sign(step) * across).astype(np.float32)
-            m.update(here, t, None, view(), [(tan, reach, depth + 0.4, outward)])
+def _walk(m: ObstacleMap, t: float, here: Pose, east_from: float, east_to: float, closed=None):
+    """A person 3 m north of the start walking east from ``east_from`` to ``east_to`` at 1
+    m/s (its leading 0.3 m seen; its ground contact read 0.4 m deep of it), seen from
+    ``here`` each 0.1 s; ``closed``: a list to which each frame appends whether the path
+    ahead is closed. Returns the time."""
+    sign = 1.0 if east_to > east_from else -1.0
+    for edge in np.arange(east_from, east_to, 0.1 * sign):
+        t += 0.1
+        depth = 3.0 - here.north_m
+        tan = ((edge - sign * np.linspace(0.0, 0.3, 6) - here.east_m) / depth).astype(np.float32)
+        outward = sign * tan > 0.0
+        across = np.abs(tan) + (RADIUS_M + 0.4) / depth
+        reach = np.where(outward, 2.0 * sign / depth, sign * across).astype(np.float32)
+        m.update(here, t, None, view(), [(tan, reach, depth + 0.4, outward)])
+        if closed is not None:
+            closed.append(m.axes_m(here)[2][1] < 2.3)
     return t
 
 
-def test_a_doors_turning_point_seen_from_two_places_closes_only_where_it_turns():
-    """The door of ``dynamic``: seen from the centre line going in and out, then from 1.1 m
-    away (forward right, beside where it turns), coming in again. Its depth is loose (its
-    ground contact bounds it, 1.2 m nearer allowed), so along one ray its lane reaches the
-    way beside it; where it was seen from two places, the rays cross where it turns, and
-    that is where its lane is: the way 0.9 m right of its turning point stays open. Where it
-    really turns stays closed."""
+@pytest.mark.parametrize("moved", [(0.0, 0.6), (0.6, 0.0)])
+def test_a_person_pacing_across_the_path_still_closes_it_from_elsewhere(moved):
+    """A person walking back and forth across the path 3 m ahead, watched from one place,
+    then from 0.6 m right or ahead as they walk in again: the path is closed from the first
+    frame, as from the first place (their lane is where they were seen, from anywhere:
+    cutting it to the places seen from both places opened the path for 2-3 s)."""
     m = new_map(lane_keep_s=2.0)
-    t = _door(m, 0.0, Pose(0.0, 0.0, 0.0), inward=False, cycles=2)
-    beside = Pose(1.0, 0.4, 0.0)
-    t = _door(m, t, beside, inward=True)
-    assert m.axes_m(beside)[2][1] == pytest.approx(2.5), "the way beside its turning point"
-    assert m.lane_until_s[_cell(m, 3.0, -0.7)] > t, "where it turns"
+    here, t = Pose(0.0, 0.0, 0.0), 0.0
+    for _ in range(3):
+        t = _walk(m, t, here, -3.0, 1.5)
+        t = _walk(m, t, here, 1.5, -3.0)
+    closed: list[bool] = []
+    _walk(m, t, Pose(moved[0], moved[1], 0.0), -3.0, -0.5, closed)
+    assert all(closed), closed
