@@ -388,8 +388,6 @@ def test_with_no_gap_something_coming_is_escaped_toward_a_blind_side_too():
     this frame blind, while something looms: the escape still steps left (being hit is the
     surer harm), not back (backing off, then held in front of what comes). Only where the
     path reads clear does it keep to sides the frame sees."""
-    from beesight.control.types import Guard as G
-
     stage = FrontalStage(PROFILE_ONLY)
     t = 0.0
     for _ in range(3):
@@ -397,5 +395,5 @@ def test_with_no_gap_something_coming_is_escaped_toward_a_blind_side_too():
         rf = seen(t, wall(1.2) + [(0.7, 0.3)], speed_m_s=0.0)
         stage.observe(rf, t, 1.5, (0.0, 0.0))
     stage.looming_s = 0.8
-    forward, right, guard = stage.shape(0.0, 0.0, G.BLIND_LEFT, rf, 0.1)
-    assert forward == 0.0 and right < -0.5 and guard is G.EVADING_AHEAD, (forward, right, guard)
+    forward, right, guard = stage.shape(0.0, 0.0, Guard.BLIND_LEFT, rf, 0.1)
+    assert forward == 0.0 and right < -0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
