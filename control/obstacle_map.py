@@ -64,17 +64,6 @@ def _per_bin(tan: np.ndarray, depth: np.ndarray, last: bool, empty: float) -> np
     return out
 
 
-def _hundredths(t: np.ndarray) -> np.ndarray:
-    """The distinct finite values of ``t`` to 0.01, ascending (a mask over their span: no sort)."""
-    k = np.round(t[np.isfinite(t)] * 100.0).astype(np.intp)
-    if not k.size:
-        return np.empty(0)
-    lo = int(k.min())
-    seen = np.zeros(int(k.max()) - lo + 1, bool)
-    seen[k - lo] = True
-    return (np.flatnonzero(seen) + lo) / 100.0
-
-
 class ObstacleMap:
     """See the module docstring. ``update`` each frame, then ask ``clearance_m``."""
 
@@ -246,7 +235,7 @@ class ObstacleMap:
         if outward.any():
             self._back_until_s[seen.reshape(tan.size, -1)[outward]] = until
         t = (tan[:, None] + reach[:, None] * _REACH_STEPS[None, :]).ravel()
-        cells = self._cells_along(pose, _hundredths(t), depths, self._lane_disc)
+        cells = self._cells_along(pose, np.unique(np.round(t, 2)), depths, self._lane_disc)
         if back.mean() >= 0.5:  # most of it is where one went back: it goes back and forth
             cells = cells[self._swept_until_s[cells] > now_s]
         self._lane_until_s[cells] = now_s + self.lane_keep_s

@@ -122,6 +122,7 @@ def surface_points(
     av = fy * (y * tz - ty)
     n2 = au * au + av * av
     fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
+    mag2 = fu * fu + fv * fv  # (the movers' and the looming's test of how much flows)
     # least-squares inverse depth of every sample (>= 0), and what of its flow is left over
     rho = np.maximum((fu * au + fv * av) / np.maximum(n2, np.float32(1e-6)), 0.0)
     ru, rv = fu - rho * au, fv - rho * av
@@ -141,7 +142,7 @@ def surface_points(
     near_px = MOVER_NEIGHBOUR * math.sqrt(h * w / max(p.shape[0], 1))
     gap_tan = near_px / k.fx_px
     counts, mover_tan, mover_low_y, mover_rate, outward = _moving(
-        field, x, y, dx, dy, r2, res2, centre, ru, rv, near_px, gap_tan
+        field, x, y, dx, dy, r2, res2, mag2, centre, ru, rv, near_px, gap_tan
     )
     moving_centre, moving_left, moving_right, moving_inward = counts
     if outward.any():
@@ -164,11 +165,11 @@ def surface_points(
         sigma_per_m=noise / np.sqrt(n2[ok]),
         velocity=velocity,
         timestamp_s=field.timestamp_s,
-        looming_s=_looming_s(field, dx, dy, k),
+        looming_s=_looming_s(field, dx, dy, mag2, k),
     )
 
 
-def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, near_px, gap_tan):
+def _moving(field, x, y, dx, dy, r2, res2, mag2, centre, ru, rv, near_px, gap_tan):
     """Samples whose flow is large, not what any static surface shows, and not expanding (what
     the vehicle's translation does not explain of it):
     something moving across the way (a sliding door, a crossing obstacle), whose depth the
@@ -179,8 +180,7 @@ def _moving(field, x, y, dx, dy, r2, res2, centre, ru, rv, near_px, gap_tan):
     it will cross the path); at any height below the top of the band, of those that move
     alike with their neighbours (``_coherent``), their directions (tan), the 90th percentile of
     their y (the mover's lowest part, near its ground contact) and their flow across (px/s)."""
-    fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
-    mag2 = fu * fu + fv * fv
+    fu = field.flow_px_s[:, 0]
     # what the vehicle's own translation does not explain, expanding away from the image
     # centre, is something approaching: looming, not crossing (the raw flow expands wherever
     # the vehicle flies forward: a person walking into the path at speed expanded, and was
@@ -272,7 +272,7 @@ def _low_y_per_thing(x: np.ndarray, y: np.ndarray, gap: float) -> np.ndarray:
     return low
 
 
-def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
+def _looming_s(field: FlowField, dx, dy, mag2, k: CameraIntrinsics) -> float:
     """Time to contact of what expands in the middle of the view: per tile (``LOOMING_TILES``
     across the middle half, ``LOOMING_TILE`` of the width each, the rows below
     ``LOOMING_TOP`` of fy over the horizon), the least-squares expansion rate of the flow
@@ -286,10 +286,10 @@ def _looming_s(field: FlowField, dx, dy, k: CameraIntrinsics) -> float:
     samples that flow (``LOOMING_FLOW_SIGMAS`` of the tracking noise) are fitted: hovering,
     the static scene around a crate coming at the vehicle flows by the noise only, and fitted
     with it the crate read twice its time to contact (5-8 s at 2-3 s)."""
-    fu, fv = field.flow_px_s[:, 0], field.flow_px_s[:, 1]
     flowing = np.float32(LOOMING_FLOW_SIGMAS * FLOW_NOISE_PX / field.dt_s) ** 2
-    ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px)) & (fu * fu + fv * fv > flowing)
-    x, y, fu, fv = dx[ok], dy[ok], fu[ok], fv[ok]
+    ok = field.valid & (dy > np.float32(-LOOMING_TOP * k.fy_px)) & (mag2 > flowing)
+    x, y = dx[ok], dy[ok]
+    fu, fv = field.flow_px_s[ok, 0], field.flow_px_s[ok, 1]
     span = LOOMING_SPAN * k.width_px
     centres = np.linspace(-span, span, LOOMING_TILES, dtype=np.float32)
     tile = np.abs(x[None, :] - centres[:, None]) < np.float32(LOOMING_TILE * k.width_px / 2)

@@ -342,6 +342,18 @@ def test_an_escape_goes_on_until_the_band_is_clear_though_the_looming_drops_out(
     assert d.guard is not Guard.EVADING_AHEAD or d.setpoint.right_m_s * side <= 0.0, d
 
 
+def _hovered(cfg, surfaces):
+    """A stage that has seen ``surfaces`` [(right m, forward m), ...] for three frames while
+    hovering; with its last frame."""
+    stage = FrontalStage(cfg)
+    t = 0.0
+    for _ in range(3):
+        t += 0.1
+        rf = seen(t, surfaces, speed_m_s=0.0)
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+    return stage, rf
+
+
 def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
     """Nothing in the path, but held short of where a mover walked (the map's lane 0.5 m
     ahead) while something looms: braking does nothing for a vehicle already held, so it
@@ -350,12 +362,7 @@ def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
     from beesight.control.map_check import Clearances
 
     def held(guard):
-        stage = FrontalStage(FRONTAL_ON)
-        t = 0.0
-        for _ in range(3):
-            t += 0.1
-            rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
-            stage.observe(rf, t, 1.5, (0.0, 0.0))
+        stage, rf = _hovered(FRONTAL_ON, [(2.5, 6.0), (-2.5, 6.0)])
         stage.check.clear = Clearances(2.0, 2.0, 0.5, 2.0, 2.0, 2.0, 2.0)  # the lane
         stage.looming_s = 0.8
         return stage.shape(0.0, 0.0, guard, rf, 0.1)
@@ -371,12 +378,7 @@ def test_hovering_it_steps_aside_from_what_comes_though_the_path_reads_clear():
     crate coming at it stays where it was last measured, or unseen) while something looms
     1 s from contact: it steps aside toward a side it sees, and never flies on toward what
     comes (it flew on at the cruise speed, and into the crate of ``dynamic``)."""
-    stage = FrontalStage(FRONTAL_ON)
-    t = 0.0
-    for _ in range(3):
-        t += 0.1
-        rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
-        stage.observe(rf, t, 1.5, (0.0, 0.0))
+    stage, rf = _hovered(FRONTAL_ON, [(2.5, 6.0), (-2.5, 6.0)])
     stage.looming_s = 1.0
     assert math.isinf(stage.ahead_m)
     forward, right, guard = stage.shape(0.9, 0.0, Guard.NORMAL, rf, 0.1)
@@ -388,12 +390,7 @@ def test_with_no_gap_something_coming_is_escaped_toward_a_blind_side_too():
     this frame blind, while something looms: the escape still steps left (being hit is the
     surer harm), not back (backing off, then held in front of what comes). Only where the
     path reads clear does it keep to sides the frame sees."""
-    stage = FrontalStage(PROFILE_ONLY)
-    t = 0.0
-    for _ in range(3):
-        t += 0.1
-        rf = seen(t, wall(1.2) + [(0.7, 0.3)], speed_m_s=0.0)
-        stage.observe(rf, t, 1.5, (0.0, 0.0))
+    stage, rf = _hovered(PROFILE_ONLY, wall(1.2) + [(0.7, 0.3)])
     stage.looming_s = 0.8
     forward, right, guard = stage.shape(0.0, 0.0, Guard.BLIND_LEFT, rf, 0.1)
     assert forward == 0.0 and right < -0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
