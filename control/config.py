@@ -82,7 +82,7 @@ class FrontalConfig(Section):
         0.3, ge=0.0, le=2.0, help="the way clear: back toward the track it stepped off; 0 = stay"
     )
     looming_evade_s: float = setting(
-        1.5, ge=0.0, le=10.0, help="something this close to contact in the centre: sidestep"
+        3.0, ge=0.0, le=10.0, help="something this close to contact in the centre: sidestep"
     )
     retreat_speed_m_s: float = setting(
         0.5, ge=0.0, le=2.0, help="something coming and no side free: back away this fast"

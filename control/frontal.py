@@ -21,10 +21,10 @@ from beesight.control.depth_profile import (
     DepthProfile,
     surface_points,
 )
-from beesight.control.frontal_decision import FrontalDecision
+from beesight.control.frontal_decision import LOOMING_CREEP_M_S, FrontalDecision
 from beesight.control.held_search import MOVED_RECENT_S, HeldSearch
 from beesight.control.map_check import MapCheck
-from beesight.control.shaping import Evidence, Streak
+from beesight.control.shaping import Evidence, MedianRate, Streak
 from beesight.control.surface_memory import SurfaceMemory
 from beesight.control.types import FrontalEvidence, Phase, Pose
 from beesight.vision.types import RegionFlow
@@ -33,6 +33,7 @@ MOVING_SAMPLES = 5  # samples moving across the image centre, two frames running
 INWARD_SAMPLES = 4  # samples beside moving toward the path, summed over frames: a mover (2 a
 # frame add up, at 0.6 kept a frame: a person a few metres off covers one grid column)
 LOOMING_MAX_FORWARD_M_S = 0.3  # looming is watched below this forward speed
+assert LOOMING_CREEP_M_S < LOOMING_MAX_FORWARD_M_S  # what looms is approached still watched
 MOVED_QUIET_S = 2.0  # blocked by something that moved: once nothing has moved for this long
 # (and it moved within MOVED_RECENT_S), what is remembered is not trusted: start over
 CAREFUL_M = 1.0  # after forgetting, this far at the re-measure speed: nothing is known ahead
@@ -58,7 +59,7 @@ class FrontalStage(FrontalDecision):
         self.check = MapCheck(self.cfg)
         self.search = HeldSearch(self.cfg, self.check.lateral_m_s)
         self.off_track_m = 0.0  # sidestepped by this stage (evading, re-measuring), + right
-        self._looming = Streak()
+        self._looming = MedianRate()
         self._moving = Streak()
         self._moving_side = Streak()
         self._inward = Evidence(INWARD_SAMPLES)
@@ -102,7 +103,6 @@ class FrontalStage(FrontalDecision):
         if dt > 0.0:
             hw = cfg.path_half_width_m
             self.memory.move(fwd * dt, right * dt, self._travel_m, timestamp_s, cfg.memory_m, hw)
-        self.looming_s = math.inf
         surface = None
         if ahead is not None and ahead.count:
             surface = surface_points(ahead, height_m, self.cfg)
@@ -131,14 +131,9 @@ class FrontalStage(FrontalDecision):
             self.moving_inward,
         )
         # slow or held, a static-world depth cannot see an obstacle coming head-on; its
-        # looming can
-        looming = (
-            ahead is not None
-            and fwd < LOOMING_MAX_FORWARD_M_S
-            and ahead.looming_s < cfg.looming_evade_s
-        )
-        if self._looming(looming):
-            self.looming_s = ahead.looming_s
+        # looming can (faster, the vehicle's own approach expands the view)
+        watched = ahead is not None and fwd < LOOMING_MAX_FORWARD_M_S
+        self.looming_s = self._looming(ahead.looming_s if watched else math.inf)
         if self.moving_ahead or self.moving_side:
             self._moved_s = timestamp_s
         elif (

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from beesight.control.config import FrontalConfig
 from beesight.control.depth_profile import BIN_M, SIDE_HELD_M, SIDE_SAFE_M, DepthProfile
+from beesight.control.escape import Command, Escape
 from beesight.control.held_search import HeldSearch
 from beesight.control.map_check import MapCheck
 from beesight.control.shaping import stopping_speed_m_s
@@ -21,10 +22,9 @@ from beesight.vision.types import RegionFlow
 
 CREEP_M_S = 0.05  # a braking cap below this is a stop
 RETURN_DEADBAND_M = 0.15
-ESCAPE_MARGIN_M = 0.3  # an escape's step clears the swept band by this much
+LOOMING_WATCH = 2.0  # something looming within this many times the evade time ...
+LOOMING_CREEP_M_S = 0.2  # ... is approached no faster (below control.frontal's watch speed)
 MOVED_KEEP_M = 3.0  # no return toward a side where something moved within this much flight
-
-Command = tuple[float, float, Guard]  # forward m/s, right m/s, and the guard that explains it
 
 
 @dataclass(slots=True)
@@ -47,7 +47,7 @@ class _Situation:
     away_m_s: float
 
 
-class FrontalDecision:
+class FrontalDecision(Escape):
     """The command half of :class:`~beesight.control.frontal.FrontalStage`, which fills
     these from what it observes each frame."""
 
@@ -67,7 +67,6 @@ class FrontalDecision:
     _last_s: float | None
     _careful_until_m: float
     _moved_at: tuple[int, float, float]
-    _escape_step: tuple[int, float]  # stepping aside from what came: (side, until, s)
 
     # ------------------------------------------------------------------ the command
     @property
@@ -80,6 +79,10 @@ class FrontalDecision:
         stop distance."""
         cfg = self.cfg
         careful = cfg.remeasure_speed_m_s if self._travel_m < self._careful_until_m else math.inf
+        if self.looming_s <= LOOMING_WATCH * cfg.looming_evade_s:
+            # something comes, not near yet: no faster than looming is still watched at (the
+            # depth ahead is stale while slow; flying on, the vehicle met `dynamic`'s crate)
+            careful = min(careful, LOOMING_CREEP_M_S)
         margin = self.ahead_m - cfg.stop_distance_m
         if math.isinf(margin):
             return careful
@@ -140,21 +143,6 @@ class FrontalDecision:
         return self._cruise(s)
 
     # ---- the rules, in order: each returns the command (forward, right, guard), or None
-    def _escaping(self, s: _Situation) -> Command | None:
-        """Stepping aside from something that came at the vehicle: the step goes on for the
-        time it takes to clear the swept band at that speed (``_escape``), the side still
-        open, though the looming that started it drops out for a frame (else it dithers in
-        front of what comes)."""
-        side, until_s = self._escape_step
-        if not side or (self._last_s or 0.0) >= until_s:
-            return None
-        speed = self.search.side_speed(self.beside, side, self.cfg.evade_speed_m_s, coming=True)
-        if speed <= 0.0:
-            self._escape_step = (0, -math.inf)
-            return None
-        self.phase, self.search.side = Phase.REMEASURING, side
-        return 0.0, side * speed, Guard.EVADING_AHEAD
-
     def _mover_across(self, s: _Situation) -> Command | None:
         """Something moves across the way at a depth the static model cannot give: stop
         (hold the way it is clear of) until it has gone, stepping away from its side."""
@@ -246,7 +234,7 @@ class FrontalDecision:
             return keep, 0.0 if blind else right, self._held_guard(s.guard)
         return None
 
-    RULES = (_escaping, _mover_across, _mover_beside, _backing_off, _way_clear, _threatened)
+    RULES = (Escape._escaping, _mover_across, _mover_beside, _backing_off, _way_clear, _threatened)
 
     def _cruise(self, s: _Situation) -> Command:
         """No rule applied: the fuzzy command under the speed cap (braking below it); a
@@ -286,30 +274,6 @@ class FrontalDecision:
         # held short later, it re-measures on the way it was going, not back
         self.search.side, self.search.offset_m = d, 0.0
         return forward, math.copysign(speed, shift), g
-
-    def _escape(self, prefer: int, avoid: frozenset[int] = frozenset()) -> Command:
-        """Something coming at the vehicle and no clear way known: step aside at the evade
-        speed toward a side not closed beside it (first away from where the nearest of it
-        lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
-        harm); with both closed, back away along the way it came (flown a moment ago, so
-        free), at most ``retreat_max_m``."""
-        cfg = self.cfg
-        away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
-        prefer = away or prefer
-        for d in (prefer, -prefer):
-            if d in avoid:
-                continue
-            speed = self.search.side_speed(self.beside, d, cfg.evade_speed_m_s, coming=True)
-            if speed > 0.0:
-                self.phase, self.search.side = Phase.REMEASURING, d
-                clear_s = (2.0 * cfg.path_half_width_m + ESCAPE_MARGIN_M) / speed
-                self._escape_step = (d, (self._last_s or 0.0) + clear_s)
-                return 0.0, d * speed, Guard.EVADING_AHEAD
-        if self.retreated_m < cfg.retreat_max_m:
-            self.phase = Phase.RETREATING
-            return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
-        self.phase = Phase.BLOCKED
-        return 0.0, 0.0, Guard.BLOCKED_AHEAD
 
     def _away_from_moving(self, right_m_s: float, guard: Guard) -> float:
         """Something moving on one side (a sliding wall, a door): sidestep away from it at

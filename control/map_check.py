@@ -36,9 +36,11 @@ class Clearances:
     right_seen_m: float
     left_seen_m: float
     back_seen_m: float
+    right_lane_m: float = math.inf  # ... and of surfaces and live lanes, sideways
+    left_lane_m: float = math.inf
 
 
-OPEN = Clearances(*(math.inf,) * 7)
+OPEN = Clearances(*(math.inf,) * 9)
 
 
 class MapCheck:
@@ -88,7 +90,9 @@ class MapCheck:
         self.map.update(pose, timestamp_s, surface, measured, movers)
         right, left, forward, back = self.map.axes_m(pose)
         # lanes hold only forward moves; ahead is in view: what is unseen there is only far
-        self.clear = Clearances(right[0], left[0], forward[1], back[0], right[2], left[2], back[2])
+        self.clear = Clearances(
+            right[0], left[0], forward[1], back[0], right[2], left[2], back[2], right[1], left[1]
+        )
 
     def _movers(self, ahead, height_m: float) -> list[tuple]:
         """Each group of samples moving alike (``ahead.moving_low_y``, its lowest part, tells
@@ -146,6 +150,16 @@ class MapCheck:
         known, seen = (c.right_m, c.right_seen_m) if direction > 0 else (c.left_m, c.left_seen_m)
         strict = self.cfg.unseen_speed_m_s <= 0.0 and not coming
         return known < SIDE_CLOSED_M or (strict and seen < SIDE_CLOSED_M)
+
+    def seen_clear_m(self, direction: int) -> float:
+        """How far a sideways move that way is seen clear: of surfaces, of live lanes (where
+        something moved) and of space never seen (0 with the map off: nothing is known)."""
+        if not self.cfg.map_enabled or self.clear is OPEN:
+            return 0.0
+        c = self.clear
+        if direction > 0:
+            return min(c.right_m, c.right_seen_m, c.right_lane_m)
+        return min(c.left_m, c.left_seen_m, c.left_lane_m)
 
     def lateral_m_s(self, direction: int, coming: bool = False) -> float:
         """The fastest sideways speed that way (see ``_limit``)."""

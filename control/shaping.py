@@ -107,6 +107,23 @@ class Streak:
         return self._count >= self.frames
 
 
+class MedianRate:
+    """A time to contact over the last ``frames`` frames: the inverse of the median of their
+    rates (1/s; a frame with nothing timed, or not watched, counts 0). One frame's reading is
+    noisy by a factor of two (`dynamic`'s crate 2.5, 4.1, 2.5 s frame to frame); the median
+    of three needs two of them near, in any order (two frames running lost it, the reading
+    breaking every other frame while the crate came on)."""
+
+    def __init__(self, frames: int = 3) -> None:
+        self._rates = [0.0] * frames
+
+    def __call__(self, time_s: float) -> float:
+        rate = 1.0 / time_s if 0.0 < time_s < math.inf else 0.0
+        self._rates = [*self._rates[1:], rate]
+        median = sorted(self._rates)[len(self._rates) // 2]
+        return 1.0 / median if median > 0.0 else math.inf
+
+
 class Evidence:
     """Whether few samples a frame add up, over frames, to ``threshold``: a leaky sum (each
     frame keeps ``keep`` of the last), above the threshold two frames running. A person a few

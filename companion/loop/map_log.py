@@ -33,6 +33,8 @@ FRAME_FIELDS = (
     "right_seen_m",
     "left_seen_m",
     "back_seen_m",
+    "right_lane_m",
+    "left_lane_m",
     "changes",
     "reset",
 )

@@ -64,9 +64,9 @@ def test_a_far_noisy_depth_carried_close_is_not_a_near_surface():
 
 def test_something_coming_is_stepped_aside_from_or_backed_away_from():
     """Held 1.2 m short of a wide wall (no clear way within reach) while what is ahead looms
-    (something coming head-on): with a side free the vehicle steps aside at the evade speed;
-    with both sides closed beside it, it backs away the way it came; with nothing looming it
-    never goes backwards."""
+    (something coming head-on): with a side free the vehicle steps aside at the evade speed,
+    going back as it does; with both sides closed beside it, it backs away the way it came;
+    with nothing looming it never goes backwards."""
     sides = [(x, 0.5) for x in (0.55, 0.58, 0.61, -0.6, -0.62, -0.64)]
 
     def run(looming_s, boxed=False):
@@ -80,7 +80,7 @@ def test_something_coming_is_stepped_aside_from_or_backed_away_from():
 
     d = run(0.8)
     assert d.guard is Guard.EVADING_AHEAD, d
-    assert d.setpoint.forward_m_s == 0.0 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
+    assert d.setpoint.forward_m_s < 0.0 and abs(d.setpoint.right_m_s) > 0.5, d.setpoint
     boxed = run(0.8, boxed=True)
     assert boxed.guard is Guard.RETREATING, boxed
     assert boxed.setpoint.forward_m_s < -0.3 and boxed.setpoint.right_m_s == 0.0, boxed
@@ -357,8 +357,8 @@ def _hovered(cfg, surfaces):
 def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
     """Nothing in the path, but held short of where a mover walked (the map's lane 0.5 m
     ahead) while something looms: braking does nothing for a vehicle already held, so it
-    steps aside toward a side it sees; with that frame blind, it does not (a blind frame's
-    looming is noise: in a textureless corridor that escape flew into the walls)."""
+    steps aside toward a side it sees, and back; with that frame blind, it does not (a blind
+    frame's looming is noise: in a textureless corridor that escape flew into the walls)."""
     from beesight.control.map_check import Clearances
 
     def held(guard):
@@ -368,7 +368,7 @@ def test_held_for_a_movers_lane_it_steps_aside_from_what_comes():
         return stage.shape(0.0, 0.0, guard, rf, 0.1)
 
     forward, right, guard = held(Guard.NORMAL)
-    assert forward == 0.0 and abs(right) > 0.5 and guard is Guard.EVADING_AHEAD
+    assert forward < 0.0 and abs(right) > 0.5 and guard is Guard.EVADING_AHEAD
     forward, right, guard = held(Guard.BLIND_FRAME)
     assert forward == 0.0 and right == 0.0, (forward, right, guard)
 
@@ -388,9 +388,76 @@ def test_hovering_it_steps_aside_from_what_comes_though_the_path_reads_clear():
 def test_with_no_gap_something_coming_is_escaped_toward_a_blind_side_too():
     """Held short of a wall spanning the view (no gap), the right closed beside, the left of
     this frame blind, while something looms: the escape still steps left (being hit is the
-    surer harm), not back (backing off, then held in front of what comes). Only where the
-    path reads clear does it keep to sides the frame sees."""
+    surer harm), not only back (backing off, then held in front of what comes). Only where
+    the path reads clear does it keep to sides the frame sees."""
     stage, rf = _hovered(PROFILE_ONLY, wall(1.2) + [(0.7, 0.3)])
     stage.looming_s = 0.8
     forward, right, guard = stage.shape(0.0, 0.0, Guard.BLIND_LEFT, rf, 0.1)
-    assert forward == 0.0 and right < -0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
+    assert forward <= 0.0 and right < -0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
+
+
+def test_a_looming_reading_that_breaks_every_other_frame_is_still_acted_on():
+    """Hovering, what comes reads 2.5 s to contact, then 4.1 s, then 2.5 s again, frame to
+    frame (`dynamic`'s crate, 2 m off): the stage takes the median of three frames' rates,
+    so it is coming on the third frame, and the step aside it starts goes on. Two frames
+    running below the threshold (the old rule) never came, and the vehicle waited in the
+    crate's way."""
+    stage = FrontalStage(FRONTAL_ON)
+    right = []
+    for i, looming_s in enumerate((2.5, 4.1, 2.5, 4.1, 2.5, 4.1)):
+        t = 0.1 * (i + 1)
+        rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
+        rf = replace(rf, ahead=replace(rf.ahead, looming_s=looming_s))
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+        right.append(abs(stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)[1]))
+    assert right[:2] == [0.0, 0.0] and min(right[2:]) > 0.5, right
+    # one frame near among far ones is noise: not coming
+    stage = FrontalStage(FRONTAL_ON)
+    for i, looming_s in enumerate((2.5, math.inf, math.inf, 2.5, math.inf, math.inf)):
+        t = 0.1 * (i + 1)
+        rf = seen(t, [(2.5, 6.0), (-2.5, 6.0)], speed_m_s=0.0)
+        rf = replace(rf, ahead=replace(rf.ahead, looming_s=looming_s))
+        stage.observe(rf, t, 1.5, (0.0, 0.0))
+        assert not stage.coming, (i, stage.looming_s)
+
+
+def test_what_looms_farther_off_is_approached_only_slowly():
+    """Hovering with the path reading clear while something looms 5 s from contact (within
+    twice the evade time, not yet near enough to step aside): the vehicle does not fly on
+    at the cruise speed toward it (it did, and met `dynamic`'s crate: the depth ahead is
+    stale while hovering), but creeps, slow enough that its looming is still watched."""
+    from beesight.control.frontal import LOOMING_MAX_FORWARD_M_S
+
+    stage, rf = _hovered(FRONTAL_ON, [(2.5, 6.0), (-2.5, 6.0)])
+    stage.looming_s = 5.0
+    forward, _, _ = stage.shape(0.9, 0.0, Guard.NORMAL, rf, 0.1)
+    assert 0.0 < forward < LOOMING_MAX_FORWARD_M_S, forward
+    stage.looming_s = math.inf
+    forward, _, _ = stage.shape(0.9, 0.0, Guard.NORMAL, rf, 0.1)
+    assert forward == 0.9, forward
+
+
+def test_an_escape_steps_past_what_only_the_memory_holds_beside():
+    """Held short of a wall spanning the view with points remembered just beside on both
+    sides while something looms: where the map has seen the whole step clear (a door sliding
+    back reads as a near surface beside it, and the map, whose cells must be hit frame after
+    frame, never kept it), the escape steps that way; where the map has not seen it, the
+    memory's points stand and the vehicle backs away. Either way it goes back as it steps,
+    while its retreat allows."""
+    from beesight.control.map_check import Clearances
+
+    sides = [(x, 0.5) for x in (0.55, 0.58, 0.61, -0.6, -0.62, -0.64)]
+
+    def escape(left_seen_m, retreated_m=0.0):
+        stage, rf = _hovered(FRONTAL_ON, wall(1.2, 4.0) + sides)
+        stage.check.clear = Clearances(0.1, 2.0, 0.5, 2.0, 0.1, left_seen_m, 2.0, 0.1, 2.0)
+        stage.looming_s = 0.8
+        stage.retreated_m = retreated_m
+        return stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+
+    forward, right, guard = escape(2.0)
+    assert forward < 0.0 and right < -0.5 and guard is Guard.EVADING_AHEAD, (forward, right)
+    forward, right, guard = escape(2.0, retreated_m=FRONTAL_ON.retreat_max_m)
+    assert forward == 0.0 and right < -0.5, (forward, right)
+    forward, right, guard = escape(0.3)
+    assert forward < 0.0 and right == 0.0 and guard is Guard.RETREATING, (forward, right, guard)
