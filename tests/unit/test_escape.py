@@ -170,3 +170,16 @@ def test_an_escape_steps_past_what_only_the_memory_holds_beside():
     assert forward == 0.0 and right < -0.5, (forward, right)
     forward, right, guard = escape(0.3)
     assert forward < 0.0 and right == 0.0 and guard is Guard.RETREATING, (forward, right, guard)
+
+
+def test_with_the_side_away_from_what_comes_blind_it_backs_away_not_toward_it():
+    """Hovering with the path reading clear while something looms, the nearest of it just
+    left of the path and the right of this frame blind (open ground: `head_on`'s crate
+    passing on the left): the vehicle does not step left, toward it (it did, into the
+    crate), but backs away; with the right seen it steps right."""
+    stage, rf = _hovered(FRONTAL_ON, [(-0.7, 1.2), (-0.75, 1.2), (-0.8, 1.2), (2.5, 6.0)])
+    stage.looming_s = 1.0
+    forward, right, guard = stage.shape(0.0, 0.0, Guard.BLIND_RIGHT, rf, 0.1)
+    assert forward < 0.0 and right == 0.0 and guard is Guard.RETREATING, (forward, right, guard)
+    forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+    assert right > 0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
