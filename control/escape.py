@@ -49,15 +49,16 @@ class Escape:
         """Something coming at the vehicle and no clear way known: step aside at the evade
         speed toward a side not closed beside it (first away from where the nearest of it
         lies, else ``prefer``; held or blocked alike, blind or not: being hit is the surer
-        harm), never into ``avoid`` nor, with the side away from it there, toward it; with
-        both closed, back away along the way it came (flown a moment ago, so free), at most
+        harm), never into ``avoid`` nor toward where the nearest of it lies; with no side
+        left, back away along the way it came (flown a moment ago, so free), at most
         ``retreat_max_m``."""
         cfg = self.cfg
         away = self.profile.away_from_nearest(cfg.path_half_width_m + 0.5)
-        if away and away in avoid:
-            # the side away from it is blind: the other way is toward it (`head_on`: the
-            # crate passing on the left, the right of open ground blind, and it stepped left
-            # into the crate); back away instead
+        if away:
+            # never toward it: with the side away from it closed or blind, back away instead
+            # (`head_on`'s crate passing on the left, the right of open ground blind: it
+            # stepped left into the crate; a cart passing a vehicle that had stepped clear
+            # of it, the wall beside: it stepped back into the cart's way)
             avoid = avoid | {-away}
         prefer = away or prefer
         for d in (prefer, -prefer):
