@@ -183,3 +183,16 @@ def test_with_the_side_away_from_what_comes_blind_it_backs_away_not_toward_it():
     assert forward < 0.0 and right == 0.0 and guard is Guard.RETREATING, (forward, right, guard)
     forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
     assert right > 0.5 and guard is Guard.EVADING_AHEAD, (forward, right, guard)
+
+
+def test_with_the_side_away_from_what_comes_closed_it_never_steps_toward_it():
+    """Hovering beside the left wall (remembered just beside the path), clear of a cart that
+    passes on the right (its nearest edge 0.6 m right of the centre line, 1 m off) while it
+    looms: the way away from it is closed, and the vehicle backs away; it does not step
+    right, back into the cart's way (it did, in a held-out corridor)."""
+    wall_beside = [(-x, 0.5) for x in (0.55, 0.58, 0.61)]
+    cart = [(0.6, 1.0), (0.65, 1.0), (0.7, 1.0)]
+    stage, rf = _hovered(FRONTAL_ON, wall_beside + cart)
+    stage.looming_s = 1.0
+    forward, right, guard = stage.shape(0.0, 0.0, Guard.NORMAL, rf, 0.1)
+    assert forward < 0.0 and right == 0.0 and guard is Guard.RETREATING, (forward, right, guard)
