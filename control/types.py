@@ -42,10 +42,11 @@ class FrontalEvidence:
     """What the frontal stage (control.frontal) decided one frame from, for the per-frame log
     (a flight replayed, a wrong decision explained). ``ahead_m``: how deep the nearest surface
     in the swept band is (the depth profile's; inf: none seen); ``looming_s`` the time to
-    contact it reads (the median of three frames; inf: nothing comes, or it is not watched); the mover flags as its rules read them
-    (``moving_side``: -1 left, +1 right, 0 none); ``map_*_m`` how far the vehicle's disc can
-    move that way in the obstacle map (control.map_check; forward counts a mover's lane, the
-    sides only surfaces; at most the map's check range, inf before it has measured)."""
+    contact it reads (the median of three frames; inf: nothing comes, or it is not watched);
+    the mover flags as its rules read them (``moving_side``: -1 left, +1 right, 0 none);
+    ``map_*_m`` how far the vehicle's disc can move that way in the obstacle map
+    (control.map_check; forward counts a mover's lane, the sides only surfaces; at most the
+    map's check range, inf before it has measured)."""
 
     ahead_m: float
     looming_s: float
