@@ -17,6 +17,11 @@ ESCAPE_MARGIN_M = 0.3  # an escape's step clears the swept band by this much
 Command = tuple[float, float, Guard]  # forward m/s, right m/s, and the guard that explains it
 
 
+def _step_m(cfg: FrontalConfig) -> float:
+    """How far an escape's step goes sideways: the swept band, cleared by the margin."""
+    return 2.0 * cfg.path_half_width_m + ESCAPE_MARGIN_M
+
+
 class Escape:
     """The escape half of :class:`~beesight.control.frontal_decision.FrontalDecision`."""
 
@@ -42,8 +47,7 @@ class Escape:
         if speed <= 0.0:
             self._escape_step = (0, -math.inf)
             return None
-        self.phase, self.search.side = Phase.REMEASURING, side
-        return self._escape_back_m_s(), side * speed, Guard.EVADING_AHEAD
+        return self._step(side, speed)
 
     def _escape(self, prefer: int, avoid: frozenset[int] = frozenset()) -> Command:
         """Something coming at the vehicle and no clear way known: step aside at the evade
@@ -66,25 +70,25 @@ class Escape:
                 continue
             speed = self._escape_speed(d)
             if speed > 0.0:
-                self.phase, self.search.side = Phase.REMEASURING, d
-                clear_s = self._escape_step_m() / speed
+                clear_s = _step_m(cfg) / speed
                 self._escape_step = (d, (self._last_s or 0.0) + clear_s)
-                return self._escape_back_m_s(), d * speed, Guard.EVADING_AHEAD
+                return self._step(d, speed)
         if self.retreated_m < cfg.retreat_max_m:
             self.phase = Phase.RETREATING
             return -cfg.retreat_speed_m_s, 0.0, Guard.RETREATING
         self.phase = Phase.BLOCKED
         return 0.0, 0.0, Guard.BLOCKED_AHEAD
 
-    def _escape_back_m_s(self) -> float:
-        """An escape's step goes back as well, at the retreat speed while the retreat allows
-        (the way it came, flown a moment ago): what comes takes longer to arrive, and a
-        vehicle held short of something beside the way (a door sliding across ahead of it)
-        steps clear of its track instead of along its face."""
-        return -self.cfg.retreat_speed_m_s if self.retreated_m < self.cfg.retreat_max_m else 0.0
-
-    def _escape_step_m(self) -> float:
-        return 2.0 * self.cfg.path_half_width_m + ESCAPE_MARGIN_M
+    def _step(self, side: int, speed: float) -> Command:
+        """One frame of an escape's step: sideways at ``speed``, and back as well, at the
+        retreat speed while the retreat allows (the way it came, flown a moment ago): what
+        comes takes longer to arrive, and a vehicle held short of something beside the way
+        (a door sliding across ahead of it) steps clear of its track instead of along its
+        face."""
+        cfg = self.cfg
+        self.phase, self.search.side = Phase.REMEASURING, side
+        back = -cfg.retreat_speed_m_s if self.retreated_m < cfg.retreat_max_m else 0.0
+        return back, side * speed, Guard.EVADING_AHEAD
 
     def _escape_speed(self, direction: int) -> float:
         """How fast to step aside from something coming: the held search's side speed (the
@@ -94,6 +98,6 @@ class Escape:
         seeing 1.7 m free; the map does not keep what a mover's motion misplaces)."""
         cfg = self.cfg
         speed = self.search.side_speed(self.beside, direction, cfg.evade_speed_m_s, coming=True)
-        if speed > 0.0 or self.check.seen_clear_m(direction) < self._escape_step_m():
+        if speed > 0.0 or self.check.seen_clear_m(direction) < _step_m(cfg):
             return speed
         return min(cfg.evade_speed_m_s, self.check.lateral_m_s(direction, coming=True))

@@ -156,10 +156,10 @@ class MapCheck:
         something moved) and of space never seen (0 with the map off: nothing is known)."""
         if not self.cfg.map_enabled or self.clear is OPEN:
             return 0.0
-        c = self.clear
+        c = self.clear  # (``*_seen_m`` counts surfaces too, and so does ``*_lane_m``)
         if direction > 0:
-            return min(c.right_m, c.right_seen_m, c.right_lane_m)
-        return min(c.left_m, c.left_seen_m, c.left_lane_m)
+            return min(c.right_seen_m, c.right_lane_m)
+        return min(c.left_seen_m, c.left_lane_m)
 
     def lateral_m_s(self, direction: int, coming: bool = False) -> float:
         """The fastest sideways speed that way (see ``_limit``)."""
